@@ -43,14 +43,14 @@ ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:  # a script run from a checkout, not an installed package
     sys.path.insert(0, str(ROOT))
 
-from mpc_push import model  # noqa: E402
 from mpc_push.controllers.base import Measurement  # noqa: E402
-from mpc_push.controllers.mpc import MpcController, MpcSettings  # noqa: E402
-from mpc_push.controllers.mpc_reference import ReferenceMpc  # noqa: E402
+from mpc_push.controllers.mpc.controller import MpcController, MpcSettings  # noqa: E402
+from mpc_push.controllers.mpc.reference import ReferenceMpc  # noqa: E402
 from mpc_push.controllers.paper import PaperController  # noqa: E402
-from mpc_push.model import Params  # noqa: E402
-from mpc_push.task import Task  # noqa: E402
-from mpc_push.trajectories import SineTrajectory  # noqa: E402
+from mpc_push.core import model  # noqa: E402
+from mpc_push.core.model import Params  # noqa: E402
+from mpc_push.core.task import Task  # noqa: E402
+from mpc_push.core.trajectories import SineTrajectory  # noqa: E402
 
 P = Params()
 DT = 1e-3

@@ -4,7 +4,7 @@
 
 Runs one fixed 40-run sweep (20 grid points x 2 paper controllers, 4 s of
 simulated time each at 1 kHz on the rigid plant) through
-:func:`mpc_push.sweep.run_sweep` with 1 and 2 local workers, each time into a
+:func:`mpc_push.experiments.sweep.run_sweep` with 1 and 2 local workers, each time into a
 fresh folder (nothing cached), repetitions interleaved.  Two timings:
 
 * **cold**: ``run_sweep(workers=w)`` as the CLI calls it, a new spawn pool per
@@ -43,8 +43,8 @@ from concurrent.futures import ProcessPoolExecutor
 from multiprocessing import get_context
 from pathlib import Path
 
-from mpc_push.outputs import git_commit, package_versions, write_text_atomic
-from mpc_push.sweep import (
+from mpc_push.experiments.outputs import git_commit, package_versions, write_text_atomic
+from mpc_push.experiments.sweep import (
     Sweep,
     execute_run,
     load_sweep,

@@ -18,9 +18,9 @@ import threading
 import time
 from pathlib import Path
 
-from mpc_push.outputs import dumps_json, manifest, write_text_atomic
-from mpc_push.runner import run_controller
-from mpc_push.scenario import load_scenario
+from mpc_push.config.scenario import load_scenario
+from mpc_push.experiments.outputs import dumps_json, manifest, write_text_atomic
+from mpc_push.experiments.runner import run_controller
 
 ROOT = Path(__file__).resolve().parents[1]
 

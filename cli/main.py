@@ -8,16 +8,15 @@ from __future__ import annotations
 
 import sys
 import time
-from collections.abc import Callable, Sequence
-from functools import wraps
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Any, TypeVar
+from typing import Any
 
 import click
+from mpc_push_cli.common import UserError, user_errors
+from mpc_push_cli.sweep import sweep
 
 from mpc_push.errors import MpcPushError
-
-F = TypeVar("F", bound=Callable[..., Any])
 
 #: Keys shown by ``run``'s summary table, with their display names and units.
 SUMMARY_KEYS: tuple[tuple[str, str], ...] = (
@@ -29,23 +28,6 @@ SUMMARY_KEYS: tuple[tuple[str, str], ...] = (
     ("max_pull_demand", "max pull demand [N]"),
     ("wall_time", "wall time [s]"),
 )
-
-
-class UserError(click.ClickException):
-    """A user error: message on stderr, exit code 2."""
-
-    exit_code = 2
-
-
-def user_errors(func: F) -> F:
-    @wraps(func)
-    def wrapper(*args: Any, **kwargs: Any) -> Any:
-        try:
-            return func(*args, **kwargs)
-        except MpcPushError as exc:
-            raise UserError(str(exc)) from None
-
-    return wrapper  # type: ignore[return-value]
 
 
 #: ``--set KEY.PATH=VALUE`` (repeatable), parsed and validated exactly like the file.
@@ -71,7 +53,7 @@ def main() -> None:
 @user_errors
 def validate(files: Sequence[Path], overrides: Sequence[str]) -> None:
     """Check scenario FILES; print OK or the first error of each (exit 2 if any fails)."""
-    from mpc_push.scenario import load_scenario
+    from mpc_push.config.scenario import load_scenario
 
     errors = []
     for path in files:
@@ -112,8 +94,8 @@ def run(file: Path, controllers: Sequence[str], out: Path, overrides: Sequence[s
     scenario.yaml (resolved, every default spelled out) and manifest.json.
     An existing OUT/<scenario>/<controller>/ is replaced whole.
     """
-    from mpc_push.runner import run_controller, write_run
-    from mpc_push.scenario import load_scenario
+    from mpc_push.config.scenario import load_scenario
+    from mpc_push.experiments.runner import run_controller, write_run
 
     sc = load_scenario(file, overrides)
     names = list(controllers) or list(sc.controllers)
@@ -161,9 +143,9 @@ def compare(files: Sequence[Path], out: Path, controllers: str, overrides: Seque
     (tidy), PNG figures in the style of the paper's Figs. 3-6 and overlays.
     All files are validated before anything runs or is written.
     """
-    from mpc_push.report import FigurePool, write_comparison
-    from mpc_push.runner import run_controller
-    from mpc_push.scenario import load_scenario
+    from mpc_push.config.scenario import load_scenario
+    from mpc_push.experiments.runner import run_controller
+    from mpc_push.reporting.compare import FigurePool, write_comparison
 
     wanted = [c.strip() for c in controllers.split(",") if c.strip()]
     scenarios = [(f, load_scenario(f, overrides)) for f in files]  # all validated up front
@@ -206,7 +188,7 @@ def _print_comparison(cmp: Any) -> None:
     from rich.console import Console
     from rich.table import Table
 
-    from mpc_push.report import TABLE, best_marks, fmt
+    from mpc_push.reporting.compare import TABLE, best_marks, fmt
 
     names = list(cmp.metrics)
     table = Table(title=f"{cmp.scenario_name} (best per row in bold green)")
@@ -237,8 +219,8 @@ def schema(out: Path | None) -> None:
     """Print the scenario JSON Schema (for editors with a YAML language server)."""
     import json
 
-    from mpc_push.outputs import write_text_atomic
-    from mpc_push.scenario import scenario_json_schema
+    from mpc_push.config.scenario import scenario_json_schema
+    from mpc_push.experiments.outputs import write_text_atomic
 
     text = json.dumps(scenario_json_schema(), indent=2, sort_keys=True) + "\n"
     if out is None:
@@ -267,8 +249,6 @@ def _fmt(value: Any) -> str:
         return f"{value:.4g}"
     return str(value)
 
-
-from mpc_push_cli.sweep import sweep  # noqa: E402
 
 main.add_command(sweep)
 

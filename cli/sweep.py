@@ -1,5 +1,5 @@
 """``mpc-push sweep``: run a sweep file locally or on a Dask cluster; a thin layer over
-:mod:`mpc_push.sweep`.  Registered on the ``mpc-push`` group by ``cli/main.py``."""
+:mod:`mpc_push.experiments.sweep`.  Registered on the ``mpc-push`` group by ``cli/main.py``."""
 
 from __future__ import annotations
 
@@ -8,6 +8,7 @@ from pathlib import Path
 from typing import Any
 
 import click
+from mpc_push_cli.common import UserError, user_errors
 
 
 @click.command()
@@ -48,13 +49,10 @@ def sweep(**kwargs: Any) -> None:
     run). Rerunning skips the stored runs; a run that fails is recorded with
     its error and the sweep goes on.
     """
-    from mpc_push_cli.main import user_errors  # late: main.py imports this module to register it
-
     user_errors(_sweep)(**kwargs)
 
 
 def _sweep(file: Path, out: Path, workers: int | None, scheduler: str | None, force: bool) -> None:
-    from mpc_push_cli.main import UserError
     from rich.console import Console
     from rich.progress import (
         BarColumn,
@@ -67,16 +65,13 @@ def _sweep(file: Path, out: Path, workers: int | None, scheduler: str | None, fo
     )
     from rich.table import Table
 
-    from mpc_push.sweep import default_workers, load_sweep, run_sweep
+    from mpc_push.experiments.sweep import default_workers, load_sweep, run_sweep
+    from mpc_push.reporting.sweep import write_sweep_report
 
     if workers is not None and scheduler is not None:
         raise UserError("give --workers or --scheduler, not both")
     spec = load_sweep(file)
-    where = (
-        f"Dask scheduler {scheduler}"
-        if scheduler
-        else f"{workers or default_workers()} local worker(s)"
-    )
+    where = f"Dask scheduler {scheduler}" if scheduler else f"{workers or default_workers()} local worker(s)"
     console = Console(stderr=True)
     console.print(
         f"{spec.name}: {len(spec.runs)} runs ({len(spec.points)} points x "
@@ -103,7 +98,13 @@ def _sweep(file: Path, out: Path, workers: int | None, scheduler: str | None, fo
 
     try:
         outcome = run_sweep(
-            spec, out, workers=workers, scheduler=scheduler, force=force, progress=progress
+            spec,
+            out,
+            workers=workers,
+            scheduler=scheduler,
+            force=force,
+            progress=progress,
+            report=write_sweep_report,
         )
     except KeyboardInterrupt:
         _stop(bar)

@@ -16,7 +16,7 @@ import pytest
 from click.testing import CliRunner
 from mpc_push_cli.main import main
 
-from mpc_push.scenario import load_scenario
+from mpc_push.config.scenario import load_scenario
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIGS = sorted((ROOT / "configs").glob("*.yaml"))
@@ -36,9 +36,17 @@ KEY_METRICS = (
 #: One scenario per robustness feature (issue 5 item 2); each compares the
 #: paper's two planners with the MPC.
 FEATURE_CONFIGS = (
-    "model_mismatch", "actuator_saturation", "sensor_noise", "measurement_delay",
-    "disturbance_impulse", "disturbance_step_sine", "force_schedule", "control_rate_100hz",
-    "control_rate_2khz", "transport_min_jerk", "grip_slip",
+    "model_mismatch",
+    "actuator_saturation",
+    "sensor_noise",
+    "measurement_delay",
+    "disturbance_impulse",
+    "disturbance_step_sine",
+    "force_schedule",
+    "control_rate_100hz",
+    "control_rate_2khz",
+    "transport_min_jerk",
+    "grip_slip",
 )
 
 
@@ -58,7 +66,8 @@ def test_config_runs_shortened(config: Path, tmp_path: Path) -> None:
     assert sc.description.strip(), f"{config.name}: say what it shows in description:"
     out = tmp_path / "out"
     result = CliRunner().invoke(
-        main, ["run", str(config), "--set", f"duration={DURATION}", "--out", str(out)],
+        main,
+        ["run", str(config), "--set", f"duration={DURATION}", "--out", str(out)],
         catch_exceptions=False,
     )
     assert result.exit_code == 0, result.output
@@ -67,8 +76,7 @@ def test_config_runs_shortened(config: Path, tmp_path: Path) -> None:
         assert doc["failure"] is None, f"{name}: {doc['failure']}"
         m = doc["metrics"]
         assert m["steps"] == round(float(DURATION) / sc.control.timestep), name
-        bad = {k: m[k] for k in KEY_METRICS
-               if not (isinstance(m[k], float) and math.isfinite(m[k]))}
+        bad = {k: m[k] for k in KEY_METRICS if not (isinstance(m[k], float) and math.isfinite(m[k]))}
         assert not bad, f"{name}: non-finite metrics {bad}"
         if sc.plant.type == "rigid":  # push only, by construction of the plant
             assert m["min_F1"] >= 0.0 and m["max_F2"] <= 0.0, name

@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from mpc_push.metrics import role_swaps, settling_time, slip_metrics
+from mpc_push.metrics.compute import role_swaps, settling_time, slip_metrics
 
 
 def test_no_slip_when_the_squeeze_carries_the_weight() -> None:

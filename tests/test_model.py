@@ -3,9 +3,9 @@
 import numpy as np
 import pytest
 
-from mpc_push import model
+from mpc_push.core import model
+from mpc_push.core.model import Params
 from mpc_push.errors import ParameterError
-from mpc_push.model import Params
 
 
 def random_params(rng: np.random.Generator) -> Params:

@@ -15,9 +15,8 @@ import numpy as np
 import pytest
 from pydantic import ValidationError
 
-from mpc_push import model
 from mpc_push.controllers.base import Measurement
-from mpc_push.controllers.mpc import (
+from mpc_push.controllers.mpc.controller import (
     OSQP_NAN_PLACEHOLDER,
     DecisionLayout,
     MpcController,
@@ -27,10 +26,11 @@ from mpc_push.controllers.mpc import (
     reference_preview,
     sampled_z_model,
 )
-from mpc_push.controllers.mpc_reference import ReferenceMpc
-from mpc_push.model import Params
-from mpc_push.task import Task
-from mpc_push.trajectories import SineTrajectory
+from mpc_push.controllers.mpc.reference import ReferenceMpc
+from mpc_push.core import model
+from mpc_push.core.model import Params
+from mpc_push.core.task import Task
+from mpc_push.core.trajectories import SineTrajectory
 
 try:  # the truth plant is written in parallel; the x-model stands in until it lands
     from mpc_push.plants.rigid import RigidPlant
@@ -167,7 +167,7 @@ def test_optional_limits_accept_null_and_positive():
 
 
 def test_documented_yaml_example_parses_to_the_defaults():
-    scenario = pytest.importorskip("mpc_push.scenario")
+    scenario = pytest.importorskip("mpc_push.config.scenario")
     from pathlib import Path
 
     doc = MpcSettings.__doc__ or ""
@@ -182,7 +182,7 @@ def test_documented_yaml_example_parses_to_the_defaults():
 
 
 def test_scenario_yaml_error_names_the_key_path():
-    scenario = pytest.importorskip("mpc_push.scenario")
+    scenario = pytest.importorskip("mpc_push.config.scenario")
     from mpc_push.errors import ConfigError
 
     text = (
@@ -514,7 +514,7 @@ def test_bad_first_measurement_holds_the_forces():
 def test_every_osqp_status_has_a_metric_name():
     import osqp
 
-    from mpc_push.controllers.mpc import STATUS_NAMES
+    from mpc_push.controllers.mpc.controller import STATUS_NAMES
 
     for status in osqp.SolverStatus:
         assert int(status) in STATUS_NAMES
@@ -603,7 +603,7 @@ def test_metrics_and_info_are_plain_floats():
 
 
 def test_mass_cases_are_the_true_contact_forces_of_both_extremes():
-    from mpc_push.controllers.mpc import MpcProblem
+    from mpc_push.controllers.mpc.controller import MpcProblem
 
     dm = 0.4
     qp = MpcProblem(P, DT, settings(constraints={"mass_uncertainty": dm}))
@@ -621,8 +621,8 @@ def test_mass_cases_are_the_true_contact_forces_of_both_extremes():
 
 
 def test_mass_uncertainty_keeps_contact_where_the_nominal_mpc_separates():
-    from mpc_push.runner import run_controller
-    from mpc_push.scenario import load_scenario
+    from mpc_push.config.scenario import load_scenario
+    from mpc_push.experiments.runner import run_controller
 
     base = [
         "plant.params.mo=1.5",
@@ -641,8 +641,8 @@ def test_mass_uncertainty_keeps_contact_where_the_nominal_mpc_separates():
 
 
 def test_mass_uncertainty_must_be_below_the_model_mass():
+    from mpc_push.config.scenario import load_scenario
     from mpc_push.errors import ConfigError
-    from mpc_push.scenario import load_scenario
 
     with pytest.raises(
         ConfigError,

@@ -16,12 +16,12 @@ mujoco = pytest.importorskip("mujoco")
 
 from scipy.signal import butter, sosfiltfilt  # noqa: E402
 
+from mpc_push.config.scenario import GripConfig, load_scenario  # noqa: E402
+from mpc_push.core.model import Params  # noqa: E402
 from mpc_push.errors import ParameterError, SimulationError  # noqa: E402
-from mpc_push.model import Params  # noqa: E402
+from mpc_push.experiments.runner import build_plant, run_controller  # noqa: E402
 from mpc_push.plants.base import Plant, accepts_external_force  # noqa: E402
 from mpc_push.plants.mujoco import MujocoPlant  # noqa: E402
-from mpc_push.runner import build_plant, run_controller  # noqa: E402
-from mpc_push.scenario import GripConfig, load_scenario  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 # Distinct values everywhere so that a swapped index or parameter shows.

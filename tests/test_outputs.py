@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from mpc_push.errors import OutputError
-from mpc_push.outputs import atomic_dir, check_name, dumps_json, format_csv, inside
+from mpc_push.experiments.outputs import atomic_dir, check_name, dumps_json, format_csv, inside
 
 
 @pytest.mark.parametrize("bad", ["..", "a/b", "", "x y", "/abs", "a\\b", "é"])
@@ -53,7 +53,7 @@ def test_csv_round_trips_exactly_and_json_has_no_nan() -> None:
 
 
 def test_outputs_get_ordinary_permissions(tmp_path: Path) -> None:
-    from mpc_push.outputs import write_text_atomic
+    from mpc_push.experiments.outputs import write_text_atomic
 
     old = os.umask(0o022)
     try:

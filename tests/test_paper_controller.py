@@ -5,13 +5,13 @@ import math
 import numpy as np
 import pytest
 
-from mpc_push import model
 from mpc_push.controllers.base import Measurement
 from mpc_push.controllers.paper import PaperController, PaperSettings, motion_gains
+from mpc_push.core import model
+from mpc_push.core.model import Params
+from mpc_push.core.task import Task
+from mpc_push.core.trajectories import SineTrajectory
 from mpc_push.errors import SimulationError
-from mpc_push.model import Params
-from mpc_push.task import Task
-from mpc_push.trajectories import SineTrajectory
 
 P = Params()
 TASK = Task(SineTrajectory(amplitude=1.0, frequency=0.5), 5.0)

@@ -7,8 +7,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from mpc_push.runner import run_controller
-from mpc_push.scenario import load_scenario
+from mpc_push.config.scenario import load_scenario
+from mpc_push.experiments.runner import run_controller
 
 CONFIGS = Path(__file__).resolve().parents[1] / "configs"
 

@@ -12,8 +12,8 @@ import math
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from mpc_push.runner import run_controller
-from mpc_push.scenario import parse_scenario
+from mpc_push.config.scenario import parse_scenario
+from mpc_push.experiments.runner import run_controller
 
 FINITE_ALWAYS = (
     "max_abs_position_error",

@@ -14,9 +14,9 @@ from pathlib import Path
 
 import pytest
 
-from mpc_push.report import augment_metrics
-from mpc_push.runner import run_controller
-from mpc_push.scenario import load_scenario
+from mpc_push.config.scenario import load_scenario
+from mpc_push.experiments.runner import run_controller
+from mpc_push.reporting.compare import augment_metrics
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIGS = sorted((ROOT / "configs").glob("*.yaml"))

@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from mpc_push import model
+from mpc_push.core import model
+from mpc_push.core.model import Params
 from mpc_push.errors import ParameterError, SimulationError
-from mpc_push.model import Params
 from mpc_push.plants.base import GAP_TOLERANCE, Plant
 from mpc_push.plants.rigid import RigidPlant
 
@@ -45,9 +45,7 @@ def knots_schedule(t_knots, tau1_knots, tau2: float):
 
 def separation_schedule(peak: float = 20.0, low: float = -12.0):
     """Squeeze, palm 1 pulled away (separates), then driven back (re-impact)."""
-    return knots_schedule(
-        [0.0, 0.05, 0.08, 0.14, 0.17, 1.0], [2.0, 2.0, low, low, peak, peak], -2.0
-    )
+    return knots_schedule([0.0, 0.05, 0.08, 0.14, 0.17, 1.0], [2.0, 2.0, low, low, peak, peak], -2.0)
 
 
 def run_schedule(plant: RigidPlant, tau, T: float, dt: float):
@@ -244,9 +242,7 @@ def test_agrees_with_in_contact_ode_while_contact_persists() -> None:
     times, xs = [], []
     for k in range(round(T / dt)):
         rep = plant.advance(tau0 + u * (k * dt), u, dt)
-        assert (
-            rep.separated_time == 0.0 and rep.impacts == 0 and rep.min_F1 > 0.0 and rep.max_F2 < 0.0
-        )
+        assert rep.separated_time == 0.0 and rep.impacts == 0 and rep.min_F1 > 0.0 and rep.max_F2 < 0.0
         times.append((k + 1) * dt)
         xs.append(plant.state)
     xs = np.array(xs)
@@ -267,16 +263,12 @@ def test_agrees_with_in_contact_ode_while_contact_persists() -> None:
 def test_long_call_equals_many_short_calls() -> None:
     """Segmenting (MAX_SEGMENT substeps) and restarts at call boundaries change nothing."""
     # linear within each 0.05 s, so 1 ms calls and 0.05 s calls see the same input
-    lin = knots_schedule(
-        [0.0, 0.05, 0.1, 0.15, 0.2, 0.3], [2.0, 2.0, -12.0, -12.0, 20.0, 20.0], -2.0
-    )
+    lin = knots_schedule([0.0, 0.05, 0.1, 0.15, 0.2, 0.3], [2.0, 2.0, -12.0, -12.0, 20.0, 20.0], -2.0)
     sb, rb = run_schedule(RigidPlant(P, H), lin, 0.3, 1e-3)
     sc, rc = run_schedule(RigidPlant(P, H), lin, 0.3, 0.05)
     np.testing.assert_allclose(sc, sb[49::50], rtol=0, atol=1e-12)
     assert sum(r.impacts for r in rc) == sum(r.impacts for r in rb) == 1
-    assert sum(r.separated_time for r in rc) == pytest.approx(
-        sum(r.separated_time for r in rb), abs=1e-12
-    )
+    assert sum(r.separated_time for r in rc) == pytest.approx(sum(r.separated_time for r in rb), abs=1e-12)
     assert min(r.min_F1 for r in rc) == 0.0
 
 
@@ -532,8 +524,7 @@ def test_in_contact_external_force_enters_eq5_and_the_contact_forces() -> None:
     def rhs(t, y):  # eq. 5 with the external force
         return [y[1], ((tau0 + u * t).sum() + f - P.b * y[1] - P.c * y[0]) / P.m]
 
-    sol = solve_ivp(rhs, (0.0, times[-1]), [x0, v0], t_eval=times, rtol=1e-11, atol=1e-14,
-                    method="DOP853")
+    sol = solve_ivp(rhs, (0.0, times[-1]), [x0, v0], t_eval=times, rtol=1e-11, atol=1e-14, method="DOP853")
     np.testing.assert_allclose(np.array(xs).T, sol.y, rtol=0, atol=1e-11)
 
 

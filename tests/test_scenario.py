@@ -16,9 +16,8 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from mpc_push.errors import ConfigError, MpcPushError
-from mpc_push.model import Params
-from mpc_push.scenario import (
+from mpc_push.config.safe_yaml import MAX_BYTES, load_yaml
+from mpc_push.config.scenario import (
     ControlConfig,
     InitialConfig,
     ModelConfig,
@@ -33,9 +32,10 @@ from mpc_push.scenario import (
     parse_scenario,
     scenario_json_schema,
 )
-from mpc_push.task import Task
-from mpc_push.trajectories import MinJerkTrajectory, SineTrajectory
-from mpc_push.yaml_strict import MAX_BYTES, load_yaml
+from mpc_push.core.model import Params
+from mpc_push.core.task import Task
+from mpc_push.core.trajectories import MinJerkTrajectory, SineTrajectory
+from mpc_push.errors import ConfigError, MpcPushError
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -145,9 +145,7 @@ def test_defaults_are_filled_in() -> None:
     assert sc.model == ModelConfig() and sc.task == TaskConfig() and sc.initial == InitialConfig()
     assert sc.control == ControlConfig() and sc.sensors == SensorsConfig()
     assert (
-        sc.task.trajectory == SineTrajectory()
-        and sc.task.interaction_force == 5.0
-        and sc.task.schedule == ()
+        sc.task.trajectory == SineTrajectory() and sc.task.interaction_force == 5.0 and sc.task.schedule == ()
     )
 
 
@@ -206,9 +204,7 @@ def test_to_yaml_round_trips_with_every_default(text: str) -> None:
 
 
 def test_to_yaml_quotes_strings_that_look_like_other_types() -> None:
-    sc = parse(
-        MINIMAL.replace("name: tiny", "name: '1e3'\ndescription: 'no'").replace("p: {", "'017': {")
-    )
+    sc = parse(MINIMAL.replace("name: tiny", "name: '1e3'\ndescription: 'no'").replace("p: {", "'017': {"))
     assert sc.name == "1e3" and sc.description == "no" and sc.controller_names == ("017",)
     assert parse_scenario(sc.to_yaml()) == sc
 
@@ -217,9 +213,7 @@ def test_with_overrides_returns_a_validated_copy() -> None:
     sc = parse(NOMINAL)
     short = sc.with_overrides(["duration=0.5"])
     assert short.duration == 0.5 and sc.duration == 4.0
-    with pytest.raises(
-        ConfigError, match=r"^--set duration: Input should be greater than 0, got -1$"
-    ):
+    with pytest.raises(ConfigError, match=r"^--set duration: Input should be greater than 0, got -1$"):
         sc.with_overrides(["duration=-1"])
 
 
@@ -301,7 +295,7 @@ def test_no_unsafe_yaml_call_anywhere_in_the_code() -> None:
     }
     offenders = []
     files = [p for d in ("mpc_push", "cli", "benchmarks") for p in (REPO / d).rglob("*.py")]
-    assert any(p.name == "yaml_strict.py" for p in files)
+    assert any(p.name == "safe_yaml.py" for p in files)
     for path in files:
         for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
             if (
@@ -787,9 +781,7 @@ def test_missing_key_names_the_parent_mapping_line() -> None:
         match=r"^x\.yaml:6 task\.trajectory\.duration: Input should be greater than 0, got 0$",
     ):
         parse(text)
-    with pytest.raises(
-        ConfigError, match=r"^x\.yaml:4 controllers\.p\.type: required key is missing"
-    ):
+    with pytest.raises(ConfigError, match=r"^x\.yaml:4 controllers\.p\.type: required key is missing"):
         parse(MINIMAL.replace("{type: paper}", "{}"))
 
 
@@ -809,9 +801,7 @@ def test_python_tag_has_no_effect(tmp_path: Path) -> None:
 
 
 def test_anchors_and_aliases_work_within_bounds() -> None:
-    text = (
-        "name: a\nduration: 1.0\ncontrollers:\n  p1: &p {type: paper, planner: actual}\n  p2: *p\n"
-    )
+    text = "name: a\nduration: 1.0\ncontrollers:\n  p1: &p {type: paper, planner: actual}\n  p2: *p\n"
     sc = parse(text)
     assert sc.controllers["p1"] == sc.controllers["p2"]
 
@@ -1090,9 +1080,7 @@ def test_bad_override(override: str, message: str) -> None:
 
 
 def test_override_onto_a_scalar_in_the_file_is_an_error() -> None:
-    with pytest.raises(
-        ConfigError, match=r"^--set plant\.timestep: 'plant' is the number 5, not a mapping$"
-    ):
+    with pytest.raises(ConfigError, match=r"^--set plant\.timestep: 'plant' is the number 5, not a mapping$"):
         parse(MINIMAL + "plant: 5\n", overrides=("plant.timestep=1e-4",))
 
 
@@ -1107,7 +1095,7 @@ def test_overrides_must_be_a_sequence_of_strings() -> None:
 
 
 def test_mpc_controllers_are_part_of_the_union() -> None:
-    mpc = pytest.importorskip("mpc_push.controllers.mpc")
+    mpc = pytest.importorskip("mpc_push.controllers.mpc.controller")
     sc = parse(MINIMAL, ("controllers.mpc.type=mpc",))
     assert isinstance(sc.controllers["mpc"], mpc.MpcSettings)
     assert parse_scenario(sc.to_yaml()) == sc
@@ -1124,7 +1112,7 @@ def test_mpc_controllers_are_part_of_the_union() -> None:
 
 
 def test_mpc_nested_settings_are_strict_too() -> None:
-    pytest.importorskip("mpc_push.controllers.mpc")
+    pytest.importorskip("mpc_push.controllers.mpc.controller")
     text = MINIMAL + "  mpc: {type: mpc}\n"
     sc = parse(
         text,
@@ -1186,9 +1174,7 @@ def test_json_schema_describes_every_key() -> None:
     assert set(schema["required"]) == {"name", "duration", "controllers"}
     defs = schema["$defs"]
     assert {"PaperSettings", "SineTrajectory", "MinJerkTrajectory", "PlantConfig"} <= set(defs)
-    assert all(
-        d.get("additionalProperties") is False for d in defs.values() if d.get("type") == "object"
-    )
+    assert all(d.get("additionalProperties") is False for d in defs.values() if d.get("type") == "object")
     for model in (
         Scenario,
         PlantConfig,
@@ -1285,8 +1271,7 @@ def check_clean(text: str, overrides: tuple[str, ...] = ()) -> None:
 @FUZZ
 @given(
     st.text(
-        alphabet=st.sampled_from(list("abcnoyes019.-+eE:[]{},&*!?|>#'\"~ \n\t\\%@`"))
-        | st.characters(),
+        alphabet=st.sampled_from(list("abcnoyes019.-+eE:[]{},&*!?|>#'\"~ \n\t\\%@`")) | st.characters(),
         max_size=300,
     )
 )

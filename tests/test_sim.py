@@ -12,10 +12,12 @@ import numpy as np
 import pytest
 from scipy.integrate import quad
 
-from mpc_push import model
 from mpc_push.controllers.paper import PaperController, PaperSettings
+from mpc_push.core import model
+from mpc_push.core.model import Params
+from mpc_push.core.task import Task
+from mpc_push.core.trajectories import SineTrajectory
 from mpc_push.errors import ParameterError, SimulationError
-from mpc_push.model import Params
 from mpc_push.plants.rigid import RigidPlant
 from mpc_push.sim import (
     COLUMNS,
@@ -26,8 +28,6 @@ from mpc_push.sim import (
     mean_external_force,
     simulate,
 )
-from mpc_push.task import Task
-from mpc_push.trajectories import SineTrajectory
 
 ROOT = Path(__file__).resolve().parents[1]
 P = Params(m1=1.0, m2=1.0, mo=1.0, b1=1.0, b2=1.0, c1=1.0, c2=1.0)
@@ -39,14 +39,20 @@ def controller(planner: str = "desired") -> PaperController:
     return PaperController(P, TASK, DT, PaperSettings(planner=planner))
 
 
-def run(ctrl=None, plant=None, *, duration: float = 0.3, x_err: float = 0.0, seed: int = 0,
-        **kwargs):
+def run(ctrl=None, plant=None, *, duration: float = 0.3, x_err: float = 0.0, seed: int = 0, **kwargs):
     ref = TASK.reference(0.0)
     x0, v0 = float(ref.x) + x_err, float(ref.v)
     return simulate(
-        plant or RigidPlant(P, 1e-4), ctrl or controller(), TASK, duration=duration, dt=DT,
-        x0=x0, v0=v0, tau0=model.rest_actuator_forces(x0, v0, P),
-        rng=np.random.default_rng(seed), **kwargs,
+        plant or RigidPlant(P, 1e-4),
+        ctrl or controller(),
+        TASK,
+        duration=duration,
+        dt=DT,
+        x0=x0,
+        v0=v0,
+        tau0=model.rest_actuator_forces(x0, v0, P),
+        rng=np.random.default_rng(seed),
+        **kwargs,
     )
 
 
@@ -77,7 +83,11 @@ class RecordingPlant(RigidPlant):
 def draws(seed: int, n: int, noise: SensorNoise) -> np.ndarray:
     sigma_f = noise.force if noise.force is not None else 0.0
     return np.random.default_rng(seed).standard_normal((n, 4)) * [
-        noise.position, noise.velocity, sigma_f, sigma_f]
+        noise.position,
+        noise.velocity,
+        sigma_f,
+        sigma_f,
+    ]
 
 
 # -- defaults -------------------------------------------------------------------
@@ -201,8 +211,7 @@ def test_sine_mean_is_its_integral_over_each_period() -> None:
     def force(t: float) -> float:
         return s.amplitude * math.sin(2 * math.pi * s.frequency * t + s.phase)
 
-    exact = [quad(force, k * dt, (k + 1) * dt, epsabs=1e-15, epsrel=1e-13)[0] / dt
-             for k in range(n)]
+    exact = [quad(force, k * dt, (k + 1) * dt, epsabs=1e-15, epsrel=1e-13)[0] / dt for k in range(n)]
     np.testing.assert_allclose(f, exact, rtol=0, atol=1e-12)
     # and the whole run's impulse
     total = quad(force, 0.0, n * dt, limit=200, epsabs=1e-14)[0]
@@ -342,21 +351,30 @@ def test_bad_disturbances(make, match) -> None:
 def test_trajectory_csv_is_bit_identical_across_processes(tmp_path: Path) -> None:
     """Two separate interpreters (different hash seeds) write the same bytes."""
     overrides = [
-        "duration=0.4", "sensors.position_noise=1e-4", "sensors.velocity_noise=1e-3",
-        "sensors.delay_steps=2", "plant.actuator_limit=8.0",
+        "duration=0.4",
+        "sensors.position_noise=1e-4",
+        "sensors.velocity_noise=1e-3",
+        "sensors.delay_steps=2",
+        "plant.actuator_limit=8.0",
         "disturbances=[{type: step, time: 0.1005, force: 2.0}, {type: sine, amplitude: 1.0, "
         "frequency: 3.0}, {type: impulse, time: 0.2, impulse: 0.02}]",
     ]
     outs = []
     for i, hash_seed in enumerate(("1", "2")):
         out = tmp_path / f"out{i}"
-        args = [sys.executable, "-m", "mpc_push_cli.main", "run",
-                str(ROOT / "configs" / "paper_initial_error.yaml"), "--out", str(out)]
+        args = [
+            sys.executable,
+            "-m",
+            "mpc_push_cli.main",
+            "run",
+            str(ROOT / "configs" / "paper_initial_error.yaml"),
+            "--out",
+            str(out),
+        ]
         for o in overrides:
             args += ["--set", o]
         env = {**os.environ, "PYTHONHASHSEED": hash_seed}
-        done = subprocess.run(args, capture_output=True, text=True, env=env, cwd=tmp_path,
-                              timeout=120)
+        done = subprocess.run(args, capture_output=True, text=True, env=env, cwd=tmp_path, timeout=120)
         assert done.returncode == 0, done.stderr
         outs.append(out / "paper_initial_error")
     names = sorted(p.name for p in outs[0].iterdir())

@@ -16,9 +16,9 @@ import pytest
 from click.testing import CliRunner
 from mpc_push_cli.main import main
 
+from mpc_push.config.scenario import parse_scenario
 from mpc_push.errors import ConfigError, OutputError
-from mpc_push.scenario import parse_scenario
-from mpc_push.sweep import (
+from mpc_push.experiments.sweep import (
     TIMING_METRIC,
     SweepError,
     execute_run,
@@ -27,6 +27,7 @@ from mpc_push.sweep import (
     run_hash,
     run_sweep,
 )
+from mpc_push.reporting.sweep import write_sweep_report
 
 ROOT = Path(__file__).resolve().parents[1]
 NOMINAL = ROOT / "configs" / "paper_nominal.yaml"
@@ -264,7 +265,9 @@ def test_rerunning_skips_finished_runs_and_reruns_only_missing_ones(tmp_path: Pa
     runs_dir = out / "t" / "runs"
     assert sorted(p.stem for p in runs_dir.glob("*.json")) == sorted(r.run_id for r in sweep.runs)
     calls: list[tuple[int, int]] = []
-    again = run_sweep(sweep, out, workers=1, progress=lambda d, t: calls.append((d, t)))
+    again = run_sweep(
+        sweep, out, workers=1, progress=lambda d, t: calls.append((d, t)), report=write_sweep_report
+    )
     assert (again.executed, again.cached) == (0, 4) and calls == [(4, 4)]
     (runs_dir / f"{sweep.runs[2].run_id}.json").unlink()
     (runs_dir / f"{sweep.runs[3].run_id}.json").write_text("{truncated")  # unreadable: run again
@@ -297,7 +300,7 @@ axes:
     values: [-50.0, -1.0e300]
 """,
     )
-    outcome = run_sweep(load_sweep(path), tmp_path / "out", workers=1)
+    outcome = run_sweep(load_sweep(path), tmp_path / "out", workers=1, report=write_sweep_report)
     assert [r.status for r in outcome.runs] == ["ok", "error"] and outcome.lost == 0
     assert "non-finite" in outcome.runs[1].error and outcome.runs[1].success is False
     stored = json.loads((tmp_path / "out" / "t" / "runs" / f"{outcome.runs[1].spec.run_id}.json").read_text())
@@ -353,7 +356,7 @@ def test_a_shared_executor_runs_the_sweep_and_is_left_open(tmp_path: Path) -> No
 def test_local_workers_get_single_threaded_blas_unless_the_user_says_otherwise(monkeypatch) -> None:
     import os
 
-    from mpc_push.sweep import WORKER_ENVIRONMENT, worker_environment
+    from mpc_push.experiments.sweep import WORKER_ENVIRONMENT, worker_environment
 
     monkeypatch.delenv("OPENBLAS_NUM_THREADS", raising=False)
     monkeypatch.setenv("OMP_NUM_THREADS", "3")
@@ -401,7 +404,7 @@ axes:
             k: v for k, v in b.metrics.items() if k not in timing
         }
     assert len({r.metrics["max_abs_position_error"] for r in local.runs}) > 4  # seeds and points differ
-    from mpc_push.sweep import runs_csv
+    from mpc_push.experiments.sweep import runs_csv
 
     assert runs_csv(sweep, local.runs).splitlines()[0] == runs_csv(sweep, dask.runs).splitlines()[0]
 

@@ -4,9 +4,9 @@ import numpy as np
 import pytest
 from pydantic import ValidationError
 
-from mpc_push.planner import plan_F1, planned_F2
-from mpc_push.task import Task
-from mpc_push.trajectories import MinJerkTrajectory, SineTrajectory
+from mpc_push.core.planner import plan_F1, planned_F2
+from mpc_push.core.task import Task
+from mpc_push.core.trajectories import MinJerkTrajectory, SineTrajectory
 
 TRAJS = [
     SineTrajectory(amplitude=1.0, frequency=0.5),

@@ -23,10 +23,10 @@ from typing import ClassVar
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from mpc_push import model
+from mpc_push.core import model
+from mpc_push.core.model import Params
+from mpc_push.core.task import Task
 from mpc_push.errors import ParameterError, SimulationError
-from mpc_push.model import Params
-from mpc_push.task import Task
 
 Array = NDArray[np.float64]
 

@@ -22,9 +22,9 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
 from mpc_push.controllers.base import Array, Controller, Measurement
-from mpc_push.model import Params
-from mpc_push.planner import plan_F1
-from mpc_push.task import Task
+from mpc_push.core.model import Params
+from mpc_push.core.planner import plan_F1
+from mpc_push.core.task import Task
 
 NegativeFloat = Annotated[float, Field(lt=0.0, allow_inf_nan=False)]
 

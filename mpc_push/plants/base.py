@@ -81,9 +81,7 @@ class Plant(ABC):
         ``f_ext`` [N] on the object along +x (forces and acceleration depend on both)."""
 
     @abstractmethod
-    def advance(
-        self, tau0: ArrayLike, u: ArrayLike, duration: float, f_ext: float = 0.0
-    ) -> StepReport:
+    def advance(self, tau0: ArrayLike, u: ArrayLike, duration: float, f_ext: float = 0.0) -> StepReport:
         """Integrate over ``duration`` [s] with ``tau(t) = tau0 + u (t - t_now)`` [N]
         and the external force ``f_ext`` [N] on the object, constant over the call."""
 

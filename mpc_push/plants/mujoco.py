@@ -1,6 +1,6 @@
 """MuJoCo truth plant: palm 1 | object | palm 2 in a physics engine reviewers know.
 
-The model is generated from :class:`~mpc_push.model.Params` as MJCF (see
+The model is generated from :class:`~mpc_push.core.model.Params` as MJCF (see
 :func:`mjcf`): left to right, palm 1 (a box), the object (a sphere), palm 2
 (a box).  A sphere touches a flat palm in exactly one point, so each palm has
 one contact (a box-box pair would have four, splitting the same force four
@@ -71,8 +71,9 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike
 
+from mpc_push.core.model import Params
+from mpc_push.core.numbers import whole_steps
 from mpc_push.errors import ParameterError, SimulationError
-from mpc_push.model import Params
 from mpc_push.plants.base import GAP_TOLERANCE, Observation, Plant, StepReport, finite_pair
 
 try:
@@ -197,7 +198,7 @@ class MujocoPlant(Plant):
         friction (``grip`` required).
     grip : object with ``mu`` and ``gravity``, optional
         Palm friction coefficient and gravity [m/s^2] (a
-        :class:`~mpc_push.scenario.GripConfig`); used by ``held`` only.
+        :class:`~mpc_push.config.scenario.GripConfig`); used by ``held`` only.
     integrator : str
         MuJoCo integrator, default ``RK4`` (see the module docstring).
     drop_distance : float
@@ -256,8 +257,16 @@ class MujocoPlant(Plant):
         self.drop_distance = _positive(drop_distance, "drop_distance")
         self.drop_no_contact = _positive(drop_no_contact, "drop_no_contact")
         self.geometry = geometry
-        self.xml = mjcf(params, timestep, variant=variant, mu=mu, gravity=gravity,
-                        integrator=integrator, geometry=geometry, contact=contact)
+        self.xml = mjcf(
+            params,
+            timestep,
+            variant=variant,
+            mu=mu,
+            gravity=gravity,
+            integrator=integrator,
+            geometry=geometry,
+            contact=contact,
+        )
         self.model = mujoco.MjModel.from_xml_string(self.xml)
         self.data = mujoco.MjData(self.model)
         m = self.model
@@ -333,14 +342,24 @@ class MujocoPlant(Plant):
         v1 = float(qv[m.jnt_dofadr[m.joint("palm1_x").id]])
         v2 = float(qv[m.jnt_dofadr[m.joint("palm2_x").id]])
         return Observation(
-            t=self.t, x_o=xo, v_o=float(qv[self._dof_o]), a_o=float(d.qacc[self._dof_o]),
-            x1=x1, v1=v1, x2=x2, v2=v2, F1=F1, F2=F2, gap1=xo - x1, gap2=x2 - xo,
-            contact1=c1, contact2=c2, z_o=self.z_o,
+            t=self.t,
+            x_o=xo,
+            v_o=float(qv[self._dof_o]),
+            a_o=float(d.qacc[self._dof_o]),
+            x1=x1,
+            v1=v1,
+            x2=x2,
+            v2=v2,
+            F1=F1,
+            F2=F2,
+            gap1=xo - x1,
+            gap2=x2 - xo,
+            contact1=c1,
+            contact2=c2,
+            z_o=self.z_o,
         )
 
-    def advance(
-        self, tau0: ArrayLike, u: ArrayLike, duration: float, f_ext: float = 0.0
-    ) -> StepReport:
+    def advance(self, tau0: ArrayLike, u: ArrayLike, duration: float, f_ext: float = 0.0) -> StepReport:
         """Integrate over ``duration`` [s] with ``tau(t) = tau0 + u (t - t_now)`` [N, N/s].
 
         The controls of step ``j`` are the ramp at the step's midpoint.  Forces
@@ -435,10 +454,8 @@ class MujocoPlant(Plant):
         v1b, v2b = float(qv[dof1]), float(qv[dof2])
         mean_x1 = 0.5 * (x1a + x1b) + T * (v1a - v1b) / 12.0
         mean_x2 = 0.5 * (x2a + x2b) + T * (v2a - v2b) / 12.0
-        self.mean_F1 = (t1 + 0.5 * u1 * T - p.b1 * (x1b - x1a) / T - p.c1 * mean_x1
-                        - p.m1 * (v1b - v1a) / T)
-        self.mean_F2 = (t2 + 0.5 * u2 * T - p.b2 * (x2b - x2a) / T - p.c2 * mean_x2
-                        - p.m2 * (v2b - v2a) / T)
+        self.mean_F1 = t1 + 0.5 * u1 * T - p.b1 * (x1b - x1a) / T - p.c1 * mean_x1 - p.m1 * (v1b - v1a) / T
+        self.mean_F2 = t2 + 0.5 * u2 * T - p.b2 * (x2b - x2a) / T - p.c2 * mean_x2 - p.m2 * (v2b - v2a) / T
         state = d.qpos.sum() + d.qvel.sum()
         if not math.isfinite(state):
             raise SimulationError(
@@ -509,8 +526,8 @@ class MujocoPlant(Plant):
 
     def _substeps(self, duration: float) -> int:
         d = _positive(duration, "duration")
-        n = round(d / self.timestep)
-        if n < 1 or abs(n * self.timestep - d) > 1e-9 * d:
+        n = whole_steps(d, self.timestep)
+        if n is None:
             raise ParameterError(
                 f"duration: {d!r} s is not a multiple of the plant timestep {self.timestep!r} s"
             )

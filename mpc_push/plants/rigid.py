@@ -75,8 +75,9 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.linalg import expm
 
+from mpc_push.core.model import Params
+from mpc_push.core.numbers import whole_steps
 from mpc_push.errors import ParameterError, SimulationError
-from mpc_push.model import Params
 from mpc_push.plants.base import GAP_TOLERANCE, Observation, Plant, StepReport, finite_pair
 
 Array = NDArray[np.float64]
@@ -293,9 +294,7 @@ class RigidPlant(Plant):
         """
         values = {"t0": t0, "x_o": x_o, "v_o": v_o}
         for name, value in values.items():
-            if isinstance(value, bool) or not isinstance(
-                value, (int, float, np.floating, np.integer)
-            ):
+            if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)):
                 raise ParameterError(f"{name}: expected a number, got {value!r}")
             if not math.isfinite(value):
                 raise ParameterError(f"{name}: must be finite, got {value!r}")
@@ -322,9 +321,7 @@ class RigidPlant(Plant):
         mode = self._select_mode(self._s, tau1, tau2, closed1, closed2, f)
         return self._observation(mode, tau1, tau2, f)
 
-    def advance(
-        self, tau0: ArrayLike, u: ArrayLike, duration: float, f_ext: float = 0.0
-    ) -> StepReport:
+    def advance(self, tau0: ArrayLike, u: ArrayLike, duration: float, f_ext: float = 0.0) -> StepReport:
         """Integrate over ``duration`` [s] with ``tau(t) = tau0 + u (t - t_now)`` [N, N/s].
 
         ``f_ext`` [N] is an external force on the object along +x, constant
@@ -458,8 +455,8 @@ class RigidPlant(Plant):
             raise ParameterError(f"duration: expected a number, got {duration!r}") from exc
         if not (math.isfinite(d) and d > 0.0):
             raise ParameterError(f"duration: must be finite and > 0 s, got {duration!r}")
-        n = round(d / self.timestep)
-        if n < 1 or abs(n * self.timestep - d) > 1e-9 * d:
+        n = whole_steps(d, self.timestep)
+        if n is None:
             raise ParameterError(
                 f"duration: {d!r} s is not a multiple of the plant timestep {self.timestep!r} s"
             )
@@ -494,9 +491,7 @@ class RigidPlant(Plant):
             return True
         return False
 
-    def _forces(
-        self, mode: int, s: Array, tau1: float, tau2: float, f: float
-    ) -> tuple[float, float, float]:
+    def _forces(self, mode: int, s: Array, tau1: float, tau2: float, f: float) -> tuple[float, float, float]:
         """``(F1, F2, a_o)`` in a mode [N, N, m/s^2], unclipped; ``f`` the external force [N]."""
         p = self.params
         xo, vo = float(s[_XO]), float(s[_VO])
@@ -513,9 +508,7 @@ class RigidPlant(Plant):
             return 0.0, p.mo * a - f, a
         return 0.0, 0.0, f / p.mo
 
-    def _select_mode(
-        self, s: Array, tau1: float, tau2: float, closed1: bool, closed2: bool, f: float
-    ) -> int:
+    def _select_mode(self, s: Array, tau1: float, tau2: float, closed1: bool, closed2: bool, f: float) -> int:
         """Acceleration-level LCP over the closed contacts, by enumeration.
 
         ``f`` is the external force on the object [N].  Preference ``both,

@@ -28,179 +28,19 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Sequence
-from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import NDArray
 
-from mpc_push.controllers.base import Controller, Measurement
+from mpc_push.controllers.base import Controller
+from mpc_push.core.numbers import finite_number, whole_steps
+from mpc_push.core.task import Task
 from mpc_push.errors import ParameterError, SimulationError
 from mpc_push.plants.base import Plant, accepts_external_force
-from mpc_push.task import Task
-
-#: Columns of ``trajectory.csv``, in order.  Units: s, m, m/s, m/s^2, N, N/s.
-#: ``tau1``/``tau2`` are the controller's actuator forces (its integrator),
-#: ``tau1_applied``/``tau2_applied`` what the plant's actuators exert (after
-#: saturation), ``f_ext`` the mean external force on the object over the
-#: period that starts at ``t``; ``x_meas``/``v_meas`` what the controller was
-#: handed at ``t`` (delayed, if the sensors are).
-COLUMNS: tuple[str, ...] = (
-    "t",
-    "x_d", "v_d", "a_d",
-    "x_o", "v_o", "a_o",
-    "x_meas", "v_meas",
-    "F1", "F2", "F_I", "F_I_d", "F1_d",
-    "tau1", "tau2", "u1", "u2",
-    "x1", "x2", "gap1", "gap2",
-    "pull_demand",
-    "separated_time", "max_gap_step", "min_F1_step", "max_F2_step", "impacts",
-    "f_ext", "tau1_applied", "tau2_applied", "z_o",
-)
-
-
-@dataclass(frozen=True)
-class SensorNoise:
-    """Standard deviations of the measurement noise (SI units).
-
-    ``force`` is ``None`` when the robot has no force sensors (the measured
-    contact forces are then ``nan``).
-    """
-
-    position: float = 0.0
-    velocity: float = 0.0
-    force: float | None = None
-
-    def __post_init__(self) -> None:
-        for name in ("position", "velocity", "force"):
-            value = getattr(self, name)
-            if value is not None and not (math.isfinite(value) and value >= 0.0):
-                raise ParameterError(f"sensors.{name}_noise: must be finite and >= 0, got {value!r}")
-
-
-def _period_position(t: float, dt: float) -> float:
-    """``t / dt`` in control periods, snapped to an integer within 1e-9 (relative).
-
-    So an onset written as ``0.5`` s on a 1 ms grid falls exactly on step 500
-    whatever the rounding of ``0.5 / 1e-3``.
-    """
-    r = t / dt
-    k = round(r)
-    return float(k) if abs(r - k) <= 1e-9 * max(1.0, abs(r)) else r
-
-
-def _finite_number(value: float, name: str) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
-        raise ParameterError(f"{name}: expected a number, got {value!r}")
-    if not math.isfinite(value):
-        raise ParameterError(f"{name}: must be finite, got {value!r}")
-    return float(value)
-
-
-@dataclass(frozen=True)
-class Impulse:
-    """An impulse ``impulse`` [N s] on the object along +x at ``time`` [s].
-
-    It goes whole to the control period that contains ``time`` (a time on the
-    grid starts its period), as the constant force ``impulse / dt`` over it.
-    """
-
-    time: float
-    impulse: float
-
-    def __post_init__(self) -> None:
-        if _finite_number(self.time, "impulse time") < 0.0:
-            raise ParameterError(f"impulse time: must be >= 0 s, got {self.time!r}")
-        _finite_number(self.impulse, "impulse")
-
-    def period_means(self, n: int, dt: float) -> NDArray[np.float64]:
-        out = np.zeros(n)
-        k = math.floor(_period_position(self.time, dt))
-        if k < n:
-            out[k] = self.impulse / dt
-        return out
-
-
-@dataclass(frozen=True)
-class StepForce:
-    """A constant force ``force`` [N] on the object along +x from ``time`` [s] on."""
-
-    time: float
-    force: float
-
-    def __post_init__(self) -> None:
-        if _finite_number(self.time, "step time") < 0.0:
-            raise ParameterError(f"step time: must be >= 0 s, got {self.time!r}")
-        _finite_number(self.force, "step force")
-
-    def period_means(self, n: int, dt: float) -> NDArray[np.float64]:
-        # the share of period k = [k dt, (k+1) dt] after the onset, exactly
-        share = np.clip(np.arange(1, n + 1) - _period_position(self.time, dt), 0.0, 1.0)
-        return self.force * share
-
-
-@dataclass(frozen=True)
-class SineForce:
-    """``amplitude sin(2 pi frequency t + phase)`` [N] on the object along +x."""
-
-    amplitude: float
-    frequency: float
-    phase: float = 0.0
-
-    def __post_init__(self) -> None:
-        _finite_number(self.amplitude, "sine amplitude")
-        if _finite_number(self.frequency, "sine frequency") <= 0.0:
-            raise ParameterError(f"sine frequency: must be > 0 Hz, got {self.frequency!r}")
-        _finite_number(self.phase, "sine phase")
-
-    def period_means(self, n: int, dt: float) -> NDArray[np.float64]:
-        # (1/dt) int_{t_k}^{t_k+dt} A sin(w t + phi) dt
-        #   = A sin(w (t_k + dt/2) + phi) sin(w dt/2) / (w dt/2)   (no cancellation)
-        w = 2.0 * math.pi * self.frequency
-        half = 0.5 * w * dt
-        mid = (np.arange(n) + 0.5) * dt
-        return self.amplitude * (math.sin(half) / half) * np.sin(w * mid + self.phase)
-
-
-Disturbance = Impulse | StepForce | SineForce
-"""An external force on the object; several are summed."""
-
-
-def mean_external_force(
-    disturbances: Sequence[Disturbance], n: int, dt: float
-) -> NDArray[np.float64]:
-    """Mean external force on the object over each control period ``[k dt, (k+1) dt]`` [N].
-
-    Exact for steps whose onset lies inside a period and for sines (through
-    their integral); an impulse ``J`` goes whole to its period as ``J / dt``.
-    The plant then holds each mean over its period, so the impulse the object
-    receives per period is exact.
-    """
-    total = np.zeros(n)
-    for d in disturbances:
-        if not isinstance(d, (Impulse, StepForce, SineForce)):
-            raise ParameterError(
-                f"disturbances: expected Impulse, StepForce or SineForce, got {d!r}"
-            )
-        total += d.period_means(n, dt)
-    return total
-
-
-@dataclass
-class RunLog:
-    """A logged closed-loop run: one row per control step."""
-
-    columns: dict[str, NDArray[np.float64]]
-    dt: float
-    controller_metrics: dict[str, float] = field(default_factory=dict)
-    wall_time: float = 0.0
-    failure: str | None = None  # set when the run ended early (non-finite value, ...)
-    drop_time: float | None = None  # s, when the plant reported the object dropped (run ends)
-
-    def __len__(self) -> int:
-        return len(self.columns["t"])
-
-    def as_matrix(self) -> NDArray[np.float64]:
-        return np.column_stack([self.columns[c] for c in COLUMNS])
+from mpc_push.sim.actuators import clip_pair, ramp
+from mpc_push.sim.disturbances import Disturbance, mean_external_force
+from mpc_push.sim.log import COLUMNS, RunLog
+from mpc_push.sim.sensors import NO_NOISE, SensorNoise, measure
 
 
 def simulate(
@@ -213,7 +53,7 @@ def simulate(
     x0: float,
     v0: float,
     tau0: NDArray[np.float64],
-    noise: SensorNoise = SensorNoise(),
+    noise: SensorNoise = NO_NOISE,
     rng: np.random.Generator | None = None,
     disturbances: Sequence[Disturbance] = (),
     delay_steps: int = 0,
@@ -261,18 +101,15 @@ def simulate(
         with ``failure`` naming the step and time; the rows logged so far
         remain.
     """
-    n = int(round(duration / dt))
-    if n < 1 or abs(n * dt - duration) > 1e-9 * max(1.0, duration):
+    steps = whole_steps(duration, dt)
+    if steps is None:
         raise ParameterError(f"duration {duration!r} s is not a whole number of control periods {dt!r} s")
-    if (
-        isinstance(delay_steps, bool)
-        or not isinstance(delay_steps, (int, np.integer))
-        or delay_steps < 0
-    ):
+    n = steps
+    if isinstance(delay_steps, bool) or not isinstance(delay_steps, (int, np.integer)) or delay_steps < 0:
         raise ParameterError(f"delay_steps: expected an integer >= 0, got {delay_steps!r}")
     limit: float | None = None
     if actuator_limit is not None:
-        limit = _finite_number(actuator_limit, "actuator_limit")
+        limit = finite_number(actuator_limit, "actuator_limit")
         if limit <= 0.0:
             raise ParameterError(f"actuator_limit: must be > 0 N, got {actuator_limit!r}")
     disturbances = tuple(disturbances)
@@ -300,11 +137,11 @@ def simulate(
     cols["f_ext"][:] = f_mean
 
     tau = np.asarray(tau0, dtype=float).reshape(2).copy()  # the controller's, for the log
-    applied = _clip(tau[0], tau[1], limit) if limit is not None else tau
+    applied = clip_pair(tau[0], tau[1], limit) if limit is not None else tau
     obs = plant.reset(0.0, x0, v0, applied)
     if external:
         obs = plant.observe(applied, f_ext=float(f_mean[0]))
-    first = _measure(obs, draws[0], has_force)
+    first = measure(obs, draws[0], has_force)
     controller.reset(0.0, first, tau)
 
     # Delay line: slot k % (d + 1) holds the measurement of step k; the slot
@@ -320,7 +157,10 @@ def simulate(
     c_ta1, c_ta2 = cols["tau1_applied"], cols["tau2_applied"]
     c_x1, c_x2, c_g1, c_g2 = cols["x1"], cols["x2"], cols["gap1"], cols["gap2"]
     c_sep, c_gap, c_mF1, c_mF2 = (
-        cols["separated_time"], cols["max_gap_step"], cols["min_F1_step"], cols["max_F2_step"]
+        cols["separated_time"],
+        cols["max_gap_step"],
+        cols["min_F1_step"],
+        cols["max_F2_step"],
     )
     c_imp, c_zo = cols["impacts"], cols["z_o"]
     times = t_grid.tolist()
@@ -342,7 +182,7 @@ def simulate(
             if not isfinite(obs.x_o + obs.v_o + obs.a_o + obs.F1 + obs.F2 + obs.x1 + obs.x2):
                 raise SimulationError(f"non-finite plant observation {obs}")
             if k:
-                delayed[k % size] = _measure(obs, noise_rows[k], has_force)
+                delayed[k % size] = measure(obs, noise_rows[k], has_force)
             meas = delayed[(k + 1) % size]
             c_xo[k], c_vo[k], c_ao[k] = obs.x_o, obs.v_o, obs.a_o
             c_xm[k], c_vm[k] = meas.x_o, meas.v_o
@@ -363,8 +203,8 @@ def simulate(
                 tau = cmd.tau + u * dt
                 if not isfinite(tau[0] + tau[1]):
                     raise SimulationError(f"non-finite actuator force {tau.tolist()}")
-                s1, r1, e1 = _ramp(cmd.tau[0], u[0], tau[0], limit, dt)
-                s2, r2, e2 = _ramp(cmd.tau[1], u[1], tau[1], limit, dt)
+                s1, r1, e1 = ramp(cmd.tau[0], u[0], tau[0], limit, dt)
+                s2, r2, e2 = ramp(cmd.tau[1], u[1], tau[1], limit, dt)
                 applied = (e1, e2)
                 if external:
                     rep = advance((s1, s2), (r1, r2), dt, f_ext=f)
@@ -389,32 +229,3 @@ def simulate(
         cols = {c: v[:rows] for c, v in cols.items()}
     cols["F_I"][:] = np.minimum(cols["F1"], -cols["F2"])
     return RunLog(cols, dt, controller.metrics(), wall, failure, drop_time)
-
-
-def _ramp(
-    start: float, rate: float, end: float, limit: float, dt: float
-) -> tuple[float, float, float]:
-    """``(start, rate, end)`` of one actuator's applied ramp under ``|tau| <= limit``.
-
-    The commanded ramp itself while both ends are inside the limit (bit for
-    bit); otherwise the secant from ``clip(start)`` to ``clip(end)``.
-    """
-    s = -limit if start < -limit else limit if start > limit else start
-    e = -limit if end < -limit else limit if end > limit else end
-    if s == start and e == end:
-        return start, rate, end
-    return s, (e - s) / dt, e
-
-
-def _clip(a: float, b: float, limit: float) -> tuple[float, float]:
-    """``(clip(a), clip(b))`` to ``[-limit, limit]``; nan stays nan (the plant rejects it)."""
-    return (
-        -limit if a < -limit else limit if a > limit else a,
-        -limit if b < -limit else limit if b > limit else b,
-    )
-
-
-def _measure(obs, draw: Sequence[float], has_force: bool) -> Measurement:
-    if has_force:
-        return Measurement(obs.x_o + draw[0], obs.v_o + draw[1], obs.F1 + draw[2], obs.F2 + draw[3])
-    return Measurement(obs.x_o + draw[0], obs.v_o + draw[1])

@@ -1,7 +1,7 @@
 """The MPC's quadratic program written readably in cvxpy.
 
 This is the check on the hand-assembled OSQP matrices of
-:mod:`mpc_push.controllers.mpc`: the same optimisation problem, written the
+:mod:`mpc_push.controllers.mpc.controller`: the same optimisation problem, written the
 way DESIGN.md §3 states it — absolute decoupled coordinates ``z``, ``v`` in
 natural units, no error coordinates, no scaling, the push-only and the grip
 constraints as separate rows, the terminal cost from its own Riccati solve.
@@ -24,10 +24,10 @@ import cvxpy as cp
 import numpy as np
 import scipy.linalg
 
-from mpc_push import model
 from mpc_push.controllers.base import Array
-from mpc_push.controllers.mpc import MpcSettings, Preview
-from mpc_push.model import Params
+from mpc_push.controllers.mpc.controller import MpcSettings, Preview
+from mpc_push.core import model
+from mpc_push.core.model import Params
 
 
 @dataclass(frozen=True)

@@ -1,16 +1,16 @@
 """Sweep summaries: success rates, percentiles over seeds, metric-vs-parameter figures.
 
-Built from the :class:`~mpc_push.sweep.SweepRun` list of the current
+Built from the :class:`~mpc_push.experiments.sweep.SweepRun` list of the current
 definition only (never from whatever else lies in the folder), and written
 next to ``runs.csv``: ``report.md``, a self-contained ``report.html``,
 ``summary.csv`` (one row per grid point x controller) and the PNGs in
 ``figures/`` (replaced whole).
 
 Statistics: a run *succeeds* when it completed with no separation and, where
-measured, no slip or drop (:func:`mpc_push.sweep.is_success`).  Success rates
+measured, no slip or drop (:func:`mpc_push.experiments.sweep.is_success`).  Success rates
 count every run (an error is not a success); metric percentiles use the
 runs that completed (status ``ok``).  Percentiles are linear-interpolated
-(numpy's default).  Figures are drawn with :func:`mpc_push.report._plt`.
+(numpy's default).  Figures are drawn with :func:`mpc_push.reporting.figures.pyplot`.
 """
 
 from __future__ import annotations
@@ -28,9 +28,10 @@ from typing import Any
 
 import numpy as np
 
-from mpc_push.outputs import atomic_dir, inside, package_versions, write_text_atomic
-from mpc_push.report import COLUMN_WIDTH_IN, _plt, fmt
-from mpc_push.sweep import Axis, Sweep, SweepRun, csv_cell
+from mpc_push.experiments.outputs import atomic_dir, inside, package_versions, write_text_atomic
+from mpc_push.experiments.sweep import Axis, Sweep, SweepRun, csv_cell
+from mpc_push.reporting.compare import fmt
+from mpc_push.reporting.figures import COLUMN_WIDTH_IN, pyplot
 
 #: Metrics plotted and tabulated unless the sweep file names its own ``metrics``.
 DEFAULT_METRICS: tuple[tuple[str, str], ...] = (
@@ -113,7 +114,7 @@ def _x_positions(axis: Axis) -> tuple[list[Any], list[float], list[str] | None]:
 
 def fig_success(groups: _Groups, i: int, path: Path) -> None:
     """Success rate vs axis ``i``, one line per controller (over seeds and the other axes)."""
-    plt = _plt()
+    plt = pyplot()
     sweep = groups.sweep
     axis = sweep.axes[i]
     values, xs, ticks = _x_positions(axis)
@@ -122,9 +123,7 @@ def fig_success(groups: _Groups, i: int, path: Path) -> None:
     for c_i, c in enumerate(sweep.controllers):
         ys = [100 * success_rate(groups.select(c, **{f"a{i}": v})) for v in values]
         ax.plot(xs, ys, marker="o", ms=2.5, color=f"C{c_i}", label=c)
-    ax.set(
-        xlabel=axis.key, ylabel="success [%]", ylim=(-5, 105), title=f"success rate vs {axis.key}"
-    )
+    ax.set(xlabel=axis.key, ylabel="success [%]", ylim=(-5, 105), title=f"success rate vs {axis.key}")
     if ticks:
         ax.set_xticks(xs, ticks)
     ax.legend(loc="best", framealpha=0.8)
@@ -138,7 +137,7 @@ def fig_metric(groups: _Groups, metric: str, i: int, path: Path) -> None:
     With two or more axes, one line per value of the first other axis; the
     band covers the seeds (and any further axes).
     """
-    plt = _plt()
+    plt = pyplot()
     sweep = groups.sweep
     axis = sweep.axes[i]
     values, xs, ticks = _x_positions(axis)
@@ -148,9 +147,7 @@ def fig_metric(groups: _Groups, metric: str, i: int, path: Path) -> None:
     colorbar = other is not None and len(series) > 6 and sweep.axes[other].numeric
     n = len(sweep.controllers)
     fig, axes = plt.subplots(1, n, figsize=(2 * COLUMN_WIDTH_IN, 2.2), sharey=True, squeeze=False)
-    fig.subplots_adjust(
-        left=0.09, right=0.9 if colorbar else 0.985, bottom=0.2, top=0.86, wspace=0.08
-    )
+    fig.subplots_adjust(left=0.09, right=0.9 if colorbar else 0.985, bottom=0.2, top=0.86, wspace=0.08)
     cmap = plt.get_cmap("viridis")
     numeric_other = other is not None and sweep.axes[other].numeric
     lows, highs = (float(series[0]), float(series[-1])) if numeric_other else (0.0, 1.0)
@@ -189,9 +186,7 @@ def fig_metric(groups: _Groups, metric: str, i: int, path: Path) -> None:
 
         norm = mpl.colors.Normalize(lows, highs)
         cax = fig.add_axes((0.915, 0.2, 0.012, 0.66))
-        fig.colorbar(
-            mpl.cm.ScalarMappable(norm=norm, cmap=cmap), cax=cax, label=sweep.axes[other].key
-        )
+        fig.colorbar(mpl.cm.ScalarMappable(norm=norm, cmap=cmap), cax=cax, label=sweep.axes[other].key)
     elif other is not None:
         axes[0][-1].legend(
             title=sweep.axes[other].key, loc="best", framealpha=0.8, fontsize=5, title_fontsize=5
@@ -214,7 +209,7 @@ def _y_scale(values: np.ndarray) -> tuple[str, dict[str, float]] | None:
 
 def fig_success_map(groups: _Groups, path: Path) -> None:
     """Success rate over the first two axes, one panel per controller."""
-    plt = _plt()
+    plt = pyplot()
     sweep = groups.sweep
     a0, a1 = sweep.axes[0], sweep.axes[1]
     n = len(sweep.controllers)
@@ -223,10 +218,7 @@ def fig_success_map(groups: _Groups, path: Path) -> None:
     image = None
     for ax, c in zip(axes[0], sweep.controllers, strict=True):
         grid = np.array(
-            [
-                [100 * success_rate(groups.select(c, a0=v0, a1=v1)) for v0 in a0.values]
-                for v1 in a1.values
-            ]
+            [[100 * success_rate(groups.select(c, a0=v0, a1=v1)) for v0 in a0.values] for v1 in a1.values]
         )
         image = ax.imshow(
             grid,
@@ -405,9 +397,7 @@ def success_regions(groups: _Groups) -> list[str]:
                 where = ", ".join(_ranges(values1, good))
             cells.append(f"{_value_text(v0)}: {where}")
         out.append(
-            f"`{c}`, the {a1.key} values where every run succeeds, per {a0.key}: "
-            + "; ".join(cells)
-            + "."
+            f"`{c}`, the {a1.key} values where every run succeeds, per {a0.key}: " + "; ".join(cells) + "."
         )
     return out
 
@@ -434,9 +424,7 @@ def summary_csv(groups: _Groups, metrics: Sequence[str]) -> str:
                 csv_cell(success_rate(runs)),
             ]
             for m in metrics:
-                cells += [
-                    csv_cell(x) for x in percentiles(metric_values(runs, m), (BAND[0], 50, BAND[1]))
-                ]
+                cells += [csv_cell(x) for x in percentiles(metric_values(runs, m), (BAND[0], 50, BAND[1]))]
             w.writerow(cells)
     return buf.getvalue()
 
@@ -559,9 +547,7 @@ def write_sweep_report(
     )
     for title, header, rows in s_tables:
         parts.append(f"<h3>{e(title)}</h3>{_html_table(header, rows)}")
-    parts.append(
-        f"<h2>Percentiles over all runs</h2>{_html_table(p_header, p_rows)}<h2>Figures</h2>"
-    )
+    parts.append(f"<h2>Percentiles over all runs</h2>{_html_table(p_header, p_rows)}<h2>Figures</h2>")
     for f in figs:
         data = base64.b64encode(f.read_bytes()).decode("ascii")
         parts.append(f"<p><img alt='{e(f.name)}' src='data:image/png;base64,{data}'></p>")

@@ -7,7 +7,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from mpc_push.trajectories import MinJerkTrajectory, Reference, SineTrajectory
+from mpc_push.core.trajectories import MinJerkTrajectory, Reference, SineTrajectory
 
 
 @dataclass(frozen=True)

@@ -5,7 +5,7 @@ Prediction model
 The decoupled coordinates ``z = T* x = [x_o, x_o', x_o'', F_1]`` with the
 decoupled input ``v`` (``u = K x + Phi^-1 v``, eq. 15).  The loop is sampled
 and holds ``u`` (not ``v``) over the period, so the prediction uses
-:func:`mpc_push.model.discrete_z_model_sampled`: ``z[k+1] = Az z[k] + Bz v[k]``
+:func:`mpc_push.core.model.discrete_z_model_sampled`: ``z[k+1] = Az z[k] + Bz v[k]``
 is *exact* for the in-contact model, not an approximation of the continuous
 chains.  Entries of ``Az``/``Bz`` below 1e-14 are dropped: they are the
 round-off of exact zeros (``z3[k+1]`` does not depend on ``z1[k]``, ``z2[k]``
@@ -171,23 +171,22 @@ import time
 from array import array
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Annotated, Literal
 
 import numpy as np
 import osqp
 import scipy.linalg
 import scipy.sparse as sp
-from pydantic import BaseModel, ConfigDict, Field, model_validator
 
-from mpc_push import model
 from mpc_push.controllers.base import Array, Command, Controller, Measurement
+from mpc_push.controllers.mpc.settings import (
+    MpcSettings,
+    MpcWeights,
+)
 from mpc_push.controllers.paper import PaperController, PaperSettings
+from mpc_push.core import model
+from mpc_push.core.model import Params
+from mpc_push.core.task import Task
 from mpc_push.errors import ParameterError
-from mpc_push.model import Params
-from mpc_push.task import Task
-
-PositiveFloat = Annotated[float, Field(gt=0.0, allow_inf_nan=False)]
-NonNegativeFloat = Annotated[float, Field(ge=0.0, allow_inf_nan=False)]
 
 #: OSQP's NaN placeholder in solutions of failed solves (``(c_float)0x7fc00000``);
 #: ``np.isnan`` does not see it.
@@ -203,163 +202,6 @@ PROJECTION_MARGIN = 1e-9
 GRIP_SLACK_REPORT = 0.01
 #: Entries of the sampled z-model below this are round-off of exact zeros.
 _ZERO_TOL = 1e-14
-
-
-# ---------------------------------------------------------------------------
-# Settings
-# ---------------------------------------------------------------------------
-
-
-class _Frozen(BaseModel):
-    model_config = ConfigDict(frozen=True, extra="forbid")
-
-
-class MpcWeights(_Frozen):
-    """Cost weights, natural units; the cost ``J`` is dimensionless.
-
-    Each quadratic weight ``w`` also fixes the scaling of its QP variable,
-    ``S = 1/sqrt(w)``: a deviation of ``S`` costs 1.  The defaults weight the
-    motion error's derivatives equally at 31.6 rad/s (1 mm ~ 31.6 mm/s ~
-    1 m/s^2 ~ 31.6 m/s^3) and put the force loop at 50 rad/s (1 N ~ 50 N/s).
-    """
-
-    position: PositiveFloat = Field(1.0e6, description="on (x_o - x_d)^2 [1/m^2]")
-    velocity: PositiveFloat = Field(1.0e3, description="on (x_o' - x_d')^2 [s^2/m^2]")
-    acceleration: PositiveFloat = Field(1.0, description="on (x_o'' - x_d'')^2 [s^4/m^2]")
-    force: PositiveFloat = Field(
-        1.0,
-        description="on (F1 - F1_d)^2, F1_d = eq. 21 on the reference acceleration [1/N^2]",
-    )
-    input: tuple[PositiveFloat, PositiveFloat] = Field(
-        (1.0e-3, 4.0e-4),
-        description="on (v1 - v1_ref)^2 [s^6/m^2] (jerk), (v2 - v2_ref)^2 [s^2/N^2] (F1 rate)",
-    )
-    grip_l1: PositiveFloat = Field(
-        500.0,
-        description="exact L1 penalty on each grip slack, per step [1/N]; see the module notes",
-    )
-    grip_quadratic: NonNegativeFloat = Field(
-        0.1, description="small quadratic penalty on each grip slack, per step [1/N^2]"
-    )
-
-
-class MpcConstraints(_Frozen):
-    """Hard constraints (forces in N, rates in N/s)."""
-
-    F_min: NonNegativeFloat = Field(
-        0.0, description="push-only bound: F1 >= F_min and -F2 >= F_min at every predicted step [N]"
-    )
-    back_off: NonNegativeFloat = Field(
-        0.02, description="added to F_min on the first predicted step, for the solver tolerance [N]"
-    )
-    tau_max: PositiveFloat | None = Field(
-        None, description="actuator force limit |tau_i| <= tau_max [N]; null = none"
-    )
-    rate_max: PositiveFloat | None = Field(
-        None, description="actuator rate limit |u_i| = |tau_i'| <= rate_max [N/s]; null = none"
-    )
-    mass_uncertainty: NonNegativeFloat = Field(
-        0.0,
-        description="the true object mass may differ from the model's by up to +- this [kg], "
-        "< m_o; > 0 writes the push-only and grip rows for both extremes (robust); 0 = trust the model",
-    )
-
-
-class MpcSolverSettings(_Frozen):
-    """OSQP settings (tolerances are in the QP's scaled units, see MpcWeights)."""
-
-    eps_abs: PositiveFloat = Field(1e-3, description="absolute tolerance [scaled units]")
-    eps_rel: NonNegativeFloat = Field(1e-3, description="relative tolerance [-]")
-    max_iter: int = Field(200, ge=1, description="iteration limit per solve [-]")
-    polish: bool = Field(
-        False, description="polish the ADMM solution (about 1.6x time, near-exact)"
-    )
-    time_limit: NonNegativeFloat = Field(0.0, description="wall-time limit per solve [s]; 0 = none")
-    rho: PositiveFloat | None = Field(
-        None, description="ADMM step size rho [-]; null = OSQP's default"
-    )
-    adaptive_rho: bool = Field(True, description="let OSQP adapt rho (refactorises when it does)")
-    check_termination: int = Field(
-        5, ge=0, description="check convergence every this many iterations [-]; 0 = never"
-    )
-    warm_start: bool = Field(True, description="start each solve from the previous solution")
-    accept_inaccurate: bool = Field(
-        True, description="apply a 'solved inaccurate' result (first move still projected)"
-    )
-
-
-class MpcSettings(_Frozen):
-    """Settings of the MPC controller (YAML: ``type: mpc``).
-
-    Every key, with its default::
-
-        controllers:
-          mpc:
-            type: mpc
-            horizon: 20                # N [steps]: 20 ms at dt = 1 ms
-            weights:
-              position: 1.0e6          # [1/m^2]
-              velocity: 1.0e3          # [s^2/m^2]
-              acceleration: 1.0        # [s^4/m^2]
-              force: 1.0               # [1/N^2] on F1 - F1_d
-              input: [1.0e-3, 4.0e-4]  # [s^6/m^2] jerk, [s^2/N^2] F1 rate
-              grip_l1: 500.0           # [1/N] exact penalty on the grip deficit
-              grip_quadratic: 0.1      # [1/N^2]
-            constraints:
-              F_min: 0.0               # [N] F1 >= F_min, -F2 >= F_min
-              back_off: 0.02           # [N] extra on the first step
-              tau_max: null            # [N] |tau_i| limit, null = none
-              rate_max: null           # [N/s] |u_i| limit, null = none
-              mass_uncertainty: 0.0    # [kg] robust rows for m_o +- this; 0 = trust the model
-            solver:
-              eps_abs: 1.0e-3          # scaled units
-              eps_rel: 1.0e-3
-              max_iter: 200
-              polish: false
-              time_limit: 0.0          # [s], 0 = none
-              rho: null                # null = OSQP's default (0.1)
-              adaptive_rho: true
-              check_termination: 5
-              warm_start: true
-              accept_inaccurate: true
-            plan_fresh_steps: 5        # [steps]
-            delay_compensation: 0      # [control periods] known sensor delay to predict across
-    """
-
-    type: Literal["mpc"] = Field("mpc", description="controller kind: this MPC")
-    horizon: int = Field(20, ge=1, description="prediction horizon N [control steps]")
-    weights: MpcWeights = Field(default_factory=MpcWeights, description="cost weights")
-    constraints: MpcConstraints = Field(
-        default_factory=MpcConstraints, description="hard constraints"
-    )
-    solver: MpcSolverSettings = Field(
-        default_factory=MpcSolverSettings, description="OSQP settings"
-    )
-    plan_fresh_steps: int = Field(
-        5,
-        ge=0,
-        description="steps a shifted old plan may stand in for failed solves, < horizon [steps]",
-    )
-    delay_compensation: int = Field(
-        0, ge=0, le=1000,
-        description="known measurement delay the controller predicts across with its own model "
-        "and commands [control periods]; 0 = none",
-    )
-
-    @model_validator(mode="after")
-    def _fresh_within_horizon(self) -> MpcSettings:
-        # A plan has N steps: reusing it N or more steps on is impossible.  Set
-        # explicitly, that is an error; the default is capped (see fresh_steps).
-        if "plan_fresh_steps" in self.model_fields_set and self.plan_fresh_steps >= self.horizon:
-            raise ValueError(
-                f"plan_fresh_steps must be < horizon ({self.horizon}), got {self.plan_fresh_steps}"
-            )
-        return self
-
-    @property
-    def fresh_steps(self) -> int:
-        """``plan_fresh_steps`` capped at ``horizon - 1`` (only the default can exceed it)."""
-        return min(self.plan_fresh_steps, self.horizon - 1)
 
 
 # ---------------------------------------------------------------------------
@@ -834,9 +676,7 @@ class MpcController(Controller):
 
     type = "mpc"
 
-    def __init__(
-        self, params: Params, task: Task, dt: float, settings: MpcSettings | None = None
-    ) -> None:
+    def __init__(self, params: Params, task: Task, dt: float, settings: MpcSettings | None = None) -> None:
         super().__init__(params, task, dt)
         self.settings = s = settings or MpcSettings()
         self.set_delay_compensation(s.delay_compensation)
@@ -934,9 +774,7 @@ class MpcController(Controller):
             self._pull_max = pd
         return cmd
 
-    def _compute(
-        self, t: float, x: Array, measurement: Measurement
-    ) -> tuple[Array, dict[str, float]]:
+    def _compute(self, t: float, x: Array, measurement: Measurement) -> tuple[Array, dict[str, float]]:
         i = self._block_index(t)
         lo, hi, r, shift = self._l, self._u, self._x0rows, self._shift
         np.copyto(lo, self._blockL[i])
@@ -965,9 +803,7 @@ class MpcController(Controller):
             u_cmd, F1_plan, fb = self._fallback(t, x, measurement)
         return self._finish(x, u_cmd, F1_plan, fb, status, i)
 
-    def _on_bad_measurement(
-        self, t: float, measurement: Measurement
-    ) -> tuple[Array, dict[str, float]]:
+    def _on_bad_measurement(self, t: float, measurement: Measurement) -> tuple[Array, dict[str, float]]:
         self._bad_measurements += 1
         self._count_status(STATUS_NOT_SOLVED)
         i = self._block_index(t)
@@ -975,9 +811,7 @@ class MpcController(Controller):
         if self._x_pred is None:  # no state estimate at all: hold the actuator forces
             self._plan_age += 1
             self._fb_counts[_FB_HOLD] += 1
-            return np.zeros(2), self._info(
-                self._last_F1_plan, _FB_HOLD, STATUS_NOT_SOLVED, i, False
-            )
+            return np.zeros(2), self._info(self._last_F1_plan, _FB_HOLD, STATUS_NOT_SOLVED, i, False)
         # the model-predicted state; the controller's own actuator forces are known exactly
         x = self._Ad @ self._x_pred[0] + self._Bd @ self._x_pred[1]
         x[2:] = self._tau
@@ -1022,9 +856,7 @@ class MpcController(Controller):
         self._last_F1_plan = F1_plan
         return u_cmd, self._info(F1_plan, fb, status, i, projected)
 
-    def _info(
-        self, F1_plan: float, fb: int, status: int, i: int, projected: bool
-    ) -> dict[str, float]:
+    def _info(self, F1_plan: float, fb: int, status: int, i: int, projected: bool) -> dict[str, float]:
         return {
             "F1_d": F1_plan,
             "F_I_d": float(self._blockFI[i]),

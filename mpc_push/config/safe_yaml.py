@@ -157,17 +157,11 @@ class _StrictLoader(yaml.SafeLoader):
         if isinstance(event, AliasEvent):
             self._aliases += 1
             if self._aliases > MAX_ALIASES:
-                raise self._fail(
-                    event, f"more than {MAX_ALIASES} aliases (*name): refusing to expand them"
-                )
+                raise self._fail(event, f"more than {MAX_ALIASES} aliases (*name): refusing to expand them")
             return super().compose_node(parent, index)
         tag = getattr(event, "tag", None)
         if tag not in (None, "!") and not (tag == _STR and isinstance(event, ScalarEvent)):
-            shown = (
-                "!!" + tag[len("tag:yaml.org,2002:") :]
-                if tag.startswith("tag:yaml.org,2002:")
-                else tag
-            )
+            shown = "!!" + tag[len("tag:yaml.org,2002:") :] if tag.startswith("tag:yaml.org,2002:") else tag
             raise self._fail(event, f"YAML tags are not allowed (only !!str), got {shown!r}")
         if isinstance(event, CollectionStartEvent):
             self._depth += 1
@@ -344,9 +338,7 @@ def _check_expansion(root: Node, source: str) -> None:
             memo[key] = (1, 0)
             return memo[key]
         active.add(key)
-        children = (
-            node.value if isinstance(node, SequenceNode) else [c for kv in node.value for c in kv]
-        )
+        children = node.value if isinstance(node, SequenceNode) else [c for kv in node.value for c in kv]
         size, depth = 1, 0
         for child in children:
             s, d = visit(child)

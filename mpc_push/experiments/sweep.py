@@ -4,7 +4,7 @@ A sweep file (see ``docs/sweeps.md``) names a base scenario, ``overrides``
 applied to it, ``axes`` whose values are combined as a grid, the
 controllers and the seeds.  Each run's scenario is built by the scenario
 layer itself, base file + ``overrides`` + the point's axis values + ``seed``,
-as ``--set`` items (:func:`mpc_push.scenario.parse_scenario`), so an axis
+as ``--set`` items (:func:`mpc_push.config.scenario.parse_scenario`), so an axis
 value is read and validated exactly like the same value in a scenario file::
 
     sweep = load_sweep("configs/sweeps/mass_mismatch.yaml")   # everything validated
@@ -18,7 +18,7 @@ controller's name (:func:`execute_run`) and return a plain dict, so the same
 function runs in a local spawn-started process pool or on a Dask cluster.
 
 Only the parent process writes files.  The summary (``runs.csv`` and the
-report of :mod:`mpc_push.sweep_report`) is rebuilt from the stored runs of
+report of :mod:`mpc_push.reporting.sweep`) is rebuilt from the stored runs of
 the current definition each time.
 """
 
@@ -46,10 +46,10 @@ from typing import Any
 
 import numpy as np
 
+from mpc_push.config.safe_yaml import Document, KeyPath, describe, format_path, read_yaml_file
+from mpc_push.config.scenario import NAME_PATTERN, Scenario, apply_overrides, parse_scenario
 from mpc_push.errors import ConfigError, MpcPushError, OutputError
-from mpc_push.outputs import dumps_json, git_commit, inside, write_text_atomic
-from mpc_push.scenario import NAME_PATTERN, Scenario, apply_overrides, parse_scenario
-from mpc_push.yaml_strict import Document, KeyPath, describe, format_path, read_yaml_file
+from mpc_push.experiments.outputs import dumps_json, git_commit, inside, write_text_atomic
 
 __all__ = [
     "Axis",
@@ -541,7 +541,7 @@ def execute_run(scenario_yaml: str, controller: str) -> dict[str, Any]:
         ``status`` ('ok' | 'error'), ``error`` (message or ''), ``metrics``
         (name -> float or None for NaN), ``wall_time`` [s].
     """
-    from mpc_push.runner import run_controller  # the heavy imports happen in the worker
+    from mpc_push.experiments.runner import run_controller  # the heavy imports happen in the worker
 
     t0 = time.perf_counter()
     try:
@@ -633,7 +633,7 @@ def worker_environment() -> Iterator[None]:
 
 def _warm_worker() -> None:
     """Import what a run needs (the first task of every local worker)."""
-    import mpc_push.runner  # noqa: F401
+    import mpc_push.experiments.runner  # noqa: F401
 
 
 def local_pool(workers: int) -> ProcessPoolExecutor:
@@ -753,6 +753,11 @@ class SweepOutcome:
 
 
 ProgressCallback = Callable[[int, int], None]
+
+#: Writes a sweep's report: ``report(folder, sweep, rows, commits) -> files written``.
+#: The reporting layer provides one (:func:`mpc_push.reporting.sweep.write_sweep_report`);
+#: the experiments layer does not import it.
+SweepReporter = Callable[[Path, "Sweep", Sequence["SweepRun"], Sequence[str]], list[Path]]
 """``progress(done, total)``: once at the start (``done`` = stored runs), then per run."""
 
 
@@ -812,6 +817,7 @@ def run_sweep(
     progress: ProgressCallback | None = None,
     summary: bool = True,
     executor: Executor | None = None,
+    report: SweepReporter | None = None,
 ) -> SweepOutcome:
     """Run every not-yet-stored run of ``sweep``; write ``out_root/<name>/``.
 
@@ -830,11 +836,13 @@ def run_sweep(
     progress : callable, optional
         ``progress(done, total)``, see :data:`ProgressCallback`.
     summary : bool
-        Write ``runs.csv`` and the report (the benchmark times runs alone).
+        Write ``runs.csv`` and, with ``report``, the report (the benchmark times runs alone).
     executor : concurrent.futures.Executor, optional
         Run on this pool (left running) instead of a new one: several sweeps
         can share warm workers. It must be able to pickle the task
         (a process pool) or run it in place (a thread pool, for debugging).
+    report : SweepReporter, optional
+        Writes the report next to ``runs.csv`` when ``summary`` is true.
 
     Raises
     ------
@@ -919,11 +927,11 @@ def run_sweep(
     ]
     files: list[Path] = []
     if summary:
-        from mpc_push.sweep_report import write_sweep_report  # matplotlib only when reporting
-
         write_text_atomic(folder / "runs.csv", runs_csv(sweep, rows))
-        used = sorted({commits.get(r.spec.run_id) or "unknown" for r in rows if r.spec.run_id in commits})
-        files = [folder / "runs.csv", *write_sweep_report(folder, sweep, rows, used)]
+        files = [folder / "runs.csv"]
+        if report is not None:
+            used = sorted({commits.get(r.spec.run_id) or "unknown" for r in rows if r.spec.run_id in commits})
+            files += report(folder, sweep, rows, used)
     return SweepOutcome(folder, rows, executed, cached, lost, files)
 
 

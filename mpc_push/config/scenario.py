@@ -6,7 +6,7 @@ task, the start, the sampling, the sensors and the controllers to compare::
     scenario = load_scenario("configs/paper_nominal.yaml", ["duration=0.5"])
     scenario.plant_params(), scenario.model_params(), scenario.task_object()
 
-Loading is strict end to end.  :mod:`mpc_push.yaml_strict` reads the text
+Loading is strict end to end.  :mod:`mpc_push.config.safe_yaml` reads the text
 (safe, YAML 1.2-like scalars, no duplicate keys, bounded size) into plain
 data and records the line of every key; ``--set key.path=value`` overrides
 are parsed by the same reader and applied to that raw tree; then the whole
@@ -42,12 +42,7 @@ from pydantic import (
 )
 from pydantic.fields import FieldInfo
 
-from mpc_push.controllers.paper import PaperSettings
-from mpc_push.errors import ConfigError
-from mpc_push.model import Params
-from mpc_push.task import Task
-from mpc_push.trajectories import SineTrajectory, Trajectory
-from mpc_push.yaml_strict import (
+from mpc_push.config.safe_yaml import (
     Document,
     KeyPath,
     Origin,
@@ -57,16 +52,13 @@ from mpc_push.yaml_strict import (
     load_yaml,
     read_yaml_file,
 )
-
-try:
-    from mpc_push.controllers.mpc import MpcSettings
-except ModuleNotFoundError as exc:  # pragma: no cover - depends on the tree
-    # The MPC (issue: MPC variant) is being written in parallel; until it lands
-    # the scenario accepts paper controllers only.  Any other missing module
-    # (e.g. a dependency mpc.py needs) is a real error and is re-raised.
-    if exc.name != "mpc_push.controllers.mpc":
-        raise
-    MpcSettings = None
+from mpc_push.controllers.mpc.settings import MpcSettings
+from mpc_push.controllers.paper import PaperSettings
+from mpc_push.core.model import Params
+from mpc_push.core.numbers import whole_steps
+from mpc_push.core.task import Task
+from mpc_push.core.trajectories import SineTrajectory, Trajectory
+from mpc_push.errors import ConfigError
 
 __all__ = [
     "ControlConfig",
@@ -95,9 +87,7 @@ FiniteFloat = Annotated[float, Field(allow_inf_nan=False)]
 PositiveFloat = Annotated[float, Field(gt=0.0, allow_inf_nan=False)]
 NonNegativeFloat = Annotated[float, Field(ge=0.0, allow_inf_nan=False)]
 
-_CONTROLLER_TYPES: tuple[type[BaseModel], ...] = (
-    (PaperSettings,) if MpcSettings is None else (PaperSettings, MpcSettings)
-)
+_CONTROLLER_TYPES: tuple[type[BaseModel], ...] = (PaperSettings, MpcSettings)
 # A runtime-built union: the pipe syntax cannot unpack a tuple.
 ControllerSettings = Annotated[Union[_CONTROLLER_TYPES], Field(discriminator="type")]  # type: ignore  # noqa: UP007
 """Settings of one controller, chosen by its ``type`` (``paper``, ``mpc``)."""
@@ -117,7 +107,7 @@ class _Config(BaseModel):
 
 
 class ParamsConfig(_Config):
-    """Physical parameters of palms and object (see :class:`mpc_push.model.Params`)."""
+    """Physical parameters of palms and object (see :class:`mpc_push.core.model.Params`)."""
 
     m1: PositiveFloat = Field(1.0, description="effective mass of palm 1 [kg], > 0")
     m2: PositiveFloat = Field(1.0, description="effective mass of palm 2 [kg], > 0")
@@ -134,15 +124,9 @@ class ParamsConfig(_Config):
 class ModelParamsConfig(_Config):
     """The parameters the controllers believe; each omitted one equals ``plant.params``."""
 
-    m1: PositiveFloat | None = Field(
-        None, description="believed mass of palm 1 [kg], > 0; omitted = plant's"
-    )
-    m2: PositiveFloat | None = Field(
-        None, description="believed mass of palm 2 [kg], > 0; omitted = plant's"
-    )
-    mo: PositiveFloat | None = Field(
-        None, description="believed object mass [kg], > 0; omitted = plant's"
-    )
+    m1: PositiveFloat | None = Field(None, description="believed mass of palm 1 [kg], > 0; omitted = plant's")
+    m2: PositiveFloat | None = Field(None, description="believed mass of palm 2 [kg], > 0; omitted = plant's")
+    mo: PositiveFloat | None = Field(None, description="believed object mass [kg], > 0; omitted = plant's")
     b1: NonNegativeFloat | None = Field(
         None, description="believed damping of palm 1 [N s/m]; omitted = plant's"
     )
@@ -172,9 +156,7 @@ class PlantConfig(_Config):
         "(needs grip.mu)",
     )
     timestep: PositiveFloat = Field(1e-4, description="integration step of the plant [s], > 0")
-    params: ParamsConfig = Field(
-        default_factory=ParamsConfig, description="true physical parameters"
-    )
+    params: ParamsConfig = Field(default_factory=ParamsConfig, description="true physical parameters")
     actuator_limit: PositiveFloat | None = Field(
         None,
         description="actuator saturation in the plant: |tau_i| is clipped to this [N]; "
@@ -255,9 +237,7 @@ class TaskConfig(_Config):
 
     @field_validator("schedule")
     @classmethod
-    def _increasing(
-        cls, schedule: tuple[tuple[float, float], ...]
-    ) -> tuple[tuple[float, float], ...]:
+    def _increasing(cls, schedule: tuple[tuple[float, float], ...]) -> tuple[tuple[float, float], ...]:
         for i in range(1, len(schedule)):
             if not schedule[i][0] > schedule[i - 1][0]:
                 raise _At(
@@ -281,27 +261,23 @@ class ControlConfig(_Config):
 
     timestep: PositiveFloat = Field(
         1e-3,
-        description="control period [s], > 0, an integer multiple of plant.timestep; "
-        "u is held over it",
+        description="control period [s], > 0, an integer multiple of plant.timestep; u is held over it",
     )
 
 
 class SensorsConfig(_Config):
     """Measurement noise: Gaussian standard deviations, drawn from the scenario's seed."""
 
-    position_noise: NonNegativeFloat = Field(
-        0.0, description="std of the object position measurement [m]"
-    )
-    velocity_noise: NonNegativeFloat = Field(
-        0.0, description="std of the object velocity measurement [m/s]"
-    )
+    position_noise: NonNegativeFloat = Field(0.0, description="std of the object position measurement [m]")
+    velocity_noise: NonNegativeFloat = Field(0.0, description="std of the object velocity measurement [m/s]")
     force_noise: NonNegativeFloat | None = Field(
         None,
-        description="std of the contact force measurements [N]; "
-        "null = no force sensors (F1, F2 read nan)",
+        description="std of the contact force measurements [N]; null = no force sensors (F1, F2 read nan)",
     )
     delay_steps: int = Field(
-        0, ge=0, le=1000,
+        0,
+        ge=0,
+        le=1000,
         description="measurement delay in control periods (the controller at step k sees step k - d; "
         "before the first d steps it sees the initial measurement)",
     )
@@ -316,25 +292,13 @@ class Scenario(_Config):
 
     name: Name = Field(description="scenario name, [A-Za-z0-9_-]+ (names the results folder)")
     description: str = Field("", description="free text")
-    duration: PositiveFloat = Field(
-        description="simulated time [s], > 0, at least one control period"
-    )
-    seed: int = Field(
-        0, ge=0, description="seed of the run's random generator (sensor noise), >= 0"
-    )
+    duration: PositiveFloat = Field(description="simulated time [s], > 0, at least one control period")
+    seed: int = Field(0, ge=0, description="seed of the run's random generator (sensor noise), >= 0")
     plant: PlantConfig = Field(default_factory=PlantConfig, description="the truth simulator")
-    model: ModelConfig = Field(
-        default_factory=ModelConfig, description="what the controllers believe"
-    )
-    task: TaskConfig = Field(
-        default_factory=TaskConfig, description="desired motion and interaction force"
-    )
-    initial: InitialConfig = Field(
-        default_factory=InitialConfig, description="initial errors of the object"
-    )
-    control: ControlConfig = Field(
-        default_factory=ControlConfig, description="sampling of the controllers"
-    )
+    model: ModelConfig = Field(default_factory=ModelConfig, description="what the controllers believe")
+    task: TaskConfig = Field(default_factory=TaskConfig, description="desired motion and interaction force")
+    initial: InitialConfig = Field(default_factory=InitialConfig, description="initial errors of the object")
+    control: ControlConfig = Field(default_factory=ControlConfig, description="sampling of the controllers")
     sensors: SensorsConfig = Field(default_factory=SensorsConfig, description="measurement noise")
     grip: GripConfig | None = Field(
         None,
@@ -352,8 +316,7 @@ class Scenario(_Config):
     @model_validator(mode="after")
     def _consistent(self) -> Scenario:
         ratio = self.control.timestep / self.plant.timestep
-        steps = round(ratio)
-        if steps < 1 or abs(ratio - steps) > 1e-9 * ratio:
+        if whole_steps(self.control.timestep, self.plant.timestep) is None:
             raise _At(
                 ("control", "timestep"),
                 f"must be an integer multiple of plant.timestep = {self.plant.timestep!r} s, "
@@ -364,6 +327,13 @@ class Scenario(_Config):
                 ("duration",),
                 f"must be at least one control period "
                 f"(control.timestep = {self.control.timestep!r} s), got {self.duration!r} s",
+            )
+        if whole_steps(self.duration, self.control.timestep) is None:
+            raise _At(
+                ("duration",),
+                f"must be a whole number of control periods (control.timestep = "
+                f"{self.control.timestep!r} s), got {self.duration!r} s "
+                f"({self.duration / self.control.timestep:.6g} periods)",
             )
         if self.plant.type == "mujoco" and self.plant.variant == "held" and self.grip is None:
             raise _At(("plant", "variant"), "'held' needs palm friction: set grip.mu (and grip.gravity)")
@@ -376,14 +346,10 @@ class Scenario(_Config):
                     ("controllers", name, "constraints", "mass_uncertainty"),
                     f"must be < the model's object mass {model_mo!r} kg, got {dm!r}",
                 )
-            if (
-                getattr(settings, "force_feedback", None) == "measured"
-                and self.sensors.force_noise is None
-            ):
+            if getattr(settings, "force_feedback", None) == "measured" and self.sensors.force_noise is None:
                 raise _At(
                     ("controllers", name, "force_feedback"),
-                    "'measured' needs force sensors: "
-                    "set sensors.force_noise (0.0 for noise-free ones)",
+                    "'measured' needs force sensors: set sensors.force_noise (0.0 for noise-free ones)",
                 )
         return self
 
@@ -399,7 +365,7 @@ class Scenario(_Config):
         return self.plant_params().replace(**changes)
 
     def task_object(self) -> Task:
-        """The :class:`~mpc_push.task.Task` the controllers pursue."""
+        """The :class:`~mpc_push.core.task.Task` the controllers pursue."""
         return Task(self.task.trajectory, self.task.interaction_force, self.task.schedule)
 
     @property
@@ -420,9 +386,7 @@ class Scenario(_Config):
         the plant's (the others are, by definition, the plant's).
         """
         data = self.model_dump(mode="json")
-        data["model"]["params"] = {
-            k: v for k, v in data["model"]["params"].items() if v is not None
-        }
+        data["model"]["params"] = {k: v for k, v in data["model"]["params"].items() if v is not None}
         return dump_yaml(data)
 
     def with_overrides(self, overrides: Sequence[str]) -> Scenario:
@@ -501,9 +465,7 @@ def _build(doc: Document, overrides: Sequence[str]) -> Scenario:
 # Walking the schema alongside the raw tree
 # ---------------------------------------------------------------------------
 
-_UNION_TYPES: tuple[Any, ...] = (
-    (Union, types.UnionType) if hasattr(types, "UnionType") else (Union,)
-)
+_UNION_TYPES: tuple[Any, ...] = (Union, types.UnionType) if hasattr(types, "UnionType") else (Union,)
 
 
 def _unwrap(tp: Any, discriminated: bool = False) -> tuple[Any, bool]:
@@ -512,9 +474,7 @@ def _unwrap(tp: Any, discriminated: bool = False) -> tuple[Any, bool]:
         origin = get_origin(tp)
         if origin is Annotated:
             args = get_args(tp)
-            discriminated |= any(
-                isinstance(m, FieldInfo) and m.discriminator is not None for m in args[1:]
-            )
+            discriminated |= any(isinstance(m, FieldInfo) and m.discriminator is not None for m in args[1:])
             tp = args[0]
         elif origin in _UNION_TYPES:
             members = [a for a in get_args(tp) if a is not type(None)]
@@ -668,9 +628,7 @@ def _check_override_path(tree: dict[str, Any], parts: Sequence[str]) -> None:
 
 def _apply_overrides(doc: Document, overrides: Sequence[str]) -> Document:
     if isinstance(overrides, (str, bytes)):
-        raise TypeError(
-            "overrides: expected a sequence of 'key.path=value' strings, got a single string"
-        )
+        raise TypeError("overrides: expected a sequence of 'key.path=value' strings, got a single string")
     if not overrides:
         return doc
     tree: dict[str, Any] = dict(doc.value)
@@ -686,8 +644,7 @@ def _apply_overrides(doc: Document, overrides: Sequence[str]) -> Document:
         parts = key_text.split(".")
         if not all(_KEY_PART.fullmatch(p) for p in parts):
             raise ConfigError(
-                "expected a key path like plant.params.mo (parts [A-Za-z0-9_-]+), "
-                f"got {key_text!r}",
+                f"expected a key path like plant.params.mo (parts [A-Za-z0-9_-]+), got {key_text!r}",
                 source=_SET,
             )
         try:
@@ -818,9 +775,7 @@ def _problem(err: Any, doc: Document) -> ConfigError:
             line = origin.value_line
             close = difflib.get_close_matches(str(tag), tags, n=1, cutoff=0.6)
             if isinstance(tag, str):
-                message = f"unknown type {tag!r}" + (
-                    f", did you mean {close[0]!r}?" if close else ""
-                )
+                message = f"unknown type {tag!r}" + (f", did you mean {close[0]!r}?" if close else "")
             else:
                 message = f"expected a string, got {describe(tag)}"
             message += f" (expected one of {expected})"
@@ -830,14 +785,8 @@ def _problem(err: Any, doc: Document) -> ConfigError:
         message = f"expected {_EXPECTED[kind]}, got {describe(value)}{_hint(value)}"
     elif kind == "literal_error":
         message = f"{err['msg']}, got {_show(value)}"
-        allowed = (
-            [a for a in get_args(tp) if isinstance(a, str)] if get_origin(tp) is Literal else []
-        )
-        close = (
-            difflib.get_close_matches(value, allowed, n=1, cutoff=0.6)
-            if isinstance(value, str)
-            else []
-        )
+        allowed = [a for a in get_args(tp) if isinstance(a, str)] if get_origin(tp) is Literal else []
+        close = difflib.get_close_matches(value, allowed, n=1, cutoff=0.6) if isinstance(value, str) else []
         if close:
             message += f" (did you mean {close[0]!r}?)"
     elif kind == "value_error":
@@ -852,9 +801,7 @@ def _problem(err: Any, doc: Document) -> ConfigError:
 def _config_error(exc: ValidationError, doc: Document) -> ConfigError:
     """One ConfigError for all of pydantic's errors, in line order; the first one leads."""
     problems = [_problem(err, doc) for err in exc.errors()]
-    problems.sort(
-        key=lambda p: (p.source != doc.source, p.line if p.line is not None else math.inf)
-    )
+    problems.sort(key=lambda p: (p.source != doc.source, p.line if p.line is not None else math.inf))
     first, rest = problems[0], problems[1:]
     error = ConfigError(
         first.detail + "".join(f"\n{p}" for p in rest),

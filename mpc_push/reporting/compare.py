@@ -21,8 +21,16 @@ from typing import BinaryIO
 
 import numpy as np
 
-from mpc_push.outputs import atomic_dir, dumps_json, inside, manifest, package_versions, write_text_atomic
-from mpc_push.runner import RunResult
+from mpc_push.experiments.outputs import (
+    atomic_dir,
+    dumps_json,
+    inside,
+    manifest,
+    package_versions,
+    write_text_atomic,
+)
+from mpc_push.experiments.runner import RunResult, transient_of
+from mpc_push.reporting.figures import COLUMN_WIDTH_IN, pyplot
 
 #: Metrics shown in the comparison table: key, label, which way is better
 #: ("min", "max", "zero" = closest to 0, or None = informative only).
@@ -102,34 +110,10 @@ def fmt(value: float | None) -> str:
 # Figures
 # ---------------------------------------------------------------------------
 
-COLUMN_WIDTH_IN = 3.5  # a paper's column width [inch]
-
-
-def _plt():
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    plt.rcParams.update(
-        {
-            "font.size": 7,
-            "axes.titlesize": 7,
-            "axes.labelsize": 7,
-            "legend.fontsize": 6,
-            "xtick.labelsize": 6,
-            "ytick.labelsize": 6,
-            "lines.linewidth": 0.9,
-            "figure.dpi": 200,
-            "savefig.dpi": 200,
-        }
-    )
-    return plt
-
 
 def fig_forces(result: RunResult, path: Path | BinaryIO) -> None:
     """Fig. 3/5 style: F1, F2 (left) and F_I with F_I_d (right)."""
-    plt = _plt()
+    plt = pyplot()
     c = result.log.columns
     fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(2 * COLUMN_WIDTH_IN, 2.0))
     fig.subplots_adjust(left=0.09, right=0.985, bottom=0.19, top=0.89, wspace=0.3)
@@ -148,7 +132,7 @@ def fig_forces(result: RunResult, path: Path | BinaryIO) -> None:
 
 def fig_errors(result: RunResult, path: Path | BinaryIO) -> None:
     """Fig. 4/6 style: position error (left) and velocity error (right)."""
-    plt = _plt()
+    plt = pyplot()
     c = result.log.columns
     fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(2 * COLUMN_WIDTH_IN, 2.0))
     fig.subplots_adjust(left=0.09, right=0.985, bottom=0.19, top=0.89, wspace=0.3)
@@ -164,7 +148,7 @@ def fig_errors(result: RunResult, path: Path | BinaryIO) -> None:
 
 def fig_overlay(results: Sequence[RunResult], path: Path | BinaryIO) -> None:
     """All controllers on shared axes: F1, F2, F_I, e_x, gaps."""
-    plt = _plt()
+    plt = pyplot()
     fig, axes = plt.subplots(2, 2, figsize=(2 * COLUMN_WIDTH_IN, 3.6))
     fig.subplots_adjust(left=0.09, right=0.985, bottom=0.1, top=0.94, wspace=0.3, hspace=0.5)
     (a1, a2), (a3, a4) = axes
@@ -297,8 +281,6 @@ def markdown(cmp: Comparison, figures: Sequence[str]) -> str:
 
 
 def _transient(sc) -> float:
-    from mpc_push.runner import transient_of
-
     return transient_of(sc)
 
 
@@ -388,7 +370,7 @@ class FigurePool:
         self._futures: dict[str, Future[dict[str, bytes]] | RunResult] = {}
         self._pool: ProcessPoolExecutor | None = None
         if "fork" in mp.get_all_start_methods():
-            _plt()  # import matplotlib before forking
+            pyplot()  # import matplotlib before forking
             self._pool = ProcessPoolExecutor(max_workers=1, mp_context=mp.get_context("fork"))
 
     def __enter__(self) -> FigurePool:

@@ -14,7 +14,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from mpc_push.plants.base import GAP_TOLERANCE
-from mpc_push.sim import RunLog
+from mpc_push.sim.log import RunLog
 
 #: Forces below this [N] count as "no role" when counting palm role swaps.
 ROLE_FORCE_THRESHOLD = 0.05

@@ -1,6 +1,6 @@
 """Scenario -> (plant, controller) -> simulate -> metrics -> files.
 
-The glue between a validated :class:`~mpc_push.scenario.Scenario` and the
+The glue between a validated :class:`~mpc_push.config.scenario.Scenario` and the
 pieces that know nothing of YAML.  No control logic lives here.
 """
 
@@ -12,13 +12,20 @@ from typing import Any
 
 import numpy as np
 
-from mpc_push import model
+from mpc_push.config.scenario import Scenario
 from mpc_push.controllers.base import Controller
+from mpc_push.core import model
 from mpc_push.errors import ConfigError
-from mpc_push.metrics import compute_metrics
-from mpc_push.outputs import atomic_dir, dumps_json, format_csv, inside, manifest, write_text_atomic
+from mpc_push.experiments.outputs import (
+    atomic_dir,
+    dumps_json,
+    format_csv,
+    inside,
+    manifest,
+    write_text_atomic,
+)
+from mpc_push.metrics.compute import compute_metrics
 from mpc_push.plants.base import Plant
-from mpc_push.scenario import Scenario
 from mpc_push.sim import (
     Disturbance,
     Impulse,
@@ -36,7 +43,7 @@ def controller_classes() -> dict[str, type[Controller]]:
 
     classes: dict[str, type[Controller]] = {"paper": PaperController}
     try:
-        from mpc_push.controllers.mpc import MpcController
+        from mpc_push.controllers.mpc.controller import MpcController
     except ImportError:  # pragma: no cover - the MPC module is part of the package
         pass
     else:

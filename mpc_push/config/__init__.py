@@ -1,0 +1,1 @@
+"""Configuration: strict YAML, the scenario schema, ``--set`` overrides, file:line errors."""

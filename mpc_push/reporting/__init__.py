@@ -1,0 +1,1 @@
+"""Reports: comparison and sweep reports, tables and figures (the only layer that imports matplotlib)."""
