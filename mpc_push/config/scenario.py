@@ -52,8 +52,7 @@ from mpc_push.config.safe_yaml import (
     load_yaml,
     read_yaml_file,
 )
-from mpc_push.controllers.mpc.settings import MpcSettings
-from mpc_push.controllers.paper import PaperSettings
+from mpc_push.controllers.registry import CONTROLLER_TYPES
 from mpc_push.core.model import Params
 from mpc_push.core.numbers import whole_steps
 from mpc_push.core.task import Task
@@ -87,7 +86,7 @@ FiniteFloat = Annotated[float, Field(allow_inf_nan=False)]
 PositiveFloat = Annotated[float, Field(gt=0.0, allow_inf_nan=False)]
 NonNegativeFloat = Annotated[float, Field(ge=0.0, allow_inf_nan=False)]
 
-_CONTROLLER_TYPES: tuple[type[BaseModel], ...] = (PaperSettings, MpcSettings)
+_CONTROLLER_TYPES: tuple[type[BaseModel], ...] = tuple(c.settings for c in CONTROLLER_TYPES)
 # A runtime-built union: the pipe syntax cannot unpack a tuple.
 ControllerSettings = Annotated[Union[_CONTROLLER_TYPES], Field(discriminator="type")]  # type: ignore  # noqa: UP007
 """Settings of one controller, chosen by its ``type`` (``paper``, ``mpc``)."""

@@ -14,6 +14,7 @@ import numpy as np
 
 from mpc_push.config.scenario import Scenario
 from mpc_push.controllers.base import Controller
+from mpc_push.controllers.registry import controller_class
 from mpc_push.core import model
 from mpc_push.errors import ConfigError
 from mpc_push.experiments.outputs import (
@@ -37,23 +38,9 @@ from mpc_push.sim import (
 )
 
 
-def controller_classes() -> dict[str, type[Controller]]:
-    """``type`` key in YAML -> controller class (imported lazily)."""
-    from mpc_push.controllers.paper import PaperController
-
-    classes: dict[str, type[Controller]] = {"paper": PaperController}
-    try:
-        from mpc_push.controllers.mpc.controller import MpcController
-    except ImportError:  # pragma: no cover - the MPC module is part of the package
-        pass
-    else:
-        classes["mpc"] = MpcController
-    return classes
-
-
 def build_controller(scenario: Scenario, name: str) -> Controller:
     settings = scenario.controllers[name]
-    cls = controller_classes()[settings.type]
+    cls = controller_class(settings.type)
     return cls(scenario.model_params(), scenario.task_object(), scenario.control.timestep, settings)
 
 
