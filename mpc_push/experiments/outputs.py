@@ -53,28 +53,112 @@ def inside(root: Path, *parts: str) -> Path:
 
 @contextmanager
 def atomic_dir(target: Path) -> Iterator[Path]:
-    """Yield a temporary folder; on success it replaces ``target`` whole.
+    """Yield a temporary folder; on success it replaces ``target`` whole, with no window.
 
-    On an exception the temporary folder is removed and ``target`` is left
-    as it was.
+    * The new folder is assembled in a hidden sibling ``.<name>.tmp-<pid>-*``.
+    * On success it takes ``target``'s place in one step: an atomic exchange of
+      the two folders (Linux ``renameat2(RENAME_EXCHANGE)``), so at every instant
+      ``target`` is either the whole old or the whole new result; the old one,
+      now in the hidden sibling, is removed afterwards.  Where the exchange is
+      not available (another OS or file system) the old folder is first moved
+      aside, which leaves a short window in which ``target`` is absent.
+    * The swap runs under an exclusive lock on the parent folder, so two
+      writers of one folder never interleave: the last to finish wins and
+      neither fails.
+    * Hidden ``.tmp-``/``.old-`` siblings left by interrupted writers (their
+      process is gone) are removed at the next swap.
+
+    On an exception the temporary folder is removed and ``target`` is left as
+    it was.
     """
     target.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{target.name}.tmp-", dir=target.parent))
+    tmp = Path(tempfile.mkdtemp(prefix=f".{target.name}.tmp-{os.getpid()}-", dir=target.parent))
     try:
         yield tmp
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
-    old: Path | None = None
-    if target.is_symlink():
-        raise OutputError(f"{target} is a symlink; refusing to replace it")
-    if target.exists():
-        old = Path(tempfile.mkdtemp(prefix=f".{target.name}.old-", dir=target.parent))
-        os.replace(target, old / "x")
-    _chmod_public(tmp, 0o777)
-    os.replace(tmp, target)
-    if old is not None:
-        shutil.rmtree(old, ignore_errors=True)
+    try:
+        with _locked(target.parent):
+            if target.is_symlink():
+                raise OutputError(f"{target} is a symlink; refusing to replace it")
+            _chmod_public(tmp, 0o777)
+            if not target.exists():
+                os.replace(tmp, target)
+            elif not _exchange(tmp, target):
+                old = Path(tempfile.mkdtemp(prefix=f".{target.name}.old-{os.getpid()}-", dir=target.parent))
+                os.replace(target, old / "x")
+                os.replace(tmp, target)
+                shutil.rmtree(old, ignore_errors=True)
+            # after an exchange ``tmp`` holds the old result
+            shutil.rmtree(tmp, ignore_errors=True)
+            _remove_stale(target)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+
+
+@contextmanager
+def _locked(folder: Path) -> Iterator[None]:
+    """An exclusive ``flock`` on ``folder`` itself (no lock file left behind); a no-op without fcntl."""
+    try:
+        import fcntl
+    except ImportError:  # pragma: no cover - not POSIX
+        yield
+        return
+    fd = os.open(folder, os.O_RDONLY)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX)
+        yield
+    finally:
+        os.close(fd)  # releases the lock
+
+
+_RENAME_EXCHANGE = 2  # linux/fs.h
+_AT_FDCWD = -100
+
+
+def _exchange(a: Path, b: Path) -> bool:
+    """Atomically swap two existing paths (Linux >= 3.15, glibc >= 2.28); ``False`` if unsupported."""
+    if not sys.platform.startswith("linux"):
+        return False
+    import ctypes
+    import errno
+
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        renameat2 = libc.renameat2
+    except (OSError, AttributeError):
+        return False
+    renameat2.argtypes = [ctypes.c_int, ctypes.c_char_p, ctypes.c_int, ctypes.c_char_p, ctypes.c_uint]
+    rc = renameat2(_AT_FDCWD, os.fsencode(a), _AT_FDCWD, os.fsencode(b), _RENAME_EXCHANGE)
+    if rc == 0:
+        return True
+    err = ctypes.get_errno()
+    if err in (errno.EINVAL, errno.ENOSYS, errno.EOPNOTSUPP):
+        return False
+    raise OSError(err, os.strerror(err), str(b))
+
+
+def _remove_stale(target: Path) -> None:
+    """Remove ``.<name>.tmp-<pid>-*`` / ``.<name>.old-<pid>-*`` siblings whose writer process is gone."""
+    for kind in ("tmp", "old"):
+        for path in target.parent.glob(f".{target.name}.{kind}-*"):
+            pid_text = path.name[len(f".{target.name}.{kind}-") :].split("-", 1)[0]
+            if not pid_text.isdigit() or not _alive(int(pid_text)):
+                shutil.rmtree(path, ignore_errors=True)
+
+
+def _alive(pid: int) -> bool:
+    if pid == os.getpid():
+        return True
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # another user's process: alive
+        return True
+    return True
 
 
 def write_text_atomic(path: Path, text: str) -> None:
