@@ -8,7 +8,7 @@ from pathlib import Path
 from typing import Any
 
 import click
-from mpc_push_cli.common import UserError, user_errors
+from mpc_push_cli.common import EXIT_SIGINT, EXIT_SIGTERM, UserError, user_errors
 
 
 @click.command()
@@ -106,10 +106,12 @@ def _sweep(file: Path, out: Path, workers: int | None, scheduler: str | None, fo
             progress=progress,
             report=write_sweep_report,
         )
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as exc:
         _stop(bar)
-        console.print("interrupted: the finished runs are stored; rerun the same command to resume")
-        sys.exit(130)
+        code = getattr(exc, "exit_code", EXIT_SIGINT)
+        what = "terminated" if code == EXIT_SIGTERM else "interrupted"
+        click.echo(f"{what}: the finished runs are stored; rerun the same command to resume", err=True)
+        sys.exit(code)
     finally:
         _stop(bar)
 

@@ -50,6 +50,7 @@ from mpc_push.config.safe_yaml import Document, KeyPath, describe, format_path, 
 from mpc_push.config.scenario import NAME_PATTERN, Scenario, apply_overrides, parse_scenario
 from mpc_push.errors import ConfigError, MpcPushError, OutputError
 from mpc_push.experiments.outputs import dumps_json, git_commit, inside, write_text_atomic
+from mpc_push.experiments.processes import worker_initializer
 
 __all__ = [
     "Axis",
@@ -648,7 +649,12 @@ def local_pool(workers: int) -> ProcessPoolExecutor:
     shut it down when done.
     """
     with worker_environment():
-        pool = ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn"))
+        pool = ProcessPoolExecutor(
+            max_workers=workers,
+            mp_context=multiprocessing.get_context("spawn"),
+            initializer=worker_initializer,
+            initargs=(os.getpid(),),
+        )
         try:
             warm = [pool.submit(_warm_worker) for _ in range(workers)]
         except BaseException:

@@ -13,6 +13,7 @@ import html
 import io
 import math
 import multiprocessing as mp
+import os
 from collections.abc import Sequence
 from concurrent.futures import Future, ProcessPoolExecutor
 from dataclasses import dataclass
@@ -29,6 +30,7 @@ from mpc_push.experiments.outputs import (
     package_versions,
     write_text_atomic,
 )
+from mpc_push.experiments.processes import worker_initializer
 from mpc_push.experiments.runner import RunResult, transient_of
 from mpc_push.reporting.figures import COLUMN_WIDTH_IN, pyplot
 
@@ -371,7 +373,12 @@ class FigurePool:
         self._pool: ProcessPoolExecutor | None = None
         if "fork" in mp.get_all_start_methods():
             pyplot()  # import matplotlib before forking
-            self._pool = ProcessPoolExecutor(max_workers=1, mp_context=mp.get_context("fork"))
+            self._pool = ProcessPoolExecutor(
+                max_workers=1,
+                mp_context=mp.get_context("fork"),
+                initializer=worker_initializer,
+                initargs=(os.getpid(),),
+            )
 
     def __enter__(self) -> FigurePool:
         return self
