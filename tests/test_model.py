@@ -1,11 +1,15 @@
-"""The paper's math, checked numerically for random parameters and states."""
+"""The paper's math, checked numerically for random parameters and states; the same model as a plant."""
+
+import math
 
 import numpy as np
 import pytest
 
 from mpc_push.core import model
 from mpc_push.core.model import Params
-from mpc_push.errors import ParameterError
+from mpc_push.errors import ParameterError, SimulationError
+from mpc_push.plants.model_plant import ModelPlant
+from mpc_push.plants.rigid import RigidPlant
 
 
 def random_params(rng: np.random.Generator) -> Params:
@@ -123,3 +127,90 @@ def test_rest_start_has_zero_contact_force() -> None:
 def test_bad_params_are_rejected(kwargs: dict, match: str) -> None:
     with pytest.raises(ParameterError, match=match):
         Params(**kwargs)
+
+
+# -- the model as a plant (mpc_push.plants.model_plant) -----------------------------
+
+P_DISTINCT = Params(m1=1.0, m2=1.5, mo=0.8, b1=2.0, b2=3.0, c1=5.0, c2=4.0)
+
+
+def test_model_plant_steps_the_discrete_x_model_and_reports_its_contact_forces() -> None:
+    p, dt = P_DISTINCT, 1e-3
+    Ad, Bd = model.discrete_x_model(p, dt)
+    rng = np.random.default_rng(3)
+    plant = ModelPlant(p)
+    x = np.array([0.2, -0.3, 1.5, -2.0])
+    obs = plant.reset(0.0, x[0], x[1], x[2:])
+    for k in range(50):
+        F1, F2 = model.contact_forces(x, p)
+        assert (obs.F1, obs.F2) == (F1, F2)
+        assert obs.a_o == model.object_acceleration(x, p)
+        assert obs.x1 == obs.x_o == obs.x2 == x[0] and obs.gap1 == obs.gap2 == 0.0
+        assert obs.contact1 and obs.contact2 and obs.t == pytest.approx(k * dt, abs=1e-12)
+        u = rng.normal(0.0, 200.0, 2)
+        rep = plant.advance(x[2:], u, dt)
+        assert rep.separated_time == rep.max_gap == 0.0 and rep.impacts == 0
+        x = Ad @ x + Bd @ u
+        np.testing.assert_array_equal(plant.state, x)  # bit for bit the controller's model
+        obs = plant.observe(x[2:])
+
+
+def test_model_plant_reports_pulls_and_the_substep_extremes() -> None:
+    """Never separates: a palm driven away keeps touching with a negative F1, at every substep."""
+    p, dt, h = P_DISTINCT, 1e-3, 1e-4
+    whole, fine = ModelPlant(p, h), ModelPlant(p, h)
+    for plant in (whole, fine):
+        plant.reset(0.0, 0.0, 0.0, [2.0, -2.0])
+    tau0, u = np.array([2.0, -2.0]), np.array([-8000.0, 500.0])  # palm 1 pulled hard
+    rep = whole.advance(tau0, u, dt)
+    F1s, F2s = [], []
+    for j in range(10):
+        o = fine.observe(tau0 + u * (j * h))
+        F1s.append(o.F1)
+        F2s.append(o.F2)
+        fine.advance(tau0 + u * (j * h), u, h)
+    o = fine.observe(tau0 + u * dt)
+    F1s.append(o.F1)
+    F2s.append(o.F2)
+    np.testing.assert_allclose(whole.state, fine.state, rtol=0, atol=1e-12)
+    assert rep.min_F1 == pytest.approx(min(F1s), abs=1e-12) and rep.min_F1 < -1.0  # a pull, reported
+    assert rep.max_F2 == pytest.approx(max(F2s), abs=1e-12)
+    end = whole.observe(tau0 + u * dt)
+    assert end.contact1 and end.gap1 == 0.0 and end.F1 < -1.0
+
+
+def test_model_plant_external_force_agrees_with_the_rigid_plant_in_contact() -> None:
+    """While both palms stay on, the in-contact model with f_ext is the rigid plant's mode 'both'."""
+    p, dt = P_DISTINCT, 1e-3
+    exact, rigid = ModelPlant(p), RigidPlant(p)
+    tau0, u, f = np.array([8.0, -6.0]), np.array([40.0, -30.0]), 1.5
+    for plant in (exact, rigid):
+        plant.reset(0.0, 0.1, 0.2, tau0)
+    for k in range(30):
+        tau = tau0 + u * (k * dt)
+        a, b = exact.observe(tau, f_ext=f), rigid.observe(tau, f_ext=f)
+        assert b.contact1 and b.contact2
+        for name in ("x_o", "v_o", "a_o", "F1", "F2"):
+            assert getattr(a, name) == pytest.approx(getattr(b, name), rel=1e-9, abs=1e-9), (k, name)
+        ra, rb = exact.advance(tau, u, dt, f_ext=f), rigid.advance(tau, u, dt, f_ext=f)
+        assert ra.min_F1 == pytest.approx(rb.min_F1, rel=1e-9) and ra.max_F2 == pytest.approx(
+            rb.max_F2, rel=1e-9
+        )
+    assert exact.observe(tau0, f_ext=f).a_o > exact.observe(tau0).a_o  # f_ext pushes along +x
+
+
+def test_model_plant_bad_calls() -> None:
+    plant = ModelPlant(P_DISTINCT)
+    with pytest.raises(SimulationError, match="model plant: call reset"):
+        plant.observe([0.0, 0.0])
+    plant.reset(0.0, 0.0, 0.0, [0.0, 0.0])
+    with pytest.raises(ParameterError, match="not a multiple of the plant timestep"):
+        plant.advance([0.0, 0.0], [0.0, 0.0], 1.5e-4)
+    with pytest.raises(SimulationError, match=r"model plant: non-finite tau0"):
+        plant.advance([math.nan, 0.0], [0.0, 0.0], 1e-3)
+    with pytest.raises(SimulationError, match="non-finite f_ext"):
+        plant.observe([0.0, 0.0], f_ext=math.inf)
+    with pytest.raises(ParameterError, match="params: expected Params"):
+        ModelPlant({"m1": 1.0})  # type: ignore[arg-type]
+    with pytest.raises(ParameterError, match="timestep: must be finite and > 0"):
+        ModelPlant(P_DISTINCT, 0.0)

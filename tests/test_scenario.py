@@ -11,6 +11,7 @@ import ast
 import re
 import time
 from pathlib import Path
+from typing import Annotated
 
 import pytest
 from hypothesis import HealthCheck, given, settings
@@ -22,11 +23,8 @@ from mpc_push.config.scenario import (
     InitialConfig,
     ModelConfig,
     ModelParamsConfig,
-    ParamsConfig,
     PlantConfig,
     Scenario,
-    SensorsConfig,
-    TaskConfig,
     apply_overrides,
     load_scenario,
     parse_scenario,
@@ -35,7 +33,9 @@ from mpc_push.config.scenario import (
 from mpc_push.core.model import Params
 from mpc_push.core.task import Task
 from mpc_push.core.trajectories import MinJerkTrajectory, SineTrajectory
-from mpc_push.errors import ConfigError, MpcPushError
+from mpc_push.errors import ConfigError, MpcPushError, ParameterError
+from mpc_push.sim.disturbances import Impulse, SineForce, StepForce
+from mpc_push.sim.sensors import SensorNoise, Sensors
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -124,7 +124,7 @@ def test_nominal_example_loads_with_its_values() -> None:
     assert sc.controller_names == ("paper-desired", "paper-actual")
     assert sc.controllers["paper-desired"].motion_poles == (-20.0, -20.0, -20.0)
     assert sc.controllers["paper-actual"].planner == "actual"
-    assert sc.sensors.force_noise is None
+    assert sc.sensors.force is None
     task = sc.task_object()
     assert isinstance(task, Task) and task.interaction_force == 5.0
     assert task.trajectory == SineTrajectory(amplitude=1.0, frequency=0.5)
@@ -141,9 +141,9 @@ def test_defaults_are_filled_in() -> None:
     sc = parse(MINIMAL)
     assert sc.seed == 0 and sc.description == ""
     assert sc.plant == PlantConfig() and sc.plant.type == "rigid" and sc.plant.timestep == 1e-4
-    assert sc.plant.params == ParamsConfig()
-    assert sc.model == ModelConfig() and sc.task == TaskConfig() and sc.initial == InitialConfig()
-    assert sc.control == ControlConfig() and sc.sensors == SensorsConfig()
+    assert sc.plant.params == Params()
+    assert sc.model == ModelConfig() and sc.task == Task() and sc.initial == InitialConfig()
+    assert sc.control == ControlConfig() and sc.sensors == Sensors()
     assert (
         sc.task.trajectory == SineTrajectory() and sc.task.interaction_force == 5.0 and sc.task.schedule == ()
     )
@@ -170,7 +170,7 @@ sensors: {force_noise: 0.0}
     assert sc.task.schedule == ((0.0, 2.0), (0.2, 6.0))
     F, dF = sc.task_object().force_reference(0.1)
     assert float(F) == pytest.approx(4.0) and float(dF) == pytest.approx(20.0)
-    assert sc.sensors.force_noise == 0.0
+    assert sc.sensors.force == 0.0
 
 
 def test_scenario_is_frozen() -> None:
@@ -540,8 +540,8 @@ BAD = [
         "bad-name",
         "name: paper_nominal",
         "name: ../etc",
-        rf"^x\.yaml:{L_NAME} name: String should match pattern "
-        rf"'\^\[A-Za-z0-9_-\]\+\$', got '\.\./etc'$",
+        rf"^x\.yaml:{L_NAME} name: names must match \[A-Za-z0-9_-\]\+ \(at most 64 characters\), "
+        rf"got '\.\./etc'$",
     ),
     (
         "bad-controller-name",
@@ -973,7 +973,7 @@ def test_overrides_apply_in_order_through_the_same_parser() -> None:
     assert sc.task.trajectory == MinJerkTrajectory(goal=0.2)
     assert sc.controller_names == ("paper-desired", "paper-actual", "extra")
     assert sc.controllers["extra"].planner == "actual"
-    assert sc.sensors.force_noise == 0.1 and sc.task.schedule == ((0.0, 1.0), (1.0, 2.0))
+    assert sc.sensors.force == 0.1 and sc.task.schedule == ((0.0, 1.0), (1.0, 2.0))
 
 
 def test_override_can_repair_a_file_and_create_sections() -> None:
@@ -1023,7 +1023,7 @@ BAD_SETS = [
     ("duration='1'", r"^--set duration: expected a number, got the string '1'"),
     ("duration=", r"^--set duration: expected a number, got null$"),
     ("seed=-1", r"^--set seed: Input should be greater than or equal to 0, got -1$"),
-    ("name=a b", r"^--set name: String should match pattern"),
+    ("name=a b", r"^--set name: names must match \[A-Za-z0-9_-\]\+ \(at most 64 characters\), got 'a b'$"),
     (
         "duration.x=1",
         r"^--set duration\.x: 'duration' holds a single value or a list, not a mapping",
@@ -1162,6 +1162,173 @@ def test_to_yaml_round_trips_any_description_and_name(description: str, name: st
 
 
 # ---------------------------------------------------------------------------
+# One definition: the sections are the package's value objects
+# ---------------------------------------------------------------------------
+
+
+def test_sections_are_the_value_objects_the_loop_uses() -> None:
+    text = MINIMAL + "disturbances: [{type: step, time: 0.1, force: 2.0}, {type: sine, amplitude: 1.0, "
+    text += "frequency: 3.0}, {type: impulse, time: 0.2, impulse: 0.02}]\n"
+    sc = parse(text, ("sensors.position_noise=1e-3", "sensors.delay_steps=2"))
+    assert isinstance(sc.plant.params, Params) and sc.plant_params() is sc.plant.params
+    assert isinstance(sc.task, Task) and sc.task_object() is sc.task
+    assert isinstance(sc.sensors, SensorNoise) and sc.sensors.position == 1e-3 and sc.sensors.delay_steps == 2
+    assert sc.disturbances == (StepForce(0.1, 2.0), SineForce(1.0, 3.0), Impulse(0.2, 0.02))
+    assert isinstance(sc.model_params(), Params)
+    # model.params reuses the declarations of Params field by field
+    assert list(ModelParamsConfig.model_fields) == list(Params.model_fields)
+    for name, field in Params.model_fields.items():
+        believed = ModelParamsConfig.model_fields[name].annotation
+        assert believed == Annotated[(field.annotation, *field.metadata)] | None, name
+
+
+# (scenario override, its message; the same value given to the Python class, its message)
+SAME_BAD_VALUE = [
+    (
+        "plant.params.mo=-1.0",
+        r"^--set plant\.params\.mo: Input should be greater than 0, got -1\.0$",
+        lambda: Params(mo=-1.0),
+        r"^mo: mass must be > 0, got -1\.0$",
+    ),
+    (
+        "model.params.b2=-0.5",
+        r"^--set model\.params\.b2: Input should be greater than or equal to 0, got -0\.5$",
+        lambda: Params().replace(b2=-0.5),
+        r"^b2: must be >= 0, got -0\.5$",
+    ),
+    (
+        "plant.params.m2='1'",
+        r"^--set plant\.params\.m2: expected a number, got the string '1' \(a quoted number",
+        lambda: Params(m2="1"),
+        r"^m2: expected a number, got '1'$",
+    ),
+    (
+        "task.schedule=[[0, 5], [1, 6], [1, 7]]",
+        r"^--set task\.schedule\[2\]\[0\]: times must be strictly increasing, got 1\.0 s after 1\.0 s$",
+        lambda: Task(SineTrajectory(), 5.0, ((0, 5), (1, 6), (1, 7))),
+        r"^schedule\[2\]\[0\]: times must be strictly increasing, got 1\.0 s after 1\.0 s$",
+    ),
+    (
+        "task.schedule=[[0, 5], [1, -6]]",
+        r"^--set task\.schedule\[1\]\[1\]: Input should be greater than 0, got -6$",
+        lambda: Task(schedule=((0, 5), (1, -6))),
+        r"^schedule\[1\]\[1\]: must be > 0, got -6$",
+    ),
+    (
+        "task.schedule=[[-1, 5]]",
+        r"^--set task\.schedule\[0\]\[0\]: Input should be greater than or equal to 0, got -1$",
+        lambda: Task(schedule=[[-1, 5]]),
+        r"^schedule\[0\]\[0\]: must be >= 0, got -1$",
+    ),
+    (
+        "task.interaction_force=0",
+        r"^--set task\.interaction_force: Input should be greater than 0, got 0$",
+        lambda: Task(interaction_force=0),
+        r"^interaction_force: must be > 0 N, got 0$",
+    ),
+    (
+        "disturbances=[{type: step, time: -1.0, force: 1.0}]",
+        r"^--set disturbances\[0\]\.time: Input should be greater than or equal to 0, got -1\.0$",
+        lambda: StepForce(-1.0, 1.0),
+        r"^step time: must be >= 0 s, got -1\.0$",
+    ),
+    (
+        "disturbances=[{type: sine, amplitude: 1.0, frequency: 0.0}]",
+        r"^--set disturbances\[0\]\.frequency: Input should be greater than 0, got 0\.0$",
+        lambda: SineForce(1.0, 0.0),
+        r"^sine frequency: must be > 0 Hz, got 0\.0$",
+    ),
+    (
+        "disturbances=[{type: impulse, time: 0.1, impulse: '1'}]",
+        r"^--set disturbances\[0\]\.impulse: expected a number, got the string '1'",
+        lambda: Impulse(0.1, "1"),
+        r"^impulse: expected a number, got '1'$",
+    ),
+    (
+        "sensors.position_noise='0.1'",
+        r"^--set sensors\.position_noise: expected a number, got the string '0\.1' \(a quoted number",
+        lambda: SensorNoise(position="0.1"),
+        r"^position: expected a number, got '0\.1'$",
+    ),
+    (
+        "sensors.force_noise=-1.0",
+        r"^--set sensors\.force_noise: Input should be greater than or equal to 0, got -1\.0$",
+        lambda: SensorNoise(force=-1.0),
+        r"^force: must be >= 0, got -1\.0$",
+    ),
+    (
+        "sensors.delay_steps=1.5",
+        r"^--set sensors\.delay_steps: expected an integer, got the number 1\.5$",
+        lambda: Sensors(delay_steps=1.5),
+        r"^delay_steps: expected an integer, got 1\.5$",
+    ),
+]
+
+
+@pytest.mark.parametrize(
+    ("override", "config_message", "build", "python_message"),
+    SAME_BAD_VALUE,
+    ids=[b[0] for b in SAME_BAD_VALUE],
+)
+def test_file_and_python_reject_the_same_value(override, config_message, build, python_message) -> None:
+    with pytest.raises(ConfigError, match=config_message):
+        parse(NOMINAL, (override,))
+    with pytest.raises(ParameterError, match=python_message):
+        build()
+
+
+def test_a_bad_value_in_the_file_names_its_line_and_key_below_a_value_object() -> None:
+    text = NOMINAL.replace("mo: 1.0, b1", "mo: -1.0, b1").replace(
+        "{position_noise: 0.0", "{position_noise: -1"
+    )
+    with pytest.raises(ConfigError) as info:
+        parse(text)
+    assert [(p.line, p.key) for p in info.value.problems] == [  # type: ignore[attr-defined]
+        (L_PARAMS, "plant.params.mo"),
+        (line_of(NOMINAL, "sensors:"), "sensors.position_noise"),
+    ]
+    with pytest.raises(
+        ConfigError, match=r"^x\.yaml:\d+ sensors\.position: unknown key, did you mean 'position_noise'"
+    ):
+        parse(NOMINAL.replace("{position_noise: 0.0", "{position: 0.0"))
+
+
+def test_value_objects_take_positional_arguments_and_refuse_strings() -> None:
+    assert Task(SineTrajectory(), 5.0).interaction_force == 5.0
+    assert SensorNoise(1e-3, 1e-2).velocity == 1e-2 and SensorNoise().force is None
+    assert Params(mo=2).mo == 2.0 and isinstance(Params(mo=2).mo, float)
+    for make, message in [
+        (lambda: StepForce(1.0, 2.0, 3.0), r"^StepForce: takes at most 2 positional arguments, got 3$"),
+        (lambda: StepForce(1.0, time=2.0), r"^StepForce: got two values for 'time'$"),
+        (lambda: SensorNoise(positon=1.0), r"^positon: unknown argument \(expected one of: position, "),
+        (lambda: Params(b1=True), r"^b1: expected a number, got True$"),
+        (lambda: Task(interaction_force="5"), r"^interaction_force: expected a number, got '5'$"),
+    ]:
+        with pytest.raises(ParameterError, match=message):
+            make()
+
+
+def test_reading_a_scenario_or_a_sweep_file_imports_no_solver() -> None:
+    import json
+    import subprocess
+    import sys
+
+    heavy = ("osqp", "scipy", "cvxpy", "matplotlib")
+    for module in ("mpc_push.config.scenario", "mpc_push.config.sweep"):
+        code = (
+            f"import json, sys\nimport {module}\n"
+            "from mpc_push.config.scenario import load_scenario\n"
+            "load_scenario('configs/paper_nominal.yaml')\n"
+            f"print(json.dumps(sorted(m for m in {heavy!r} if m in sys.modules)))\n"
+        )
+        res = subprocess.run(
+            [sys.executable, "-c", code], cwd=REPO, capture_output=True, text=True, timeout=300, check=False
+        )
+        assert res.returncode == 0, res.stderr
+        assert json.loads(res.stdout.strip().splitlines()[-1]) == [], module
+
+
+# ---------------------------------------------------------------------------
 # JSON Schema
 # ---------------------------------------------------------------------------
 
@@ -1178,19 +1345,22 @@ def test_json_schema_describes_every_key() -> None:
     for model in (
         Scenario,
         PlantConfig,
-        ParamsConfig,
+        Params,
         ModelConfig,
         ModelParamsConfig,
-        TaskConfig,
+        Task,
         InitialConfig,
         ControlConfig,
-        SensorsConfig,
+        Sensors,
+        Impulse,
+        StepForce,
+        SineForce,
     ):
         for name, field in model.model_fields.items():
             assert field.description, f"{model.__name__}.{name} has no description"
     units = [
-        ParamsConfig.model_fields["mo"],
-        TaskConfig.model_fields["interaction_force"],
+        Params.model_fields["mo"],
+        Task.model_fields["interaction_force"],
         Scenario.model_fields["duration"],
         ControlConfig.model_fields["timestep"],
     ]

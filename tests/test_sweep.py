@@ -9,6 +9,7 @@ from __future__ import annotations
 import csv
 import io
 import json
+import re
 import sys
 from pathlib import Path
 
@@ -181,7 +182,12 @@ BAD = [
         "repetitions",
         "seeds or repetitions, not both",
     ),
-    ("repetitions: 0\n", "repetitions: 0", "repetitions", "must be >= 1, got 0"),
+    (  # the scenario's wording: one set of diagnostics for both files
+        "repetitions: 0\n",
+        "repetitions: 0",
+        "repetitions",
+        "Input should be greater than or equal to 1, got 0",
+    ),
     (
         "controllers: [paper-desird]\n",
         "controllers:",
@@ -211,6 +217,78 @@ BAD = [
 ]
 
 
+BAD += [  # the sweep file's own schema (mpc_push.config.sweep), through the scenario's diagnostics
+    ("seeds: [1, 1]\n", "seeds: [1, 1]", "seeds[1]", "duplicate of item 0 (1)"),
+    ("seed: -1\n", "seed: -1", "seed", "Input should be greater than or equal to 0, got -1"),
+    (
+        "controllers: [paper-actual, paper-actual]\n",
+        "controllers:",
+        "controllers[1]",
+        'duplicate of item 0 ("paper-actual")',
+    ),
+    (
+        "axes:\n  - key: plant.params.mo\n    values: [1.0]\n    linspace: [0.5, 2.0, 3]\n",
+        "- key: plant.params.mo",
+        "axes[0]",
+        "give exactly one of values, linspace, random, got values and linspace",
+    ),
+    (
+        "axes:\n  - key: plant.params.mo\n    values: [1.0]\n    count: 3\n",
+        "count: 3",
+        "axes[0].count",
+        "count belongs to random draws only",
+    ),
+    (
+        "axes:\n  - key: plant.params.mo\n    values: null\n",
+        "values: null",
+        "axes[0].values",
+        "expected a list, got null",
+    ),
+    (
+        "axes:\n  - key: plant.params.mo\n    linspace: [0.5, 2.0, 1]\n",
+        "linspace:",
+        "axes[0].linspace[2]",
+        "Input should be greater than or equal to 2, got 1",
+    ),
+    (
+        "axes:\n  - key: plant.params.mo\n    linspace: [0.5, '2', 3]\n",
+        "linspace:",
+        "axes[0].linspace[1]",
+        "expected a number, got the string '2' (a quoted number is a string: remove the quotes)",
+    ),
+    (
+        "axes:\n  - key: plant.params.mo\n    linspace: [1.0, 1.0, 3]\n",
+        "linspace:",
+        "axes[0].linspace",
+        "start and stop are equal (1.0): use values: [1.0]",
+    ),
+    (
+        "axes:\n  - key: plant.params.mo\n    random: {normal: [1.0, 0.0]}\n    count: 2\n",
+        "random:",
+        "axes[0].random.normal[1]",
+        "the standard deviation must be > 0, got 0.0",
+    ),
+    (
+        "axes:\n  - key: plant.params.mo\n    random: {unifrom: [0.5, 2.0]}\n    count: 2\n",
+        "random:",
+        "axes[0].random.unifrom",
+        "unknown key, did you mean 'uniform'?",
+    ),
+    (
+        "axes:\n  - {key: plant.params.mo, values: [1.0]}\n  - key: plant.params.mo\n    values: [2.0]\n",
+        "- key: plant.params.mo",  # the second axis
+        "axes[1].key",
+        "'plant.params.mo' is already swept by an earlier axis",
+    ),
+    (
+        "repetitions: 2\naxes:\n  - key: seed\n    values: [1, 2]\n",
+        "key: seed",
+        "axes[0].key",
+        "the seed is swept by seeds/repetitions already: drop one",
+    ),
+]
+
+
 @pytest.mark.parametrize(("body", "at", "key", "message"), BAD, ids=[b[2] + ":" + b[3][:20] for b in BAD])
 def test_a_bad_sweep_file_names_file_line_and_key(
     tmp_path: Path, body: str, at: str, key: str, message: str
@@ -233,6 +311,53 @@ def test_an_error_inside_the_base_scenario_names_both_files(tmp_path: Path) -> N
         rf"{line_of(base, 'duration: -4.0')} duration",
     ):
         load_sweep(path)
+
+
+def test_every_problem_of_a_sweep_file_is_reported_in_line_order(tmp_path: Path) -> None:
+    path = tmp_path / "s.yaml"
+    path.write_text("name: a b\nbase: x.yaml\nseed: 1.5\naxis: []\n")
+    with pytest.raises(ConfigError) as info:
+        load_sweep(path)
+    assert str(info.value).splitlines() == [
+        f"{path}:1 name: names must match [A-Za-z0-9_-]+ (at most 64 characters), got 'a b'",
+        f"{path}:3 seed: expected an integer, got the number 1.5",
+        f"{path}:4 axis: unknown key, did you mean 'axes'?",
+    ]
+
+
+@pytest.mark.parametrize(
+    ("text", "message"),
+    [
+        (
+            "- a\n",
+            r"s\.yaml:1: expected a mapping of keys \(name, base, \.\.\.\) at the top level, got a list$",
+        ),
+        ("name: t\n", r"s\.yaml:1 base: required key is missing$"),
+        (
+            "name: t\nbase: nope.yaml\n",
+            r"s\.yaml:2 base: cannot read the base scenario: .*nope\.yaml: no such file$",
+        ),
+    ],
+)
+def test_a_sweep_file_that_is_not_a_sweep(tmp_path: Path, text: str, message: str) -> None:
+    path = tmp_path / "s.yaml"
+    path.write_text(text)
+    with pytest.raises(ConfigError, match=message):
+        load_sweep(path)
+
+
+def test_sweep_and_scenario_share_the_name_rule_and_the_hint() -> None:
+    from mpc_push.config.diagnostics import unknown_key
+    from mpc_push.config.names import NAME_RULE, is_name
+    from mpc_push.config.sweep import SweepFile
+    from mpc_push.experiments.outputs import check_name
+
+    assert is_name("a-b_1") and not is_name("a b") and not is_name("x" * 65) and is_name("x" * 64)
+    with pytest.raises(OutputError, match=re.escape(f"must match {NAME_RULE}, got 'x y'")):
+        check_name("x y")
+    with pytest.raises(ConfigError, match=re.escape(f"names must match {NAME_RULE}, got '{'x' * 65}'")):
+        parse_scenario(f"name: {'x' * 65}\nduration: 1.0\ncontrollers: {{p: {{type: paper}}}}\n")
+    assert unknown_key("axis", list(SweepFile.model_fields)) == "unknown key, did you mean 'axes'?"
 
 
 # ---------------------------------------------------------------------------

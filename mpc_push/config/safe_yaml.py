@@ -23,7 +23,8 @@ nodes to plain Python itself, so that:
 * sequences become tuples (so a frozen schema can validate them strictly).
 
 The result is a :class:`Document`: the value plus the line of every key and
-value, addressed by its key path, for error messages.  Every problem raises
+value, addressed by its key path (:data:`~mpc_push.core.validated.KeyPath`,
+written by :func:`~mpc_push.core.validated.format_path`), for error messages.  Every problem raises
 :class:`~mpc_push.errors.ConfigError` naming the source, the line and the key
 path.
 """
@@ -40,6 +41,7 @@ import yaml
 from yaml.events import AliasEvent, CollectionStartEvent, ScalarEvent
 from yaml.nodes import MappingNode, Node, ScalarNode, SequenceNode
 
+from mpc_push.core.validated import KeyPath, format_path
 from mpc_push.errors import ConfigError
 
 MAX_BYTES = 1 << 20
@@ -52,9 +54,6 @@ MAX_ALIAS_NODES = 10_000
 """Most nodes that aliases may add when expanded, over the whole document."""
 MAX_INT_DIGITS = 300
 """Longest accepted integer literal (beyond the range of a float anyway)."""
-
-PathPart = str | int
-KeyPath = tuple[PathPart, ...]
 
 _STR = "tag:yaml.org,2002:str"
 _NULL = "tag:yaml.org,2002:null"
@@ -81,17 +80,6 @@ _RESOLVERS: tuple[tuple[str, re.Pattern[str], list[str]], ...] = (
         list("-+.0123456789"),
     ),
 )
-
-
-def format_path(path: KeyPath) -> str:
-    """``("controllers", "mpc", "poles", 1)`` -> ``controllers.mpc.poles[1]``."""
-    out = ""
-    for part in path:
-        if isinstance(part, int):
-            out += f"[{part}]"
-        else:
-            out += f".{part}" if out else str(part)
-    return out
 
 
 @dataclass(frozen=True)

@@ -16,20 +16,27 @@ does not.
 
 from __future__ import annotations
 
-import math
-from dataclasses import dataclass, fields
+from typing import Annotated
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+from pydantic import Field
 
-from mpc_push.errors import ParameterError
+from mpc_push.core.validated import NonNegative, Positive, Validated, Wording
 
 Array = NDArray[np.float64]
 
 
-@dataclass(frozen=True)
-class Params:
+Mass = Annotated[Positive, Wording(what="mass")]
+"""A mass [kg]: finite, > 0."""
+
+
+class Params(Validated):
     """Physical parameters of the palms and the object (SI units).
+
+    A frozen, validated value object (:class:`~mpc_push.core.validated.Validated`):
+    ``Params(mo=-1.0)`` raises :class:`~mpc_push.errors.ParameterError`; a
+    scenario's ``plant.params`` is validated by the same field declarations.
 
     Parameters
     ----------
@@ -43,28 +50,13 @@ class Params:
         Palm stiffness [N/m], >= 0 (springs about the touching position).
     """
 
-    m1: float = 1.0
-    m2: float = 1.0
-    mo: float = 1.0
-    b1: float = 1.0
-    b2: float = 1.0
-    c1: float = 1.0
-    c2: float = 1.0
-
-    def __post_init__(self) -> None:
-        for f in fields(self):
-            value = getattr(self, f.name)
-            if isinstance(value, bool) or not isinstance(value, (int, float)):
-                raise ParameterError(f"{f.name}: expected a number, got {value!r}")
-            if not math.isfinite(value):
-                raise ParameterError(f"{f.name}: must be finite, got {value!r}")
-            object.__setattr__(self, f.name, float(value))
-        for name in ("m1", "m2", "mo"):
-            if getattr(self, name) <= 0.0:
-                raise ParameterError(f"{name}: mass must be > 0, got {getattr(self, name)!r}")
-        for name in ("b1", "b2", "c1", "c2"):
-            if getattr(self, name) < 0.0:
-                raise ParameterError(f"{name}: must be >= 0, got {getattr(self, name)!r}")
+    m1: Mass = Field(1.0, description="effective mass of palm 1 [kg], > 0")
+    m2: Mass = Field(1.0, description="effective mass of palm 2 [kg], > 0")
+    mo: Mass = Field(1.0, description="object mass [kg], > 0")
+    b1: NonNegative = Field(1.0, description="damping of palm 1 [N s/m], >= 0")
+    b2: NonNegative = Field(1.0, description="damping of palm 2 [N s/m], >= 0")
+    c1: NonNegative = Field(1.0, description="stiffness of palm 1 [N/m], >= 0")
+    c2: NonNegative = Field(1.0, description="stiffness of palm 2 [N/m], >= 0")
 
     @property
     def m(self) -> float:
@@ -83,12 +75,7 @@ class Params:
 
     def replace(self, **changes: float) -> Params:
         """Return a copy with some parameters changed (validated again)."""
-        values = {f.name: getattr(self, f.name) for f in fields(self)}
-        values.update(changes)
-        return Params(**values)
-
-    def as_dict(self) -> dict[str, float]:
-        return {f.name: getattr(self, f.name) for f in fields(self)}
+        return Params(**{**self.model_dump(), **changes})
 
 
 # ---------------------------------------------------------------------------
@@ -299,12 +286,6 @@ def discrete_z_model_sampled(p: Params, dt: float) -> tuple[Array, Array]:
     K, beta = decoupling_gains(p)
     T, Ti = T_star(p), T_star_inv(p)
     return T @ (Ad + Bd @ K) @ Ti, T @ Bd @ beta
-
-
-def predicted_contact_forces(x: ArrayLike, u: ArrayLike, p: Params, dt: float) -> tuple[float, float]:
-    """Model-predicted ``(F1, F2)`` one period ahead when ``u`` is held over ``dt``."""
-    Ad, Bd = discrete_x_model(p, dt)
-    return contact_forces(Ad @ np.asarray(x, dtype=float) + Bd @ np.asarray(u, dtype=float), p)
 
 
 def rest_actuator_forces(x_o: float, v_o: float, p: Params) -> Array:

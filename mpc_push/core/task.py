@@ -2,32 +2,59 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from typing import Annotated
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+from pydantic import Field, field_validator
 
-from mpc_push.core.trajectories import MinJerkTrajectory, Reference, SineTrajectory
+from mpc_push.core.trajectories import Reference, SineTrajectory, Trajectory
+from mpc_push.core.validated import LocatedError, NonNegative, Positive, Validated, Wording
+
+Force = Annotated[Positive, Wording(unit="N")]
+"""A desired interaction force [N]: finite, > 0."""
 
 
-@dataclass(frozen=True)
-class Task:
+class Task(Validated):
     """What the palms must do: follow ``trajectory`` while squeezing with ``F_I_d``.
+
+    A frozen, validated value object (a scenario's ``task`` section is one):
+    a bad argument raises :class:`~mpc_push.errors.ParameterError`.
 
     Parameters
     ----------
     trajectory : SineTrajectory | MinJerkTrajectory
-        Desired object motion.
+        Desired object motion (default: the paper's sine).
     interaction_force : float
         Desired interaction force ``F_I_d`` [N], > 0.
-    schedule : tuple of (t, F) pairs, optional
-        Piecewise-linear ``F_I_d(t)`` [s, N]; held constant outside its span.
-        Empty means the constant ``interaction_force``.
+    schedule : sequence of (t, F) pairs, optional
+        Piecewise-linear ``F_I_d(t)`` [s, N], ``t >= 0`` strictly increasing,
+        ``F > 0``; held constant outside its span.  Empty means the constant
+        ``interaction_force``.
     """
 
-    trajectory: SineTrajectory | MinJerkTrajectory
-    interaction_force: float
-    schedule: tuple[tuple[float, float], ...] = ()
+    trajectory: Trajectory = Field(
+        default_factory=SineTrajectory,
+        description="reference motion of the object (type: sine | min_jerk)",
+    )
+    interaction_force: Force = Field(5.0, description="desired interaction (grip) force F_I_d [N], > 0")
+    schedule: tuple[tuple[NonNegative, Positive], ...] = Field(
+        (),
+        description="piecewise-linear F_I_d(t) as [t, F] pairs [s, N], t >= 0 strictly "
+        "increasing, F > 0; held outside its span; empty = constant interaction_force",
+    )
+
+    @field_validator("schedule")
+    @classmethod
+    def _increasing(cls, schedule: tuple[tuple[float, float], ...]) -> tuple[tuple[float, float], ...]:
+        for i in range(1, len(schedule)):
+            if not schedule[i][0] > schedule[i - 1][0]:
+                raise LocatedError(
+                    (i, 0),
+                    f"times must be strictly increasing, got {schedule[i][0]!r} s "
+                    f"after {schedule[i - 1][0]!r} s",
+                )
+        return schedule
 
     def reference(self, t: ArrayLike) -> Reference:
         return self.trajectory.sample(t)

@@ -2,9 +2,10 @@
 
 A run directory is assembled in a hidden temporary sibling and moved into
 place with ``os.replace``; an existing directory of the same name is replaced
-whole (never mixed with new files).  Names are restricted to
-``[A-Za-z0-9_-]+`` and every path is checked to stay inside the output root
-after resolving symlinks.
+whole (never mixed with new files).  Every path component follows the name
+rule of :mod:`mpc_push.config.names` (``[A-Za-z0-9_-]+``, at most 64
+characters), and every path is checked to stay inside the output root after
+resolving symlinks.
 """
 
 from __future__ import annotations
@@ -14,7 +15,6 @@ import json
 import math
 import os
 import platform
-import re
 import shutil
 import subprocess
 import sys
@@ -27,15 +27,14 @@ from typing import Any
 
 import numpy as np
 
+from mpc_push.config.names import NAME_RULE, is_name
 from mpc_push.errors import OutputError
-
-NAME_RE = re.compile(r"^[A-Za-z0-9_-]+$")
 
 
 def check_name(name: str, what: str = "name") -> str:
-    """Return ``name`` if it is a safe path component, else raise :class:`OutputError`."""
-    if not isinstance(name, str) or not NAME_RE.match(name):
-        raise OutputError(f"{what} must match [A-Za-z0-9_-]+, got {name!r}")
+    """Return ``name`` if it follows the name rule (a safe path component), else raise OutputError."""
+    if not is_name(name):
+        raise OutputError(f"{what} must match {NAME_RULE}, got {name!r}")
     return name
 
 

@@ -27,15 +27,7 @@ from mpc_push.experiments.outputs import (
 )
 from mpc_push.metrics.compute import compute_metrics
 from mpc_push.plants.base import Plant
-from mpc_push.sim import (
-    Disturbance,
-    Impulse,
-    RunLog,
-    SensorNoise,
-    SineForce,
-    StepForce,
-    simulate,
-)
+from mpc_push.sim import RunLog, simulate
 
 
 def build_controller(scenario: Scenario, name: str) -> Controller:
@@ -89,21 +81,6 @@ def grip_of(scenario: Scenario) -> tuple[float, float, float] | None:
     return scenario.plant_params().mo, scenario.grip.mu, scenario.grip.gravity
 
 
-def disturbances_of(scenario: Scenario) -> tuple[Disturbance, ...]:
-    """The scenario's ``disturbances`` as the simulator's force objects."""
-    out: list[Disturbance] = []
-    for d in scenario.disturbances:
-        if d.type == "impulse":
-            out.append(Impulse(d.time, d.impulse))
-        elif d.type == "step":
-            out.append(StepForce(d.time, d.force))
-        elif d.type == "sine":
-            out.append(SineForce(d.amplitude, d.frequency, d.phase))
-        else:  # pragma: no cover - the schema admits no other type
-            raise ConfigError(f"unknown disturbance type {d.type!r}", key="disturbances")
-    return tuple(out)
-
-
 def run_controller(scenario: Scenario, name: str) -> RunResult:
     """Run one controller of ``scenario`` on its plant; same seed, same noise for every controller.
 
@@ -117,8 +94,6 @@ def run_controller(scenario: Scenario, name: str) -> RunResult:
     plant = build_plant(scenario)
     ctrl = build_controller(scenario, name)
     x0, v0, tau0 = initial_state(scenario)
-    s = scenario.sensors
-    noise = SensorNoise(s.position_noise, s.velocity_noise, s.force_noise)
     log = simulate(
         plant,
         ctrl,
@@ -128,10 +103,10 @@ def run_controller(scenario: Scenario, name: str) -> RunResult:
         x0=x0,
         v0=v0,
         tau0=tau0,
-        noise=noise,
+        noise=scenario.sensors,
         rng=np.random.default_rng(scenario.seed),
-        disturbances=disturbances_of(scenario),
-        delay_steps=s.delay_steps,
+        disturbances=scenario.disturbances,
+        delay_steps=scenario.sensors.delay_steps,
         actuator_limit=scenario.plant.actuator_limit,
     )
     metrics = compute_metrics(

@@ -1,33 +1,37 @@
-"""External forces on the object, as mean forces per control period."""
+"""External forces on the object, as mean forces per control period.
+
+Each disturbance is a frozen, validated value object
+(:class:`~mpc_push.core.validated.Validated`); a scenario's ``disturbances``
+list holds these same classes, chosen by ``type``.
+"""
 
 from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
+from typing import Annotated, Literal, Union
 
 import numpy as np
 from numpy.typing import NDArray
+from pydantic import Field
 
-from mpc_push.core.numbers import finite_number, periods
+from mpc_push.core.numbers import periods
+from mpc_push.core.validated import Finite, NonNegative, Positive, Validated, Wording
 from mpc_push.errors import ParameterError
 
 
-@dataclass(frozen=True)
-class Impulse:
+class Impulse(Validated):
     """An impulse ``impulse`` [N s] on the object along +x at ``time`` [s].
 
     It goes whole to the control period that contains ``time`` (a time on the
     grid starts its period), as the constant force ``impulse / dt`` over it.
     """
 
-    time: float
-    impulse: float
-
-    def __post_init__(self) -> None:
-        if finite_number(self.time, "impulse time") < 0.0:
-            raise ParameterError(f"impulse time: must be >= 0 s, got {self.time!r}")
-        finite_number(self.impulse, "impulse")
+    type: Literal["impulse"] = Field("impulse", description="disturbance kind: an impulse")
+    time: Annotated[NonNegative, Wording(label="impulse time", unit="s")] = Field(
+        description="start of the control period that receives it [s], >= 0"
+    )
+    impulse: Finite = Field(description="impulse on the object along +x [N s]")
 
     def period_means(self, n: int, dt: float) -> NDArray[np.float64]:
         out = np.zeros(n)
@@ -37,17 +41,14 @@ class Impulse:
         return out
 
 
-@dataclass(frozen=True)
-class StepForce:
+class StepForce(Validated):
     """A constant force ``force`` [N] on the object along +x from ``time`` [s] on."""
 
-    time: float
-    force: float
-
-    def __post_init__(self) -> None:
-        if finite_number(self.time, "step time") < 0.0:
-            raise ParameterError(f"step time: must be >= 0 s, got {self.time!r}")
-        finite_number(self.force, "step force")
+    type: Literal["step"] = Field("step", description="disturbance kind: a step force")
+    time: Annotated[NonNegative, Wording(label="step time", unit="s")] = Field(description="onset [s], >= 0")
+    force: Annotated[Finite, Wording(label="step force")] = Field(
+        description="force on the object along +x [N]"
+    )
 
     def period_means(self, n: int, dt: float) -> NDArray[np.float64]:
         # the share of period k = [k dt, (k+1) dt] after the onset, exactly
@@ -55,19 +56,17 @@ class StepForce:
         return self.force * share
 
 
-@dataclass(frozen=True)
-class SineForce:
+class SineForce(Validated):
     """``amplitude sin(2 pi frequency t + phase)`` [N] on the object along +x."""
 
-    amplitude: float
-    frequency: float
-    phase: float = 0.0
-
-    def __post_init__(self) -> None:
-        finite_number(self.amplitude, "sine amplitude")
-        if finite_number(self.frequency, "sine frequency") <= 0.0:
-            raise ParameterError(f"sine frequency: must be > 0 Hz, got {self.frequency!r}")
-        finite_number(self.phase, "sine phase")
+    type: Literal["sine"] = Field("sine", description="disturbance kind: a sine force")
+    amplitude: Annotated[Finite, Wording(label="sine amplitude")] = Field(
+        description="force amplitude along +x [N]"
+    )
+    frequency: Annotated[Positive, Wording(label="sine frequency", unit="Hz")] = Field(
+        description="frequency [Hz], > 0"
+    )
+    phase: Annotated[Finite, Wording(label="sine phase")] = Field(0.0, description="phase [rad]")
 
     def period_means(self, n: int, dt: float) -> NDArray[np.float64]:
         # (1/dt) int_{t_k}^{t_k+dt} A sin(w t + phi) dt
@@ -78,8 +77,8 @@ class SineForce:
         return self.amplitude * (math.sin(half) / half) * np.sin(w * mid + self.phase)
 
 
-Disturbance = Impulse | StepForce | SineForce
-"""An external force on the object; several are summed."""
+Disturbance = Annotated[Union[Impulse, StepForce, SineForce], Field(discriminator="type")]  # noqa: UP007
+"""An external force on the object, chosen by ``type`` (impulse | step | sine); several are summed."""
 
 
 def mean_external_force(disturbances: Sequence[Disturbance], n: int, dt: float) -> NDArray[np.float64]:

@@ -1,33 +1,56 @@
-"""Sensors: what the robot measures of the plant, with seeded Gaussian noise."""
+"""Sensors: what the robot measures of the plant, with seeded Gaussian noise and a delay.
+
+:class:`SensorNoise` (what the closed loop draws its noise from) and
+:class:`Sensors` (the scenario's ``sensors`` section: the same noise plus the
+measurement delay) are frozen, validated value objects
+(:class:`~mpc_push.core.validated.Validated`).  In a file the noise keys read
+``position_noise``, ``velocity_noise``, ``force_noise``; in Python they are
+``position``, ``velocity``, ``force``.
+"""
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
-from dataclasses import dataclass
+from typing import Annotated
+
+from pydantic import Field, Strict
 
 from mpc_push.controllers.base import Measurement
-from mpc_push.errors import ParameterError
+from mpc_push.core.validated import NonNegative, Validated
 from mpc_push.plants.base import Observation
 
 
-@dataclass(frozen=True)
-class SensorNoise:
-    """Standard deviations of the measurement noise (SI units).
+class SensorNoise(Validated):
+    """Standard deviations of the measurement noise (SI units), >= 0.
 
     ``force`` is ``None`` when the robot has no force sensors (the measured
-    contact forces are then ``nan``).
+    contact forces are then ``nan``).  ``SensorNoise(position="0.1")`` raises
+    :class:`~mpc_push.errors.ParameterError`.
     """
 
-    position: float = 0.0
-    velocity: float = 0.0
-    force: float | None = None
+    position: NonNegative = Field(
+        0.0, alias="position_noise", description="std of the object position measurement [m]"
+    )
+    velocity: NonNegative = Field(
+        0.0, alias="velocity_noise", description="std of the object velocity measurement [m/s]"
+    )
+    force: NonNegative | None = Field(
+        None,
+        alias="force_noise",
+        description="std of the contact force measurements [N]; null = no force sensors (F1, F2 read nan)",
+    )
 
-    def __post_init__(self) -> None:
-        for name in ("position", "velocity", "force"):
-            value = getattr(self, name)
-            if value is not None and not (math.isfinite(value) and value >= 0.0):
-                raise ParameterError(f"sensors.{name}_noise: must be finite and >= 0, got {value!r}")
+
+class Sensors(SensorNoise):
+    """The robot's sensors: :class:`SensorNoise` and a measurement delay (a scenario's ``sensors``)."""
+
+    delay_steps: Annotated[int, Strict()] = Field(
+        0,
+        ge=0,
+        le=1000,
+        description="measurement delay in control periods (the controller at step k sees step k - d; "
+        "before the first d steps it sees the initial measurement)",
+    )
 
 
 #: Perfect sensors for position and velocity, no force sensors.

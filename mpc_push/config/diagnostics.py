@@ -1,0 +1,249 @@
+"""File diagnostics: pydantic's errors as one ConfigError naming ``file:line key.path``.
+
+Every configuration file (a scenario, a sweep) is read by
+:mod:`mpc_push.config.safe_yaml` into a :class:`~mpc_push.config.safe_yaml.Document`
+(plain data plus the line of every key) and validated by its pydantic root
+model in strict mode (:func:`validate_document`).  Each of pydantic's errors
+becomes one line, e.g.::
+
+    configs/x.yaml:12 controllers.mpc.horizon: Input should be greater than or equal to 1, got 0
+    configs/x.yaml:9 plant.params.mx: unknown key, did you mean 'mo'?
+
+all of them in line order in one :class:`~mpc_push.errors.ConfigError` (the
+first leads).  A validator that objects to a key path below the object it
+validates raises :class:`~mpc_push.core.validated.LocatedError` (the line of
+the value) or :class:`KeyProblem` (the line of the key); code that checks a
+file against something else (a sweep against its base scenario) reports
+with :func:`error_at`.  "Did you mean" hints come from :func:`closest`.
+"""
+
+from __future__ import annotations
+
+import difflib
+import math
+import re
+from collections.abc import Sequence
+from typing import Any, Literal, TypeVar, get_args, get_origin
+
+from pydantic import BaseModel, ValidationError
+
+from mpc_push.config.names import NAME_RULE
+from mpc_push.config.safe_yaml import Document, Origin, describe
+from mpc_push.config.walk import fields_by_key, locate, model_at, node_at, variants
+from mpc_push.core.validated import KeyPath, LocatedError, format_path
+from mpc_push.errors import ConfigError
+
+__all__ = [
+    "KeyProblem",
+    "closest",
+    "error_at",
+    "require_mapping",
+    "unknown_key",
+    "validate_document",
+    "validation_error",
+]
+
+M = TypeVar("M", bound=BaseModel)
+
+KEY_CUTOFF = 0.5
+"""Similarity (difflib ratio) above which a misspelt *key* or name gets a "did you mean"."""
+VALUE_CUTOFF = 0.6
+"""The same for a misspelt *value* (a ``type`` or another choice of words)."""
+
+
+class KeyProblem(LocatedError):
+    """A :class:`~mpc_push.core.validated.LocatedError` reported on the line of its key, not its value.
+
+    For complaints about a key's presence (``give seeds or repetitions, not both``).
+    """
+
+
+def closest(word: str, choices: Sequence[str], *, cutoff: float = KEY_CUTOFF) -> str | None:
+    """The choice ``word`` most likely misspells, or None: the one "did you mean" rule."""
+    found = difflib.get_close_matches(word, list(choices), n=1, cutoff=cutoff)
+    return found[0] if found else None
+
+
+def unknown_key(key: str, allowed: Sequence[str]) -> str:
+    """``unknown key, did you mean 'mo'?`` or ``unknown key; expected one of: ...``."""
+    close = closest(key, allowed)
+    if close is not None:
+        return f"unknown key, did you mean {close!r}?"
+    return "unknown key; expected one of: " + ", ".join(allowed)
+
+
+def origin_at(doc: Document, path: KeyPath) -> Origin:
+    """Where ``path`` was written: its own origin, else its nearest written parent's."""
+    for n in range(len(path), -1, -1):
+        origin = doc.origins.get(path[:n])
+        if origin is not None:
+            return origin
+    return Origin(doc.source, None, None)
+
+
+def error_at(doc: Document, path: KeyPath, message: str, *, key_line: bool = False) -> ConfigError:
+    """A ConfigError about the value at ``path`` of ``doc`` (on its key's line with ``key_line``)."""
+    origin = origin_at(doc, path)
+    return ConfigError(
+        message,
+        source=origin.source,
+        line=origin.key_line if key_line else origin.value_line,
+        key=format_path(path) or None,
+    )
+
+
+def validate_document(root: type[M], doc: Document) -> M:
+    """Validate ``doc`` strictly against the model ``root``.
+
+    Raises
+    ------
+    ConfigError
+        Every problem, in line order (see the module docstring).
+    """
+    require_mapping(root, doc)
+    try:
+        return root.model_validate(doc.value, strict=True)
+    except ValidationError as exc:
+        raise validation_error(exc, doc, root) from None
+
+
+def require_mapping(root: type[BaseModel], doc: Document) -> None:
+    """Raise unless the document is a mapping: ``expected a mapping of keys (name, ...) at the top level``."""
+    if not isinstance(doc.value, dict):
+        required = [key for key, f in fields_by_key(root).items() if f.is_required()]
+        raise ConfigError(
+            f"expected a mapping of keys ({', '.join([*required, '...'])}) at the top level, "
+            f"got {describe(doc.value)}",
+            source=doc.source,
+            line=doc.origins[()].value_line,
+        )
+
+
+def validation_error(exc: ValidationError, doc: Document, root: type[BaseModel]) -> ConfigError:
+    """One ConfigError for all of pydantic's errors, in line order; the first one leads."""
+    problems = [_problem(err, doc, root) for err in exc.errors()]
+    problems.sort(key=lambda p: (p.source != doc.source, p.line if p.line is not None else math.inf))
+    first, rest = problems[0], problems[1:]
+    error = ConfigError(
+        first.detail + "".join(f"\n{p}" for p in rest),
+        source=first.source,
+        line=first.line,
+        key=first.key,
+    )
+    error.problems = problems  # type: ignore[attr-defined]
+    return error
+
+
+_EXPECTED = {
+    "float_type": "a number",
+    "int_type": "an integer",
+    "int_from_float": "an integer",
+    "bool_type": "true or false",
+    "string_type": "a string",
+    "model_type": "a mapping",
+    "model_attributes_type": "a mapping",
+    "dict_type": "a mapping",
+    "tuple_type": "a list",
+    "list_type": "a list",
+}
+
+_HINTS: tuple[tuple[re.Pattern[str], str], ...] = (
+    (re.compile(r"[-+]?\.?(nan|inf|infinity)", re.I), "NaN and infinity are not allowed"),
+    (re.compile(r"(yes|no|on|off|y|n)", re.I), "only true and false are booleans"),
+    (re.compile(r"[-+]?[0-9][0-9_]*(:[0-5]?[0-9])+(\.[0-9_]*)?"), "base-60 numbers are not read"),
+    (
+        re.compile(r"[-+]?(0[0-9_]+|0o[0-7_]+|0x[0-9a-f_]+|0b[01_]+)", re.I),
+        "octal, hex, binary and leading zeros are not read; write a decimal number",
+    ),
+    (re.compile(r"[0-9]{4}-[0-9]{1,2}-[0-9]{1,2}([Tt ].*)?"), "dates are not read"),
+    (
+        re.compile(r"[-+]?[0-9_.]*_[0-9_.]*([eE][-+]?[0-9]+)?"),
+        "underscores in numbers are not read",
+    ),
+    (
+        re.compile(r"[-+]?(\.[0-9]+|[0-9]+\.?[0-9]*)([eE][-+]?[0-9]+)?"),
+        "a quoted number is a string: remove the quotes",
+    ),
+)
+
+
+def _hint(value: Any) -> str:
+    if isinstance(value, str):
+        for pattern, hint in _HINTS:
+            if pattern.fullmatch(value.strip()):
+                return f" ({hint})"
+    return ""
+
+
+def _show(value: Any) -> str:
+    if value is None:
+        return "null"
+    if isinstance(value, bool):
+        return str(value).lower()
+    return repr(value)
+
+
+def _problem(err: Any, doc: Document, root: type[BaseModel]) -> ConfigError:
+    kind, loc = err["type"], tuple(err["loc"])
+    ctx = err.get("ctx") or {}
+    error = ctx.get("error")
+    message = None
+    key_line = False
+    if isinstance(error, LocatedError):
+        loc += error.loc
+        message = error.message
+        key_line = isinstance(error, KeyProblem)
+    path, rest, tp = locate(root, loc, doc.value)
+    key_path = path + tuple(p for p in rest if p != "[key]")
+    origin = origin_at(doc, path)
+    line = origin.key_line if key_line else origin.value_line
+    value = err.get("input")
+
+    if kind == "missing" and rest and isinstance(rest[0], int):  # a fixed-length list too short
+        items = node_at(doc.value, path)
+        wanted = len(get_args(tp)) if get_origin(tp) is tuple else rest[0] + 1
+        got = len(items) if isinstance(items, tuple) else 0
+        message = f"expected a list of {wanted} items, got {got}"
+        key_path = path
+    elif kind == "missing":
+        line, message = origin.key_line, "required key is missing"
+    elif kind == "extra_forbidden":
+        model = model_at(root, path[:-1], doc.value)
+        line = origin.key_line
+        message = unknown_key(str(path[-1]), list(fields_by_key(model)) if model else [])
+    elif rest[:1] == ("[key]",):  # a mapping key that is not a name
+        line = origin.key_line
+        message = str(error) if error is not None else f"names must match {NAME_RULE}, got {value!r}"
+    elif kind in ("union_tag_not_found", "union_tag_invalid"):
+        tags = list(variants(tp, True) or {})
+        expected = ", ".join(repr(t) for t in tags)
+        key_path += ("type",)
+        if kind == "union_tag_not_found":
+            line, message = origin.key_line, f"required key is missing (one of {expected})"
+        else:
+            tag = value.get("type") if isinstance(value, dict) else None
+            origin = doc.origins.get(path + ("type",), origin)
+            line = origin.value_line
+            if isinstance(tag, str):
+                close = closest(tag, tags, cutoff=VALUE_CUTOFF)
+                message = f"unknown type {tag!r}" + (f", did you mean {close!r}?" if close else "")
+            else:
+                message = f"expected a string, got {describe(tag)}"
+            message += f" (expected one of {expected})"
+    elif message is not None:
+        pass
+    elif kind in _EXPECTED:
+        message = f"expected {_EXPECTED[kind]}, got {describe(value)}{_hint(value)}"
+    elif kind == "literal_error":
+        message = f"{err['msg']}, got {_show(value)}"
+        allowed = [a for a in get_args(tp) if isinstance(a, str)] if get_origin(tp) is Literal else []
+        close = closest(value, allowed, cutoff=VALUE_CUTOFF) if isinstance(value, str) else None
+        if close:
+            message += f" (did you mean {close!r}?)"
+    elif kind == "value_error":
+        message = str(error or err["msg"])
+    elif isinstance(value, (dict, tuple, list)):
+        message = err["msg"]
+    else:
+        message = f"{err['msg']}, got {_show(value)}"
+    return ConfigError(message, source=origin.source, line=line, key=format_path(key_path) or None)

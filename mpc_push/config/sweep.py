@@ -1,0 +1,221 @@
+"""Sweep files: the schema of a sweep definition (``docs/sweeps.md``).
+
+A sweep file names a base scenario, ``overrides`` applied to it, ``axes``
+whose values are combined as a grid, the controllers and the seeds::
+
+    spec, doc = load_sweep_file("configs/sweeps/mass_mismatch.yaml")
+
+It is read by the same strict YAML reader and validated by the same
+machinery as a scenario (:mod:`mpc_push.config.diagnostics`): every problem is
+one ``file:line key.path: message`` line, unknown keys get a "did you mean".
+This module checks the file on its own; what needs the base scenario (does
+an axis's key path exist, is each value valid there, is every point a valid
+scenario) is checked where the sweep is expanded,
+:func:`mpc_push.experiments.sweep_definition.load_sweep`, reporting on the
+same document with :func:`~mpc_push.config.diagnostics.error_at`.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Iterator, Sequence
+from pathlib import Path
+from typing import Annotated, Any, Literal
+
+from pydantic import (
+    BaseModel,
+    ConfigDict,
+    Field,
+    PlainValidator,
+    WithJsonSchema,
+    field_validator,
+    model_validator,
+)
+from pydantic_core import PydanticKnownError
+
+from mpc_push.config.diagnostics import KeyProblem, validate_document
+from mpc_push.config.names import Name
+from mpc_push.config.safe_yaml import Document, read_yaml_file
+from mpc_push.core.validated import LocatedError
+
+__all__ = ["AXIS_KINDS", "AxisSpec", "RandomDraws", "SweepFile", "load_sweep_file", "show"]
+
+AxisKind = Literal["values", "linspace", "random"]
+AXIS_KINDS: tuple[AxisKind, ...] = ("values", "linspace", "random")
+
+FiniteFloat = Annotated[float, Field(allow_inf_nan=False)]
+
+
+def _number(value: Any) -> int | float:
+    """An int stays an int (integer end points give integer steps), a float a float; nothing else."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise PydanticKnownError("float_type")
+    if not math.isfinite(value):
+        raise PydanticKnownError("finite_number")
+    return value
+
+
+Number = Annotated[int | float, PlainValidator(_number), WithJsonSchema({"type": "number"})]
+"""A finite number that keeps its type (int or float)."""
+
+
+class _Config(BaseModel):
+    model_config = ConfigDict(frozen=True, extra="forbid")
+
+
+def show(value: Any) -> str:
+    """A value as the sweep file would spell it (JSON is a subset of our YAML)."""
+    return json.dumps(value)
+
+
+def _duplicates(values: Sequence[Any]) -> Iterator[tuple[int, int]]:
+    """``(i, j)`` for each item ``i`` equal to an earlier item ``j``."""
+    seen: dict[str, int] = {}
+    for i, v in enumerate(values):
+        token = json.dumps(v, sort_keys=True)
+        if token in seen:
+            yield i, seen[token]
+        else:
+            seen[token] = i
+
+
+def _unique(values: Sequence[Any], key: str) -> None:
+    """Raise at ``key[i]`` for the first item equal to an earlier one."""
+    first = next(_duplicates(values), None)
+    if first is not None:
+        i, j = first
+        raise LocatedError((key, i), f"duplicate of item {j} ({show(values[i])})")
+
+
+class RandomDraws(_Config):
+    """The distribution of a random axis: exactly one of ``uniform`` and ``normal``."""
+
+    uniform: tuple[FiniteFloat, FiniteFloat] | None = Field(
+        None, description="[low, high]: uniform on [low, high), low < high"
+    )
+    normal: tuple[FiniteFloat, FiniteFloat] | None = Field(None, description="[mean, std]: Gaussian, std > 0")
+
+    @model_validator(mode="after")
+    def _one(self) -> RandomDraws:
+        given = [k for k in ("uniform", "normal") if getattr(self, k) is not None]
+        if len(given) != 1:
+            raise LocatedError(
+                (), "give exactly one distribution: uniform: [low, high] or normal: [mean, std]"
+            )
+        if self.uniform is not None and not self.uniform[1] > self.uniform[0]:
+            low, high = self.uniform
+            raise LocatedError(("uniform",), f"expected low < high, got [{low!r}, {high!r}]")
+        if self.normal is not None and not self.normal[1] > 0:
+            raise LocatedError(("normal", 1), f"the standard deviation must be > 0, got {self.normal[1]!r}")
+        return self
+
+
+class AxisSpec(_Config):
+    """One swept key path: ``key`` and exactly one of ``values``, ``linspace``, ``random`` (+ ``count``)."""
+
+    key: str = Field(description="a scenario key path, e.g. plant.params.mo")
+    values: tuple[Any, ...] | None = Field(
+        None, min_length=1, description="listed values, distinct (any YAML value: numbers, lists, ...)"
+    )
+    linspace: tuple[Number, Number, Annotated[int, Field(ge=2)]] | None = Field(
+        None,
+        description="[start, stop, count]: evenly spaced, both ends included, count >= 2; "
+        "integer end points on an integer step stay integers",
+    )
+    random: RandomDraws | None = Field(None, description="{uniform: [low, high]} or {normal: [mean, std]}")
+    count: int | None = Field(None, ge=1, description="random only: how many values to draw, >= 1")
+
+    @field_validator("linspace", mode="before")
+    @classmethod
+    def _three(cls, spec: Any) -> Any:
+        if isinstance(spec, (tuple, list)) and len(spec) != 3:
+            raise LocatedError((), f"expected [start, stop, count], got a list of {len(spec)} items")
+        return spec
+
+    @model_validator(mode="after")
+    def _one_kind(self) -> AxisSpec:
+        given = [k for k in AXIS_KINDS if k in self.model_fields_set]
+        if len(given) != 1:
+            got = f", got {' and '.join(given)}" if given else ""
+            raise KeyProblem((), f"give exactly one of values, linspace, random{got}")
+        kind = given[0]
+        if "count" in self.model_fields_set and kind != "random":
+            raise KeyProblem(("count",), "count belongs to random draws only")
+        if getattr(self, kind) is None:
+            expected = "a mapping like {uniform: [low, high]}" if kind == "random" else "a list"
+            raise LocatedError((kind,), f"expected {expected}, got null")
+        if kind == "random" and self.count is None:
+            raise KeyProblem((), "random draws need count: the number of values to draw")
+        if self.values is not None:
+            _unique(self.values, "values")
+        if self.linspace is not None and self.linspace[0] == self.linspace[1]:
+            a = self.linspace[0]
+            raise LocatedError(("linspace",), f"start and stop are equal ({a!r}): use values: [{a!r}]")
+        return self
+
+    @property
+    def kind(self) -> AxisKind:
+        """Which of ``values``, ``linspace``, ``random`` gives the values."""
+        return next(k for k in AXIS_KINDS if getattr(self, k) is not None)
+
+
+class SweepFile(_Config):
+    """A sweep definition as written: what to run, before it is expanded into runs."""
+
+    name: Name = Field(description="sweep name, [A-Za-z0-9_-]+: the output folder OUT/<name>/")
+    description: str = Field("", description="free text")
+    base: str = Field(description="the base scenario file, relative to the sweep file (or absolute)")
+    controllers: tuple[str, ...] | None = Field(
+        None,
+        min_length=1,
+        description="names of the base's controllers to run (after overrides), distinct; omitted = all",
+    )
+    seeds: tuple[Annotated[int, Field(ge=0)], ...] | None = Field(
+        None, min_length=1, description="seeds, >= 0, distinct, each applied as the scenario's seed"
+    )
+    repetitions: int | None = Field(None, ge=1, description="n: seeds 0 .. n-1 (instead of seeds)")
+    seed: int = Field(0, ge=0, description="seeds the random axes, >= 0")
+    overrides: tuple[str, ...] = Field((), description="key.path=value items applied to the base, as --set")
+    axes: tuple[AxisSpec, ...] = Field((), description="swept key paths, combined as a grid")
+    metrics: tuple[str, ...] = Field((), description="metric names the report plots; empty = a standard set")
+
+    @model_validator(mode="after")
+    def _consistent(self) -> SweepFile:
+        if self.seeds is not None and self.repetitions is not None:
+            raise KeyProblem(("repetitions",), "give seeds or repetitions, not both")
+        if self.seeds is not None:
+            _unique(self.seeds, "seeds")
+        if self.controllers is not None:
+            _unique(self.controllers, "controllers")
+        keys: list[str] = []
+        for i, axis in enumerate(self.axes):
+            if axis.key in keys:
+                raise LocatedError(("axes", i, "key"), f"{axis.key!r} is already swept by an earlier axis")
+            if axis.key == "seed" and self.seed_list is not None:
+                raise LocatedError(
+                    ("axes", i, "key"), "the seed is swept by seeds/repetitions already: drop one"
+                )
+            keys.append(axis.key)
+        return self
+
+    @property
+    def seed_list(self) -> tuple[int, ...] | None:
+        """The seeds each point runs with (``seeds`` or ``0 .. repetitions-1``); None = the base's."""
+        if self.seeds is not None:
+            return self.seeds
+        if self.repetitions is not None:
+            return tuple(range(self.repetitions))
+        return None
+
+
+def load_sweep_file(path: str | Path) -> tuple[SweepFile, Document]:
+    """Read and validate a sweep file on its own; also return the document (for its lines).
+
+    Raises
+    ------
+    ConfigError
+        Naming the file, the line and the key (``axes[1].linspace``), every problem in line order.
+    """
+    doc = read_yaml_file(path)
+    return validate_document(SweepFile, doc), doc
