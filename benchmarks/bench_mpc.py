@@ -10,8 +10,9 @@ paper's initial-error task (0.1 m behind, 0.5 m/s slow, F_I_d = 5 N, sine of
   (base-class bookkeeping included), ``compute`` = update + solve + map back
   to ``u`` + projection, and OSQP's own ``info.run_time``;
 * the paper controller's step (the baseline of the ratios);
-* a cvxpy re-solve of the same QP (``mpc_reference.ReferenceMpc``, DPP, built
-  once) with Clarabel on the N = 20 loop's states, and with OSQP on a subset;
+* a cvxpy re-solve of the same QP (``mpc_push/controllers/mpc/cvxpy_reference.py``,
+  ``ReferenceMpc``, DPP, built once; what ``type: mpc-cvxpy`` solves each step) with
+  Clarabel on the N = 20 loop's states, and with OSQP on a subset;
 * at N = 20: where the time goes (OSQP C / osqp-python wrapper / our code /
   base class) and what the settings and alternatives tried cost.
 
@@ -44,8 +45,9 @@ if str(ROOT) not in sys.path:  # a script run from a checkout, not an installed 
     sys.path.insert(0, str(ROOT))
 
 from mpc_push.controllers.base import Measurement  # noqa: E402
-from mpc_push.controllers.mpc.controller import MpcController, MpcSettings  # noqa: E402
-from mpc_push.controllers.mpc.reference import ReferenceMpc  # noqa: E402
+from mpc_push.controllers.mpc.controller import MpcController  # noqa: E402
+from mpc_push.controllers.mpc.cvxpy_reference import ReferenceMpc  # noqa: E402
+from mpc_push.controllers.mpc.settings import MpcSettings  # noqa: E402
 from mpc_push.controllers.paper import PaperController  # noqa: E402
 from mpc_push.core import model  # noqa: E402
 from mpc_push.core.model import Params  # noqa: E402
@@ -250,7 +252,7 @@ def main(argv: list[str] | None = None) -> int:
     # -- 3. where the time goes at N = 20 (wrapper timed by wrapping its two calls)
     c = mpc()
     upd, sol, rt = [], [], []
-    prob = c._prob
+    prob = c.solver.prob
     pu, ps = prob.update, prob.solve
 
     def t_update(**kw):
@@ -298,7 +300,7 @@ def main(argv: list[str] | None = None) -> int:
         raw = kw.pop("_raw", False)
         c = mpc(**kw)
         if raw:
-            c._prob = _RawBinding(c._prob)
+            c.solver.prob = _RawBinding(c.solver.prob)
         run = closed_loop(c, args.steps)
         m = c.metrics()
         acc = accuracy(run, shadow)

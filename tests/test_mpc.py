@@ -1,4 +1,5 @@
-"""The OSQP MPC (issue 3): settings, QP assembly, first-move safety, failure policy.
+"""The OSQP MPC (issue 3): settings, QP assembly, first-move safety, failure policy, and the
+cvxpy controller that cross-checks it.
 
 Closed loops run on the rigid truth plant when it is importable, else on the
 in-contact x-model (``discrete_x_model``), which the MPC predicts exactly.
@@ -16,17 +17,13 @@ import pytest
 from pydantic import ValidationError
 
 from mpc_push.controllers.base import Measurement
-from mpc_push.controllers.mpc.controller import (
-    OSQP_NAN_PLACEHOLDER,
-    DecisionLayout,
-    MpcController,
-    MpcProblem,
-    MpcSettings,
-    RowLayout,
-    reference_preview,
-    sampled_z_model,
-)
-from mpc_push.controllers.mpc.reference import ReferenceMpc
+from mpc_push.controllers.mpc.controller import MpcController
+from mpc_push.controllers.mpc.cvxpy_reference import MpcCvxpyController, ReferenceMpc
+from mpc_push.controllers.mpc.layout import DecisionLayout, RowLayout
+from mpc_push.controllers.mpc.preview import reference_preview
+from mpc_push.controllers.mpc.problem import MpcProblem, sampled_z_model
+from mpc_push.controllers.mpc.settings import MpcCvxpySettings, MpcSettings
+from mpc_push.controllers.mpc.status import OSQP_NAN_PLACEHOLDER, STATUS_NAMES
 from mpc_push.core import model
 from mpc_push.core.model import Params
 from mpc_push.core.task import Task
@@ -301,6 +298,69 @@ def test_osqp_path_matches_the_cvxpy_formulation(horizon, constraints):
     assert compared >= 6
 
 
+def cvxpy_settings(**kw: object) -> MpcCvxpySettings:
+    return MpcCvxpySettings.model_validate({"type": "mpc-cvxpy", **kw})
+
+
+@pytest.mark.parametrize("constraints", [{}, {"mass_uncertainty": 0.4}])
+def test_cvxpy_controller_agrees_with_the_osqp_controller_along_its_closed_loop(constraints):
+    """type: mpc-cvxpy runs the loop; at every state it visits, the OSQP path's first move
+    (eps 1e-9 + polish, projected alike) is within 1e-5 max(1, |u|) of the move it applied."""
+    kw = dict(horizon=8, constraints=constraints, solver=TIGHT)
+    cvx = MpcCvxpyController(P, TASK, DT, cvxpy_settings(**kw))
+    fast = MpcController(P, TASK, DT, settings(**kw))
+    x0, v0, tau0 = start_state(dx=-0.1, dv=-0.5)
+    Ad, Bd = model.discrete_x_model(P, DT)
+    x = np.array([x0, v0, *tau0])
+    cvx.reset(0.0, Measurement(x0, v0), tau0)
+    for k in range(40):
+        t = k * DT
+        cmd = cvx.step(t, Measurement(x[0], x[1]))
+        assert np.array_equal(cmd.tau, x[2:])
+        u_fast, _, _ = fast.projection(x, fast.solve_qp(t, x).u0)
+        scale = max(1.0, float(np.abs(u_fast).max()))
+        assert np.abs(cmd.u - u_fast).max() <= 1e-5 * scale, k
+        assert cmd.info["fallback"] == 0.0 and cmd.info["pull_demand"] == 0.0
+        x = Ad @ x + Bd @ cmd.u
+    m = cvx.metrics()
+    assert m["status_solved"] == 40 and m["fallback_total"] == 0
+    assert m["cvxpy_solve_time_us_p50"] > 0 and "osqp_run_time_us_p50" not in m
+    assert all(type(v) is float for v in m.values())
+
+
+def test_cvxpy_controller_falls_back_like_the_osqp_controller():
+    # the unreachable actuator limit of test_unreachable_actuator_limit_is_infeasible_and_falls_back
+    s = dict(constraints={"tau_max": 1.0, "rate_max": 10.0})
+    cvx = MpcCvxpyController(P, TASK, DT, cvxpy_settings(**s))
+    run = closed_loop(cvx, 5, plant="model")
+    m = cvx.metrics()
+    assert m["status_primal_infeasible"] == 5 and m["fallback_paper"] == 5
+    assert np.all(run["pull"] == 0.0)
+
+
+def test_cvxpy_controller_is_selectable_in_a_scenario():
+    from mpc_push.config.scenario import load_scenario, parse_scenario
+    from mpc_push.experiments.runner import build_controller, run_controller
+
+    sc = load_scenario(
+        CONFIGS / "paper_nominal.yaml",
+        ["duration=0.05", "controllers.proto={type: mpc-cvxpy, horizon: 5}"],
+    )
+    assert type(sc.controllers["proto"]) is MpcCvxpySettings
+    assert sc.controllers["proto"].horizon == 5
+    assert parse_scenario(sc.to_yaml()) == sc  # the resolved scenario reads back
+    assert type(build_controller(sc, "proto")) is MpcCvxpyController
+    m = run_controller(sc, "proto").metrics
+    assert m["steps"] == 50 and m["max_pull_demand"] == 0.0 and m["separation_time"] == 0.0
+
+
+@pytest.mark.parametrize("horizon", [1, 3, 5, 6])
+def test_default_plan_fresh_steps_is_capped_as_a_value(horizon):
+    s = settings(horizon=horizon)
+    assert s.plan_fresh_steps == s.fresh_steps == min(5, horizon - 1)
+    assert MpcSettings.model_validate(s.model_dump()) == s  # spelled out, it reads back
+
+
 # ---------------------------------------------------------------------------
 # First move safety
 # ---------------------------------------------------------------------------
@@ -333,8 +393,8 @@ def test_inaccurate_first_move_is_projected_and_recorded():
     """A solver that meets bounds only loosely: the raw first move is off by up to 5e3 N/s."""
     ctrl = MpcController(P, TASK, DT, settings(horizon=10))
     rng = np.random.default_rng(11)
-    real_solve = ctrl._prob.solve
-    w0 = ctrl.qp.layout.w_at(0)
+    real_solve = ctrl.solver.prob.solve
+    w0 = ctrl.problem.layout.w_at(0)
 
     def sloppy(raise_error):
         res = real_solve(raise_error=raise_error)
@@ -342,7 +402,7 @@ def test_inaccurate_first_move_is_projected_and_recorded():
         xs[w0] += rng.normal(0.0, 100.0, 2)  # scaled: 100 * (31.6 m/s^3, 50 N/s)
         return _fake_result(xs, res.y)
 
-    ctrl._prob.solve = sloppy
+    ctrl.solver.prob.solve = sloppy
     run = closed_loop(ctrl, 300, dx=-0.1, dv=-0.5, plant="model")
     m = ctrl.metrics()
     assert m["projections"] > 10 and m["raw_violation_first_max_N"] > 0.1
@@ -357,7 +417,7 @@ def test_projection_is_the_closest_safe_input():
     for _ in range(50):
         _, x = random_state(rng)
         u = rng.normal(0.0, 3000.0, 2)
-        up, projected = ctrl._project(x, u)
+        up, projected, _ = ctrl.projection(x, u)
         F1, F2 = model.contact_forces(Ad @ x + Bd @ up, P)
         assert F1 >= 0.2 and -F2 >= 0.2
         if not projected:
@@ -426,7 +486,7 @@ def test_bad_solver_output_uses_the_shifted_plan_then_the_paper_law(bad):
     x = np.array([x0, v0, *tau0])
     for k in range(30):  # a good start: plans exist
         x = Ad @ x + Bd @ ctrl.step(k * DT, Measurement(x[0], x[1])).u
-    real_solve = ctrl._prob.solve
+    real_solve = ctrl.solver.prob.solve
 
     def broken(raise_error):
         assert raise_error is False  # passed explicitly
@@ -444,7 +504,7 @@ def test_bad_solver_output_uses_the_shifted_plan_then_the_paper_law(bad):
             raise osqp.OSQPException(7)
         return _fake_result(xs, ys)
 
-    ctrl._prob.solve = broken
+    ctrl.solver.prob.solve = broken
     kinds = []
     for k in range(30, 36):
         cmd = ctrl.step(k * DT, Measurement(x[0], x[1]))
@@ -457,7 +517,7 @@ def test_bad_solver_output_uses_the_shifted_plan_then_the_paper_law(bad):
     assert m[key] == 6
     assert m["fallback_shifted_plan"] == 3 and m["fallback_paper"] == 3
     # the solver recovers when it works again, from a zero (reference) warm start
-    ctrl._prob.solve = real_solve
+    ctrl.solver.prob.solve = real_solve
     cmd = ctrl.step(36 * DT, Measurement(x[0], x[1]))
     assert cmd.info["fallback"] == 0.0 and cmd.info["status"] == 1.0
 
@@ -514,8 +574,6 @@ def test_bad_first_measurement_holds_the_forces():
 def test_every_osqp_status_has_a_metric_name():
     import osqp
 
-    from mpc_push.controllers.mpc.controller import STATUS_NAMES
-
     for status in osqp.SolverStatus:
         assert int(status) in STATUS_NAMES
     m = MpcController(P, TASK, DT).metrics()
@@ -557,7 +615,7 @@ def test_initial_error_converges_without_separation_or_pull():
 def test_block_boundaries_do_not_change_the_commands():
     a = MpcController(P, TASK, DT, settings(horizon=10))
     b = MpcController(P, TASK, DT, settings(horizon=10))
-    b._block = 37  # many rebuilds
+    b.reference.steps = 37  # many rebuilds
     ra = closed_loop(a, 200, dx=0.02, plant="model")
     rb = closed_loop(b, 200, dx=0.02, plant="model")
     assert np.allclose(np.array(ra["u"]), np.array(rb["u"]), rtol=1e-6, atol=1e-6)
@@ -603,8 +661,6 @@ def test_metrics_and_info_are_plain_floats():
 
 
 def test_mass_cases_are_the_true_contact_forces_of_both_extremes():
-    from mpc_push.controllers.mpc.controller import MpcProblem
-
     dm = 0.4
     qp = MpcProblem(P, DT, settings(constraints={"mass_uncertainty": dm}))
     assert qp.rows.n_mass == 2 and len(qp.mass_cases) == 2

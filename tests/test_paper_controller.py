@@ -103,3 +103,20 @@ def test_delay_compensation_is_validated() -> None:
 
     with pytest.raises(ValidationError, match="greater than or equal to 0"):
         PaperSettings(delay_compensation=-1)
+
+
+def test_law_is_the_step_without_state() -> None:
+    ctrl = PaperController(P, TASK, DT, PaperSettings(planner="actual"))
+    x0 = (0.01, float(TASK.reference(0.0).v))
+    tau0 = model.rest_actuator_forces(*x0, P)
+    x = np.array([*x0, *tau0])
+    ctrl.reset(0.0, Measurement(*x0), tau0)
+    u_law, info_law = ctrl.law(0.0, x, Measurement(*x0))
+    u_again, _ = ctrl.law(0.0, x, Measurement(*x0))
+    assert np.array_equal(u_law, u_again)  # nothing changed
+    cmd = ctrl.step(0.0, Measurement(*x0))
+    assert np.array_equal(cmd.u, u_law)
+    assert {k: cmd.info[k] for k in info_law} == info_law
+    # any state, e.g. one the caller predicted: tau comes from x, not from the controller
+    y = x + np.array([0.0, 0.0, 1.0, -1.0])
+    assert not np.array_equal(ctrl.law(0.0, y, Measurement(*x0))[0], u_law)

@@ -1,7 +1,8 @@
 """Controllers behind one interface (:class:`~mpc_push.controllers.base.Controller`).
 
-``paper`` (the paper's decoupling law and force planner) and ``mpc`` (OSQP).
-The MPC's solver is imported only when ``MpcController`` is first used.
+``paper`` (the paper's decoupling law and force planner), ``mpc`` (OSQP) and
+``mpc-cvxpy`` (the same MPC's QP in cvxpy).  The MPC's solvers are imported
+only when ``MpcController`` or ``MpcCvxpyController`` is first used.
 """
 
 from __future__ import annotations
@@ -17,6 +18,7 @@ __all__ = [
     "Controller",
     "Measurement",
     "MpcController",
+    "MpcCvxpyController",
     "MpcSettings",
     "PaperController",
     "PaperSettings",
@@ -28,4 +30,8 @@ def __getattr__(name: str) -> Any:
         from mpc_push.controllers.mpc.controller import MpcController
 
         return MpcController
+    if name == "MpcCvxpyController":
+        from mpc_push.controllers.mpc.cvxpy_reference import MpcCvxpyController
+
+        return MpcCvxpyController
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

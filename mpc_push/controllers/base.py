@@ -44,9 +44,6 @@ class Measurement:
     F1: float = math.nan
     F2: float = math.nan
 
-    def is_finite(self) -> bool:
-        return math.isfinite(self.x_o) and math.isfinite(self.v_o)
-
 
 @dataclass(frozen=True)
 class Command:
@@ -67,6 +64,33 @@ class Command:
     info: dict[str, float] = field(default_factory=dict)
 
 
+@dataclass(frozen=True, slots=True)
+class NextForces:
+    """The model's contact forces one period ahead: ``[F1, F2] = Fx x + Fu u``.
+
+    ``F1 = C2 x`` and ``F2 = m_o x_o'' - F1`` with ``x_o'' = T*[2] x`` (eq. 6, 1),
+    both at ``x[k+1] = Ad x + Bd u`` with ``u`` held over the period.
+
+    Attributes
+    ----------
+    Fx : ndarray, shape (2, 4)
+        State part.
+    Fu : ndarray, shape (2, 2)
+        Input part.
+    """
+
+    Fx: Array
+    Fu: Array
+
+    @classmethod
+    def of(cls, params: Params, dt: float) -> NextForces:
+        """The map of the in-contact model ``params`` sampled at ``dt``."""
+        Ad, Bd = model.discrete_x_model(params, dt)
+        C2 = model.output_matrix(params)[1]
+        F_of_x = np.vstack([C2, params.mo * model.T_star(params)[2] - C2])
+        return cls(Fx=F_of_x @ Ad, Fu=F_of_x @ Bd)
+
+
 class Controller(ABC):
     """Base class of every controller; subclasses implement :meth:`_compute`."""
 
@@ -79,14 +103,10 @@ class Controller(ABC):
         self.task = task
         self.dt = float(dt)
         self._Ad, self._Bd = model.discrete_x_model(params, dt)
-        self._C = model.output_matrix(params)
         self._K, self._beta = model.decoupling_gains(params)
         self._T = model.T_star(params)
-        # Model-predicted contact forces one period ahead, [F1, F2] = Fx x + Fu u:
-        # F1 = C2 x, F2 = m_o x_o'' - F1 with x_o'' = T*[2] x, both at x[k+1] = Ad x + Bd u.
-        F_of_x = np.vstack([self._C[1], params.mo * self._T[2] - self._C[1]])
-        self._pred_Fx = F_of_x @ self._Ad
-        self._pred_Fu = F_of_x @ self._Bd
+        #: the model-predicted contact forces one period ahead (logged as ``pull_demand``)
+        self.next_forces = NextForces.of(params, dt)
         self._tau = np.zeros(2)
         self._k = 0
         self._delay = 0
@@ -139,8 +159,9 @@ class Controller(ABC):
                 f"{self.type} controller produced a non-finite command {u!r} at step {self._k}, t = {t:.6g} s"
             )
         if finite:  # model-predicted contact forces one period ahead
-            F1n, F2n = (self._pred_Fx @ x + self._pred_Fu @ u).tolist()
-            info["pull_demand"] = max(F2n, -F1n, 0.0)
+            nf = self.next_forces
+            F1n, F2n = (nf.Fx @ x + nf.Fu @ u).tolist()
+            info["pull_demand"] = model.pull_demand(F1n, F2n)
         else:
             info["pull_demand"] = math.nan
         tau = self._tau

@@ -76,7 +76,31 @@ class PaperController(Controller):
         self._kf = -self.settings.force_pole
         self.set_delay_compensation(self.settings.delay_compensation)
 
-    def _compute(self, t: float, x: Array, measurement: Measurement) -> tuple[Array, dict[str, float]]:
+    def law(self, t: float, x: Array, measurement: Measurement) -> tuple[Array, dict[str, float]]:
+        """Evaluate the control law (eq. 15-21) at time ``t`` for the model state ``x``.
+
+        It reads only the controller's constants (model, gains, task, settings)
+        and changes nothing; ``tau`` is taken from ``x``.  So another controller
+        may evaluate it for any state, e.g. one it predicted (the MPC's
+        fallback does).  :meth:`step` applies it to the measured state.
+
+        Parameters
+        ----------
+        t : float
+            Time [s]: the reference and ``F_I_d`` are taken there.
+        x : ndarray, shape (4,)
+            Model state ``[x_o, v_o, tau1, tau2]``.
+        measurement : Measurement
+            Only its ``F1`` is used, with ``force_feedback: measured`` (when finite).
+
+        Returns
+        -------
+        u : ndarray, shape (2,)
+            The actuator force rates [N/s].
+        info : dict
+            ``F1_d`` (the planner's force [N]), ``F_I_d`` [N], and the
+            decoupled inputs ``v1`` [m/s^3], ``v2`` [N/s].
+        """
         p, s = self.params, self.settings
         z1, z2, z3, z4 = (self._T @ x).tolist()
         xd, vd, ad, jd = self.task.reference_at(t)
@@ -93,3 +117,6 @@ class PaperController(Controller):
         v2 = (plan.dF1_d if s.feedforward else 0.0) + self._kf * (plan.F1_d - F1)
         u = self._K @ x + self._beta @ np.array([v1, v2])
         return u, {"F1_d": plan.F1_d, "F_I_d": FId, "v1": v1, "v2": v2}
+
+    def _compute(self, t: float, x: Array, measurement: Measurement) -> tuple[Array, dict[str, float]]:
+        return self.law(t, x, measurement)

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 from pydantic import BaseModel
 
 from mpc_push.controllers.base import Controller
-from mpc_push.controllers.mpc.settings import MpcSettings
+from mpc_push.controllers.mpc.settings import MpcCvxpySettings, MpcSettings
 from mpc_push.controllers.paper import PaperSettings
 
 
@@ -61,6 +61,13 @@ CONTROLLER_TYPES: tuple[ControllerType, ...] = (
         "mpc_push.controllers.mpc.controller",
         "MpcController",
         "MPC on the decoupled model, OSQP, push-only constraints hard",
+    ),
+    ControllerType(
+        "mpc-cvxpy",
+        MpcCvxpySettings,
+        "mpc_push.controllers.mpc.cvxpy_reference",
+        "MpcCvxpyController",
+        "the same MPC with its QP written readably in cvxpy (Clarabel): slow, for prototyping QP changes",
     ),
 )
 

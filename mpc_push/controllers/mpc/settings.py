@@ -1,12 +1,14 @@
 """Settings of the MPC controller: the YAML ``type: mpc`` block, validated.
 
 Pure pydantic: reading a scenario imports this module, never the solver.
-The controller that uses them is :mod:`mpc_push.controllers.mpc.controller`.
+The controllers that use them are :mod:`mpc_push.controllers.mpc.controller`
+(``type: mpc``, OSQP) and :mod:`mpc_push.controllers.mpc.cvxpy_reference`
+(``type: mpc-cvxpy``, the same settings).
 """
 
 from __future__ import annotations
 
-from typing import Annotated, Literal
+from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
@@ -45,7 +47,8 @@ class MpcWeights(_Frozen):
     )
     grip_l1: PositiveFloat = Field(
         500.0,
-        description="exact L1 penalty on each grip slack, per step [1/N]; see the module notes",
+        description="exact L1 penalty on each grip slack, per step [1/N]; "
+        "see mpc_push/controllers/mpc/problem.py",
     )
     grip_quadratic: NonNegativeFloat = Field(
         0.1, description="small quadratic penalty on each grip slack, per step [1/N^2]"
@@ -80,7 +83,9 @@ class MpcSolverSettings(_Frozen):
     eps_abs: PositiveFloat = Field(1e-3, description="absolute tolerance [scaled units]")
     eps_rel: NonNegativeFloat = Field(1e-3, description="relative tolerance [-]")
     max_iter: int = Field(200, ge=1, description="iteration limit per solve [-]")
-    polish: bool = Field(False, description="polish the ADMM solution (about 1.6x time, near-exact)")
+    polish: bool = Field(
+        False, description="polish the ADMM solution (near-exact, slower: benchmarks/bench_mpc.py)"
+    )
     time_limit: NonNegativeFloat = Field(0.0, description="wall-time limit per solve [s]; 0 = none")
     rho: PositiveFloat | None = Field(None, description="ADMM step size rho [-]; null = OSQP's default")
     adaptive_rho: bool = Field(True, description="let OSQP adapt rho (refactorises when it does)")
@@ -149,10 +154,23 @@ class MpcSettings(_Frozen):
         "and commands [control periods]; 0 = none",
     )
 
+    @model_validator(mode="before")
+    @classmethod
+    def _cap_default_fresh_steps(cls, data: Any) -> Any:
+        # The default plan_fresh_steps (5) cannot apply to a horizon of 5 or less: it is
+        # capped at horizon - 1 here, as a value, so that the resolved settings (which spell
+        # every key out) read back (the capped value is what the controller uses anyway).
+        if isinstance(data, dict) and "plan_fresh_steps" not in data:
+            horizon = data.get("horizon")
+            default = cls.model_fields["plan_fresh_steps"].default
+            if type(horizon) is int and 1 <= horizon <= default:
+                return {**data, "plan_fresh_steps": horizon - 1}
+        return data
+
     @model_validator(mode="after")
     def _fresh_within_horizon(self) -> MpcSettings:
         # A plan has N steps: reusing it N or more steps on is impossible.  Set
-        # explicitly, that is an error; the default is capped (see fresh_steps).
+        # explicitly, that is an error; the default is capped (above, and in fresh_steps).
         if "plan_fresh_steps" in self.model_fields_set and self.plan_fresh_steps >= self.horizon:
             raise ValueError(
                 f"plan_fresh_steps must be < horizon ({self.horizon}), got {self.plan_fresh_steps}"
@@ -163,3 +181,17 @@ class MpcSettings(_Frozen):
     def fresh_steps(self) -> int:
         """``plan_fresh_steps`` capped at ``horizon - 1`` (only the default can exceed it)."""
         return min(self.plan_fresh_steps, self.horizon - 1)
+
+
+class MpcCvxpySettings(MpcSettings):
+    """Settings of the cvxpy MPC (YAML: ``type: mpc-cvxpy``): every key of ``type: mpc``.
+
+    The same QP written readably in cvxpy and solved by Clarabel each step
+    (:mod:`mpc_push.controllers.mpc.cvxpy_reference`): slow, for prototyping
+    a change to the QP.  Of ``solver``, only ``accept_inaccurate`` applies;
+    the other keys are OSQP's and are ignored.
+    """
+
+    type: Literal["mpc-cvxpy"] = Field(  # type: ignore[assignment]
+        "mpc-cvxpy", description="controller kind: the MPC's QP in cvxpy (slow, readable)"
+    )

@@ -1,0 +1,524 @@
+"""The MPC's quadratic program: the sampled z-model, the cost, the rows; built once.
+
+Prediction model (docs/design.md §3)
+------------------------------------
+The decoupled coordinates ``z = T* x = [x_o, x_o', x_o'', F_1]`` with the
+decoupled input ``v`` (``u = K x + Phi^-1 v``, eq. 15).  The loop is sampled
+and holds ``u`` (not ``v``) over the period, so the prediction uses
+:func:`mpc_push.core.model.discrete_z_model_sampled`: ``z[k+1] = Az z[k] + Bz v[k]``
+is *exact* for the in-contact model, not an approximation of the continuous
+chains.  Entries of ``Az``/``Bz`` below 1e-14 are dropped: they are the
+round-off of exact zeros (``z3[k+1]`` does not depend on ``z1[k]``, ``z2[k]``
+or ``z4[k]``, and ``z4[k+1]`` not on ``z1[k]``, ``z2[k]``: the drift terms
+``L_f^3 h1``, ``L_f h2`` depend on ``z2``, ``z3`` only and their sample-time
+values cancel in the held ``u``).
+
+Constraints
+-----------
+Every constrained quantity is linear in ``(z, v)``:
+
+* hard, at every predicted step ``k = 1..N``: ``F1 = z4 >= F_min`` and
+  ``-F2 = z4 - m_o z3 >= F_min`` (``+ back_off`` at ``k = 1``);
+* soft grip ``F_I = min(F1, -F2) >= F_I_d``: one slack per step,
+  ``z4 + s >= G``, ``z4 - m_o z3 + s >= G``, ``0 <= s <= G - P`` with
+  ``G = max(F_I_d, P)`` and ``P`` the push-only bound above, so ``s`` is
+  exactly the grip deficit ``(F_I_d - F_I)+`` and its upper bound *is* the
+  hard push-only constraint (two rows per step fewer than writing it apart);
+  penalised by ``grip_l1 * s + grip_quadratic * s^2`` per step;
+* optional robustness to the object mass (``constraints.mass_uncertainty = D``),
+  see :func:`mass_cases`: the push-only and grip rows are written for
+  ``d = +D`` and ``d = -D`` (two rows each per step, the same slack);
+* optional actuator limits: ``tau = rows 3-4 of T*^-1 z`` (``k = 1..N``) and
+  ``u = K T*^-1 z + Phi^-1 v`` (``k = 0..N-1``), both ``|.| <= limit``.
+
+The variables and rows are laid out in :mod:`.layout`, scaled as described
+there; the right-hand sides come from the reference preview (:mod:`.preview`).
+
+Cost and force objective
+------------------------
+``J = sum_{k=1}^{N-1} |e_k|_Q^2 + |e_N|_{P_f}^2 + sum_{k=0}^{N-1} |w_k|_R^2 + grip penalty``
+with ``e = z - z_ref`` and ``w = v - v_ref`` (error coordinates),
+``Q = diag(position, velocity, acceleration, force)``, ``R = diag(input)`` and
+``P_f`` the solution of the discrete Riccati equation of ``(Az, Bz, Q, R)``.
+With ``P_f`` the MPC *is* the infinite-horizon LQR whenever no constraint is
+active, whatever ``N``: the horizon only has to see the constraints coming,
+not to stabilise.  The default weights weight each derivative of the motion
+error equally at ``w0 = sqrt(1000) = 31.6 rad/s`` (LQR poles ``-31.6``,
+``-22.4 +- 22.4j``) and put the force loop at ``-50 rad/s`` (the paper's
+force pole).
+
+Force objective: **track the planner's F1_d** (eq. 21 with the *reference*
+acceleration), with a deliberately weak weight, and let the soft grip pair in
+the *predicted* acceleration do the accurate work.  Why this and not "minimise
+squeeze under the grip constraints":
+
+1. The tracking term is quadratic in ``z4`` with a fixed reference, so ``P``
+   is constant, ``q`` is constant (error coordinates) and the QP is strictly
+   convex in every variable: only ``l``/``u`` change per step and the ADMM
+   iterates converge fast.  Minimising squeeze is *linear* in ``z4``
+   (``min z4`` at given ``z3``): an LP-like face on which ADMM needs many more
+   iterations and the optimum is not unique where the push-only row binds.
+2. On the nominal path ``z3 = a_d`` and the desired planner is exact
+   (``F_I = F_I_d``), so tracking it costs nothing there.
+3. Off nominal, the grip pair is ``z4 >= F_I_d + m_o max(z3, 0)``: eq. 21 with
+   the *predicted* acceleration (the 'actual' planner), enforced exactly by the
+   L1 penalty; ``F1 >= 0``, ``F2 <= 0`` are hard.  So the MPC has the accuracy
+   of the 'desired' planner where the motion tracks and the safety of the
+   'actual' planner where it does not.  The price: while the motion is being
+   corrected against ``a_d`` (``z3 < a_d`` with ``a_d > 0``, or the mirror
+   case), tracking ``F1_d`` squeezes by ``m_o |z3 - a_d|`` more than the grip
+   needs; the weight is kept weak (``force * m_o^2`` comparable to
+   ``acceleration``) so that this does not slow the motion correction.
+
+L1 weight versus the constraint multiplier
+------------------------------------------
+The L1 penalty is exact (the soft QP has the hard QP's solution, zero slack)
+whenever ``grip_l1`` exceeds the multipliers ``lambda_k`` of the hard grip
+rows (their sum at a step; normally only the weaker palm's row is active).
+``lambda_k`` is the sensitivity of the optimal cost to raising ``F_I_d`` at
+step ``k`` alone, so it is bounded by the marginal cost of one feasible
+correction.  Raise ``z4`` at step ``k`` only, by ``delta``, through
+``v2[k-1] += delta/dt``, ``v2[k] -= delta/dt``: ``v2`` moves nothing but
+``z4``, ``z4`` feeds nothing back, and a larger ``z4`` only relaxes the push
+and grip rows, so (without actuator limits)
+
+    lambda_k <= 2 force |e4_k| + (2 input_v2 / dt) |w2_{k-1} - w2_k|
+
+(at ``k = N`` the terminal cost's ``2 (P_f e_N)_4`` replaces the first term).
+The first term dominates: the multiplier grows with the deviation of ``F1``
+from the planner's ``F1_d`` that the motion needs.  Measured (``grip_dual_*``
+in :meth:`~.controller.MpcController.metrics`, clipped at ``grip_l1``):
+nominal run p99 2e-4 /N; initial-error run (0.1 m, 0.5 m/s) peak 69 /N while
+``|e4|`` reaches ~35 N, as the bound says.  The default ``grip_l1 = 500 /N``
+is 7x that and covers ``|e4|`` up to ~250 N; at 20 /N the same run let
+``F_I`` drop to 0.01 N during the transient.  The one place where the
+penalty is meant *not* to be exact is a start from zero force: there the
+cheapest correction is a 5 N step inside one period, costing
+``2 input_v2 F_I_d / dt^2 ~ 4e3 /N`` (measured 3.99e3 with a 1e4 penalty);
+``grip_l1`` below that makes the start a ramp of a few milliseconds (F_I at
+99 % after ~3 ms, |u| <= 3.6 kN/s) instead of a jump — why the grip is soft.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.linalg
+import scipy.sparse as sp
+
+from mpc_push.controllers.base import Array
+from mpc_push.controllers.mpc.layout import DecisionLayout, RowLayout, Scales
+from mpc_push.controllers.mpc.preview import Preview
+from mpc_push.controllers.mpc.settings import MpcSettings
+from mpc_push.core import model
+from mpc_push.core.model import Params
+from mpc_push.errors import ParameterError
+
+#: Entries of the sampled z-model below this are round-off of exact zeros.
+_ZERO_TOL = 1e-14
+
+
+def sampled_z_model(params: Params, dt: float) -> tuple[Array, Array]:
+    """``(Az, Bz)`` of the sampled loop with round-off zeros removed (see the module notes)."""
+    Az, Bz = model.discrete_z_model_sampled(params, dt)
+    Az = np.where(np.abs(Az) < _ZERO_TOL, 0.0, Az)
+    Bz = np.where(np.abs(Bz) < _ZERO_TOL, 0.0, Bz)
+    return Az, Bz
+
+
+def terminal_cost(Az: Array, Bz: Array, scales: Scales) -> Array:
+    """``P_f`` in scaled coordinates: the DARE of the scaled model with ``Q = R = I``."""
+    As = (Az * scales.state[None, :]) / scales.state[:, None]
+    Bs = (Bz * scales.input[None, :]) / scales.state[:, None]
+    Pf = scipy.linalg.solve_discrete_are(As, Bs, np.eye(4), np.eye(2))
+    return 0.5 * (Pf + Pf.T)
+
+
+def mass_cases(params: Params, D: float) -> tuple[tuple[float, float], ...]:
+    """Coefficients ``(c1, c2)`` of ``z3`` in ``F1 = z4 + c1 z3``, ``-F2 = z4 + c2 z3`` per mass case.
+
+    With a true object mass ``m_o + d`` the model state ``z`` has the true
+    acceleration ``a = z3 m / (m + d)`` and the true forces
+    ``F1 = z4 + m1 z3 d / (m + d)`` and
+    ``-F2 = F1 - (m_o + d) a = z4 + z3 (m1 d - (m_o + d) m) / (m + d)``,
+    linear in ``z`` for each ``d``.  ``D = 0`` trusts the model: the one case
+    ``(0, -m_o)``, exactly.  ``D > 0`` gives the two extremes ``d = +D, -D``.
+    The first-move projection (:mod:`.projection`) stays on the model's own
+    forces.  Measured: on ``model_mismatch`` and the mass sweep the robust rows
+    remove the MPC's separations up to ``|d| <= D`` at the price of a larger
+    squeeze (``F_I`` above ``F_I_d``).
+
+    Raises
+    ------
+    ParameterError
+        If ``D >= m_o``.
+    """
+    if D >= params.mo:
+        raise ParameterError(
+            f"constraints.mass_uncertainty: must be < the model's object mass {params.mo!r} kg, got {D!r}"
+        )
+    m = params.m
+    return tuple(
+        (0.0, -params.mo)  # the model's own case, exactly
+        if d == 0.0
+        else (params.m1 * d / (m + d), (params.m1 * d - (params.mo + d) * m) / (m + d))
+        for d in ((0.0,) if D == 0.0 else (D, -D))
+    )
+
+
+class MpcProblem:
+    """The scaled error-coordinate QP: matrices once, right-hand sides per block.
+
+    ``P``, ``q``, ``A`` are fixed; :meth:`bound_table` gives the reference
+    part of ``l``, ``u`` for a block of steps and :attr:`Mx` the
+    measured-state part of the ``x0`` rows (``l[x0] += Mx @ x``).
+
+    Parameters
+    ----------
+    params : Params
+        The model the MPC believes.
+    dt : float
+        Control period [s].
+    settings : MpcSettings
+        Horizon, weights and constraints.
+    """
+
+    def __init__(self, params: Params, dt: float, settings: MpcSettings) -> None:
+        self.params, self.dt, self.settings = params, float(dt), settings
+        N = settings.horizon
+        c = settings.constraints
+        self.N = N
+        self.layout = DecisionLayout(N)
+        #: (coefficient of z3 in F1, coefficient of z3 in -F2) per mass case, natural units
+        self.mass_cases = mass_cases(params, c.mass_uncertainty)
+        self.rows = RowLayout(N, c.tau_max is not None, c.rate_max is not None, len(self.mass_cases))
+        self.scales = sc = Scales.from_weights(settings.weights)
+        self.Az, self.Bz = sampled_z_model(params, dt)
+        Se, Sw = sc.state, sc.input
+        self.As = (self.Az * Se[None, :]) / Se[:, None]
+        self.Bs = (self.Bz * Sw[None, :]) / Se[:, None]
+        self.Pf = terminal_cost(self.Az, self.Bz, sc)
+        self.T = model.T_star(params)
+        self.Ti = model.T_star_inv(params)
+        self.K, self.beta = model.decoupling_gains(params)
+        #: coefficient of e~3 in the model's -F2 rows (scaled): m_o S_a / S_F
+        self.mu = params.mo * Se[2] / sc.slack
+        self.P, self.q = self._cost()
+        self.A = self._constraints()
+        # measured-state part of the x0 rows:  e~_0 = Te x - zr_0/Se
+        Te = self.T / Se[:, None]
+        Mx = [self.As @ Te]
+        if c.rate_max is not None:
+            Mx.append(-self.K / c.rate_max)
+        self.Mx = np.vstack(Mx)
+
+    # -- matrices -----------------------------------------------------------
+    def _cost(self) -> tuple[sp.csc_matrix, Array]:
+        N, L, w = self.N, self.layout, self.settings.weights
+        blocks = [
+            sp.identity(4 * (N - 1)),
+            sp.csc_matrix(self.Pf),
+            sp.identity(2 * N),
+            sp.identity(N) * (w.grip_quadratic * self.scales.slack**2),
+        ]
+        H = sp.block_diag(blocks, format="csc")
+        q = np.zeros(L.n)
+        q[L.s] = w.grip_l1 * self.scales.slack
+        # OSQP minimises 1/2 x'Px + q'x; with P = 2H its objective is J itself.
+        return sp.triu(2.0 * H, format="csc"), q
+
+    def _constraints(self) -> sp.csc_matrix:
+        N, L, R = self.N, self.layout, self.rows
+        c = self.settings.constraints
+        Se, Sw = self.scales.state, self.scales.input
+        rows: list[int] = []
+        cols: list[int] = []
+        vals: list[float] = []
+
+        def put(r0: int, c0: int, M: Array) -> None:
+            M = np.atleast_2d(M)
+            ii, jj = np.nonzero(M)
+            rows.extend((r0 + ii).tolist())
+            cols.extend((c0 + jj).tolist())
+            vals.extend(M[ii, jj].tolist())
+
+        eye4 = np.eye(4)
+        # dynamics
+        for k in range(N):
+            r0 = R.dyn0.start if k == 0 else R.dyn.start + 4 * (k - 1)
+            put(r0, L.e_at(k + 1).start, eye4)
+            put(r0, L.w_at(k).start, -self.Bs)
+            if k > 0:
+                put(r0, L.e_at(k).start, -self.As)
+        # rate limits u_k = K Ti z_k + beta v_k, rows scaled by 1/rate_max
+        if c.rate_max is not None:
+            KTiS = (self.K @ self.Ti) * Se[None, :] / c.rate_max
+            bSw = self.beta * Sw[None, :] / c.rate_max
+            for k in range(N):
+                r0 = R.rate0.start if k == 0 else R.rate.start + 2 * (k - 1)
+                put(r0, L.w_at(k).start, bSw)
+                if k > 0:
+                    put(r0, L.e_at(k).start, KTiS)
+        S3, SF = self.scales.state[2], self.scales.slack  # z3 -> scaled force units: c S3 / SF
+        for k in range(1, N + 1):
+            e0 = L.e_at(k).start
+            s0 = L.s_at(k)  # one slack for all rows of a step: F_I = min(F1, -F2)
+            for j, (c1, c2) in enumerate(self.mass_cases):
+                r1 = R.grip1.start + j * N + k - 1
+                r2 = R.grip2.start + j * N + k - 1
+                put(r1, e0, np.array([[0.0, 0.0, c1 * S3 / SF, 1.0]]))
+                put(r2, e0, np.array([[0.0, 0.0, c2 * S3 / SF, 1.0]]))
+                put(r1, s0, np.array([[1.0]]))
+                put(r2, s0, np.array([[1.0]]))
+            put(R.slack.start + k - 1, s0, np.array([[1.0]]))
+            if c.tau_max is not None:
+                put(R.tau.start + 2 * (k - 1), e0, self.Ti[2:4] * Se[None, :] / c.tau_max)
+        return sp.csc_matrix((vals, (rows, cols)), shape=(R.m, L.n))
+
+    # -- right-hand sides ---------------------------------------------------
+    def bound_table(self, pv: Preview, steps: int) -> tuple[Array, Array, Array]:
+        """Reference part of ``(l, u)`` for control steps ``i = 0..steps-1`` of ``pv``.
+
+        Parameters
+        ----------
+        pv : Preview
+            At least ``steps + N`` steps of the reference.
+        steps : int
+            Number of control steps to tabulate.
+
+        Returns
+        -------
+        L, U : ndarray, shape (steps, m)
+            Lower and upper bounds without the ``Mx x`` part of the ``x0`` rows.
+        C : ndarray, shape (steps, 2)
+            ``beta v_ref_0`` of each step (for mapping the first move back to ``u``).
+        """
+        N, R = self.N, self.rows
+        c = self.settings.constraints
+        Se, SF = self.scales.state, self.scales.slack
+        B, m = steps, R.m
+        Lt = np.empty((B, m))
+        Ut = np.empty((B, m))
+        idx = np.arange(B)[:, None] + np.arange(N)[None, :]  # (B, N): i + k, k = 0..N-1
+        zr, vr, FI = pv.z, pv.v, pv.F_I_d
+        ds = pv.d / Se[None, :]  # scaled residuals
+        # dynamics: k = 0 gets d~_0 - A~ zr_0/Se (+ A~ Te x per step), k >= 1 gets d~_k
+        c0 = ds[:B] - (zr[:B] / Se[None, :]) @ self.As.T
+        Lt[:, R.dyn0] = c0
+        Ut[:, R.dyn0] = c0
+        dk = ds[idx[:, 1:]].reshape(B, -1)
+        Lt[:, R.dyn] = dk
+        Ut[:, R.dyn] = dk
+        if c.rate_max is not None:
+            rm = c.rate_max
+            # u_k reference part: K Ti zr_k + beta vr_k; at k = 0 the K x term is per step,
+            # and K Ti (Se e~_0) = K x - K Ti zr_0 puts the zr_0 part back here:
+            ref_k = (zr[:-1] @ (self.K @ self.Ti).T + vr @ self.beta.T) / rm  # (n, 2)
+            r0 = (vr[:B] @ self.beta.T) / rm
+            Lt[:, R.rate0] = -1.0 - r0
+            Ut[:, R.rate0] = 1.0 - r0
+            rk = ref_k[idx[:, 1:]].reshape(B, -1)
+            Lt[:, R.rate] = -1.0 - rk
+            Ut[:, R.rate] = 1.0 - rk
+        kk = idx + 1  # predicted steps k = 1..N
+        z3, z4 = zr[kk, 2], zr[kk, 3]
+        # push-only P and grip G on F1 and -F2 of each mass case, natural units (B, N):
+        push = np.full((B, N), c.F_min)
+        push[:, 0] += c.back_off
+        grip = np.maximum(FI[kk], push)
+        # (written as grip - (z4 + c z3): with the model's mass case this is bit for bit the
+        # nominal row, so mass_uncertainty = 0 reproduces the nominal QP exactly)
+        Lt[:, R.grip1] = np.hstack([(grip - (z4 + c1 * z3)) / SF for c1, _ in self.mass_cases])
+        Lt[:, R.grip2] = np.hstack([(grip - (z4 + c2 * z3)) / SF for _, c2 in self.mass_cases])
+        Ut[:, R.grip] = np.inf
+        Lt[:, R.slack] = 0.0
+        Ut[:, R.slack] = (grip - push) / SF
+        if c.tau_max is not None:
+            tm = c.tau_max
+            tr = (zr[kk] @ self.Ti[2:4].T).reshape(B, -1) / tm
+            Lt[:, R.tau] = -1.0 - tr
+            Ut[:, R.tau] = 1.0 - tr
+        C = vr[:B] @ self.beta.T
+        return Lt, Ut, C
+
+    def push_rows_matrix(self) -> Array:
+        """Dense ``D`` with ``D e~ = [F1_k, -F2_k]`` deviations (scaled by S_F), ``k = 1..N``."""
+        N = self.N
+        D = np.zeros((2 * N, 4 * N))
+        for k in range(N):
+            D[k, 4 * k + 3] = 1.0
+            D[N + k, 4 * k + 3] = 1.0
+            D[N + k, 4 * k + 2] = -self.mu
+        return D
+
+    def push_bounds(self, pv: Preview, steps: int) -> Array:
+        """``(steps, 2N)``: the push-only bound ``F_min`` on ``D e~`` (no back-off), scaled."""
+        N, p, F_min = self.N, self.params, self.settings.constraints.F_min
+        kk = np.arange(steps)[:, None] + np.arange(1, N + 1)[None, :]
+        z4 = pv.z[kk, 3]
+        nF2 = z4 - p.mo * pv.z[kk, 2]
+        return np.hstack([F_min - z4, F_min - nF2]) / self.scales.slack
+
+
+@dataclass(frozen=True, slots=True)
+class SolutionReader:
+    """Reads a scaled solution of :class:`MpcProblem` in natural units.
+
+    The per-step reads (:meth:`first_move`, :meth:`quality`) use precomputed
+    scalars; :meth:`decode` is the whole plan.  Build it with :meth:`of`.
+
+    Attributes
+    ----------
+    problem : MpcProblem
+        The QP.
+    K, bSw : tuple of float
+        ``K`` (2x4) and ``beta S_w`` (2x2), flattened.
+    S_F : float
+        The force (and slack) scale [N].
+    w0, e : slice
+        ``w~_0`` and all state errors in the solution.
+    e1_F, s1 : int
+        Index of the ``F1`` error and of the grip slack at ``k = 1``.
+    grip : slice
+        The grip rows (in the dual solution).
+    D : ndarray, shape (2N, 4N)
+        :meth:`MpcProblem.push_rows_matrix`.
+    scratch : ndarray, shape (2N,)
+        Buffer for ``D e~``.
+    l1_price : float
+        ``grip_l1`` per scaled slack unit.
+    slack_tol : float
+        The report threshold of the first slack, scaled.
+    """
+
+    problem: MpcProblem
+    K: tuple[float, ...]
+    bSw: tuple[float, ...]
+    S_F: float
+    w0: slice
+    e1_F: int
+    s1: int
+    e: slice
+    grip: slice
+    D: Array
+    scratch: Array
+    l1_price: float
+    slack_tol: float
+
+    @classmethod
+    def of(cls, problem: MpcProblem, slack_report: float) -> SolutionReader:
+        """The reader of ``problem``; a first slack above ``slack_report`` [N] counts as used."""
+        sc, L = problem.scales, problem.layout
+        return cls(
+            problem=problem,
+            K=tuple(problem.K.ravel().tolist()),
+            bSw=tuple((problem.beta * sc.input[None, :]).ravel().tolist()),
+            S_F=sc.slack,
+            w0=L.w_at(0),
+            e1_F=L.e_at(1).start + 3,
+            s1=L.s_at(1),
+            e=L.e,
+            grip=problem.rows.grip,
+            D=problem.push_rows_matrix(),
+            scratch=np.zeros(2 * problem.N),
+            l1_price=problem.settings.weights.grip_l1 * sc.slack,
+            slack_tol=slack_report / sc.slack,
+        )
+
+    def first_move(self, x: Array, sol: Array, offset: list[float], F1_ref: float) -> tuple[Array, float]:
+        """The first move ``u_0 = K x + beta (v_ref_0 + S_w w~_0)`` [N/s] and the ``F1`` it plans [N].
+
+        ``offset = beta v_ref_0`` and ``F1_ref`` is the reference ``F1`` at
+        ``k = 1``.  In scalars: for 2x4, numpy costs more than it saves.
+        """
+        x1, x2, x3, x4 = x.tolist()
+        w1, w2 = sol[self.w0].tolist()
+        c1, c2 = offset
+        k, b = self.K, self.bSw
+        u = np.array(
+            [
+                c1 + k[0] * x1 + k[1] * x2 + k[2] * x3 + k[3] * x4 + b[0] * w1 + b[1] * w2,
+                c2 + k[4] * x1 + k[5] * x2 + k[6] * x3 + k[7] * x4 + b[2] * w1 + b[3] * w2,
+            ]
+        )
+        return u, float(F1_ref + self.S_F * sol[self.e1_F])
+
+    def planned_v(self, sol: Array, v_ref: Array, k: int) -> Array:
+        """Planned ``v_k = v_ref_k + S_w w~_k`` over step ``k = 0..N-1`` of the plan ``sol``.
+
+        ``v_ref`` are the reference inputs of the plan's steps.
+        """
+        return v_ref[k] + sol[self.problem.layout.w_at(k)] * self.problem.scales.input
+
+    def quality(self, sol: Array, y: Array, push_min: Array) -> tuple[float, float, bool]:
+        """How good an accepted plan is, for the run statistics.
+
+        Parameters
+        ----------
+        sol, y : ndarray
+            The scaled primal and the dual solution.
+        push_min : ndarray, shape (2N,)
+            The step's row of :meth:`MpcProblem.push_bounds`.
+
+        Returns
+        -------
+        violation : float
+            The plan's worst raw violation of the hard push rows against
+            ``F_min`` (no back-off) [N].
+        grip_dual : float
+            The largest grip row multiplier, clipped at ``grip_l1`` [1/N].
+            OSQP: ``y < 0`` on an active lower bound.  With the push-only bound
+            folded into the slack's upper bound, a binding push row adds its own
+            multiplier on top; the clip at the L1 price is where the slack is in
+            use anyway.
+        slack_used : bool
+            Whether the first grip slack exceeds the report threshold.
+        """
+        r = self.scratch
+        np.dot(self.D, sol[self.e], out=r)
+        np.subtract(push_min, r, out=r)
+        g = -float(y[self.grip].min())
+        S_F, price = self.S_F, self.l1_price
+        return float(r.max()) * S_F, (g if g < price else price) / S_F, bool(sol[self.s1] > self.slack_tol)
+
+    def decode(self, x: Array, sol: Array, preview: Preview) -> tuple[Array, Array, Array, Array]:
+        """The whole plan: ``(u0, v, z, slack)`` as in :class:`QpSolution`."""
+        qp = self.problem
+        N, L, sc = qp.N, qp.layout, qp.scales
+        w = sol[L.w].reshape(N, 2) * sc.input[None, :]
+        e = sol[L.e].reshape(N, 4) * sc.state[None, :]
+        v = preview.v[:N] + w
+        z = np.vstack([qp.T @ x, preview.z[1 : N + 1] + e])
+        return qp.K @ x + qp.beta @ v[0], v, z, sol[L.s] * sc.slack
+
+
+@dataclass(frozen=True, slots=True)
+class QpSolution:
+    """One raw solve of the QP, natural units (see :meth:`~.controller.MpcController.solve_qp`).
+
+    Attributes
+    ----------
+    status : str
+        The solver's status name (:data:`~.status.STATUS_NAMES`).
+    u0 : ndarray, shape (2,)
+        First move before any projection [N/s].
+    v : ndarray, shape (N, 2)
+        Planned decoupled inputs.
+    z : ndarray, shape (N+1, 4)
+        Predicted ``z``, ``z[0] = T* x``.
+    slack : ndarray, shape (N,)
+        Grip deficit [N].
+    iterations : int
+        Solver iterations.
+    run_time : float
+        The solver's own time [s].
+    """
+
+    status: str
+    u0: Array
+    v: Array
+    z: Array
+    slack: Array
+    iterations: int
+    run_time: float

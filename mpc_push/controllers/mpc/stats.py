@@ -1,0 +1,157 @@
+"""Per-step statistics of an MPC run and the run metrics they give.
+
+Every status and every fallback is counted; solve times, iterations and the
+grip multipliers are kept per step as packed doubles (8 B a step; a list of
+floats costs 32 B: a 60 s run at 1 kHz keeps 2 MB instead of 8 MB).
+:meth:`RunStats.metrics` is what the controller's ``metrics()`` returns and
+the runner writes to ``metrics.json``; the timing keys (``*_us_*``) are
+machine-dependent, their meaning and measured values are in
+``benchmarks/bench_mpc.py``.
+"""
+
+from __future__ import annotations
+
+import math
+from array import array
+from collections.abc import Sequence
+
+import numpy as np
+
+from mpc_push.controllers.mpc.status import STATUS_NAMES, Fallback
+
+#: A first-step grip slack above this [N] counts in ``grip_slack_steps`` (the
+#: solver's own tolerance leaves slacks of ~1e-3 N).
+GRIP_SLACK_REPORT = 0.01
+#: Names of the fallback kinds, by value (``fallback_<name>`` in the metrics).
+FALLBACK_NAMES = tuple(kind.name.lower() for kind in Fallback)
+_NONE = int(Fallback.NONE)
+
+
+def _percentile(values: Sequence[float] | np.ndarray, q: float) -> float:
+    return float(np.percentile(values, q)) if len(values) else math.nan
+
+
+class RunStats:
+    """What one run of an MPC controller collected, step by step.
+
+    Parameters
+    ----------
+    grip_l1 : float
+        The L1 price of the grip slack [1/N], reported with the multipliers.
+    solve_time_key : str
+        Metric name of the solver's own time per solve (``osqp_run_time_us``).
+
+    Attributes
+    ----------
+    solve_us, step_us, iterations, grip_dual : array of float
+        Per solve: the solver's own time [us] and its iterations; per
+        accepted plan: the largest grip multiplier clipped at ``grip_l1``
+        [1/N]; per step: the whole ``Controller.step`` [us].
+    status_counts : dict
+        Steps per status code (:data:`~.status.STATUS_NAMES`).
+    fallbacks : list of int
+        Steps per fallback kind (:data:`FALLBACK_NAMES`).
+    projections, bad_measurements, grip_slack_steps : int
+        Projected moves, non-finite measurements, steps with a first grip
+        slack above :data:`GRIP_SLACK_REPORT`.
+    violation_first, violation_plan, pull_max : float
+        Largest raw push-row violation of the solver's first move and of its
+        whole plan, largest logged pull demand [N].
+    """
+
+    __slots__ = (
+        "bad_measurements",
+        "fallbacks",
+        "grip_dual",
+        "grip_l1",
+        "grip_slack_steps",
+        "iterations",
+        "projections",
+        "pull_max",
+        "solve_time_key",
+        "solve_us",
+        "status_counts",
+        "step_us",
+        "violation_first",
+        "violation_plan",
+    )
+
+    def __init__(self, grip_l1: float, solve_time_key: str = "osqp_run_time_us") -> None:
+        self.grip_l1 = grip_l1
+        self.solve_time_key = solve_time_key
+        self.clear()
+
+    def clear(self) -> None:
+        """Forget everything (a new run)."""
+        self.solve_us = array("d")
+        self.step_us = array("d")
+        self.iterations = array("d")
+        self.grip_dual = array("d")
+        self.status_counts: dict[int, int] = {}
+        self.fallbacks = [0] * len(FALLBACK_NAMES)
+        self.projections = 0
+        self.bad_measurements = 0
+        self.violation_first = 0.0
+        self.violation_plan = 0.0
+        self.pull_max = 0.0
+        self.grip_slack_steps = 0
+
+    def count_status(self, status: int) -> None:
+        """A step's status without a solve to record (a solver error, a bad measurement)."""
+        self.status_counts[status] = self.status_counts.get(status, 0) + 1
+
+    def record_solve(self, run_time: float, iterations: int, status: int) -> None:
+        """One solve: the solver's own time [s], its iterations and its status (counted)."""
+        self.solve_us.append(run_time * 1e6)
+        self.iterations.append(iterations)
+        self.status_counts[status] = self.status_counts.get(status, 0) + 1
+
+    def record_plan(self, violation: float, grip_dual: float, slack_used: bool) -> None:
+        """An accepted plan: raw push-row violation [N], grip multiplier [1/N], first slack in use."""
+        if violation > self.violation_plan:
+            self.violation_plan = violation
+        self.grip_dual.append(grip_dual)
+        if slack_used:
+            self.grip_slack_steps += 1
+
+    def record_move(self, fallback: int, projected: bool, shortfall: float) -> None:
+        """An applied move: its :class:`~.status.Fallback` kind, the projection's verdict on it [N]."""
+        if fallback == _NONE and shortfall > self.violation_first:  # the solver's own first move
+            self.violation_first = shortfall
+        if projected:
+            self.projections += 1
+        self.fallbacks[fallback] += 1
+
+    def record_step(self, step_us: float, pull_demand: float) -> None:
+        """A whole step: its time [us] and the pull demand the base class logged [N]."""
+        self.step_us.append(step_us)
+        if pull_demand > self.pull_max:  # NaN compares False: a bad step has its own count
+            self.pull_max = pull_demand
+
+    def metrics(self) -> dict[str, float]:
+        """The run metrics, all floats (NaN where nothing was recorded)."""
+        out: dict[str, float] = {}
+        for name, vals in ((self.solve_time_key, self.solve_us), ("step_time_us", self.step_us)):
+            out[f"{name}_p50"] = _percentile(vals, 50)
+            out[f"{name}_p90"] = _percentile(vals, 90)
+            out[f"{name}_p99"] = _percentile(vals, 99)
+            out[f"{name}_max"] = float(max(vals)) if vals else math.nan
+        out["iterations_p50"] = _percentile(self.iterations, 50)
+        out["iterations_max"] = float(max(self.iterations)) if self.iterations else math.nan
+        for code, name in STATUS_NAMES.items():
+            out[f"status_{name}"] = float(self.status_counts.get(code, 0))
+        for k, name in enumerate(FALLBACK_NAMES):
+            out[f"fallback_{name}"] = float(self.fallbacks[k])
+        out["fallback_total"] = float(sum(self.fallbacks[1:]))
+        out["projections"] = float(self.projections)
+        out["bad_measurements"] = float(self.bad_measurements)
+        out["raw_violation_first_max_N"] = self.violation_first
+        out["raw_violation_plan_max_N"] = self.violation_plan
+        out["pull_demand_max_N"] = self.pull_max
+        gd = np.frombuffer(self.grip_dual, dtype=float)
+        out["grip_dual_p50"] = _percentile(gd, 50)
+        out["grip_dual_p99"] = _percentile(gd, 99)
+        out["grip_dual_max"] = float(gd.max()) if gd.size else math.nan
+        out["grip_l1"] = self.grip_l1
+        out["grip_slack_steps"] = float(self.grip_slack_steps)
+        return out
