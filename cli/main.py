@@ -17,17 +17,10 @@ from mpc_push_cli.common import UserError, user_errors
 from mpc_push_cli.sweep import sweep
 
 from mpc_push.errors import MpcPushError
+from mpc_push.metrics.registry import RUN_SUMMARY, spec
 
-#: Keys shown by ``run``'s summary table, with their display names and units.
-SUMMARY_KEYS: tuple[tuple[str, str], ...] = (
-    ("max_abs_position_error", "max |e_x| [m]"),
-    ("max_abs_velocity_error", "max |e_v| [m/s]"),
-    ("max_abs_interaction_force_error_steady", "max |e_I| after transient [N]"),
-    ("separation_time", "separation time [s]"),
-    ("max_gap", "max gap [m]"),
-    ("max_pull_demand", "max pull demand [N]"),
-    ("wall_time", "wall time [s]"),
-)
+#: Rows of ``run``'s summary table: key and label with unit, from the metric registry.
+SUMMARY_KEYS: tuple[tuple[str, str], ...] = tuple((key, spec(key).title) for key in RUN_SUMMARY)
 
 
 #: ``--set KEY.PATH=VALUE`` (repeatable), parsed and validated exactly like the file.
@@ -106,9 +99,7 @@ def run(file: Path, controllers: Sequence[str], out: Path, overrides: Sequence[s
             )
     results = []
     for name in names:
-        t0 = time.perf_counter()
         res = run_controller(sc, name)
-        res.metrics["wall_time"] = time.perf_counter() - t0
         path = write_run(res, out, {"scenario_file": str(file), "overrides": list(overrides)})
         results.append(res)
         if res.log.failure:
@@ -167,9 +158,7 @@ def compare(files: Sequence[Path], out: Path, controllers: str, overrides: Seque
         results = []
         with FigurePool() as figures:  # each run's figures render while the next one simulates
             for name in names:
-                t1 = time.perf_counter()
                 res = run_controller(sc, name)
-                res.metrics["wall_time"] = time.perf_counter() - t1
                 if res.log.failure:
                     click.echo(f"{sc.name}/{name}: run failed: {res.log.failure}", err=True)
                 results.append(res)
@@ -186,6 +175,7 @@ def compare(files: Sequence[Path], out: Path, controllers: str, overrides: Seque
 
 def _print_comparison(cmp: Any) -> None:
     from rich.console import Console
+    from rich.markup import escape
     from rich.table import Table
 
     from mpc_push.reporting.compare import TABLE, best_marks, fmt
@@ -195,13 +185,14 @@ def _print_comparison(cmp: Any) -> None:
     table.add_column("metric")
     for n in names:
         table.add_column(n, justify="right")
-    for key, label, rule in TABLE:
+    for key, label, better in TABLE:
         vals = [cmp.metrics[n].get(key) for n in names]
         if all(v is None for v in vals):
             continue
-        marks = best_marks(vals, rule)
+        marks = best_marks(vals, better)
         table.add_row(
-            label, *(f"[bold green]{fmt(v)}*[/]" if b else fmt(v) for v, b in zip(vals, marks, strict=True))
+            escape(label),  # a unit like [s] is not markup
+            *(f"[bold green]{fmt(v)}*[/]" if b else fmt(v) for v, b in zip(vals, marks, strict=True)),
         )
     Console().print(table)
 
@@ -231,6 +222,7 @@ def schema(out: Path | None) -> None:
 
 def _print_summary(title: str, results: Sequence[Any]) -> None:
     from rich.console import Console
+    from rich.markup import escape
     from rich.table import Table
 
     table = Table(title=title)
@@ -238,7 +230,7 @@ def _print_summary(title: str, results: Sequence[Any]) -> None:
     for r in results:
         table.add_column(r.controller, justify="right")
     for key, label in SUMMARY_KEYS:
-        table.add_row(label, *(_fmt(r.metrics.get(key)) for r in results))
+        table.add_row(escape(label), *(_fmt(r.metrics.get(key)) for r in results))  # [s] is no markup
     Console().print(table)
 
 

@@ -1,11 +1,38 @@
-"""Metrics from logs: slip under Coulomb friction, role swaps, settling, the error bound."""
+"""Metrics from logs (slip, role swaps, settling, the error bound) and the metric registry."""
 
+import csv
 import math
+import pickle
+from functools import cache
+from pathlib import Path
 
 import numpy as np
 import pytest
+from mpc_push_cli.main import SUMMARY_KEYS
 
+from mpc_push.config.scenario import load_scenario
+from mpc_push.core.bound import interaction_force_error_bound
+from mpc_push.core.planner import plan_F1
+from mpc_push.experiments.runner import run_controller
+from mpc_push.experiments.sweep import SUCCESS_ZERO_METRICS
+from mpc_push.experiments.sweep import TIMING_METRIC as SWEEP_TIMING_METRIC
 from mpc_push.metrics.compute import role_swaps, settling_time, slip_metrics
+from mpc_push.metrics.registry import (
+    METRICS,
+    REPORT_TABLE,
+    RUN_SUMMARY,
+    SWEEP_DEFAULT,
+    Better,
+    RunMetrics,
+    Tolerance,
+    UnregisteredMetricError,
+    golden_mismatches,
+    is_registered,
+    spec,
+    timing_pattern,
+)
+from mpc_push.reporting.compare import TABLE, augment_metrics, best_marks
+from mpc_push.reporting.sweep import DEFAULT_METRICS
 
 
 def test_no_slip_when_the_squeeze_carries_the_weight() -> None:
@@ -45,3 +72,188 @@ def test_role_swaps_and_settling() -> None:
     err = np.exp(-2 * t)
     assert settling_time(t, err, 0.01) == pytest.approx(math.log(100) / 2, abs=2e-3)
     assert math.isnan(settling_time(t, np.ones_like(t), 0.01))
+
+
+# ---------------------------------------------------------------------------
+# The registry, the typed result and everything derived from them
+# ---------------------------------------------------------------------------
+
+CONFIGS = Path(__file__).resolve().parents[1] / "configs"
+RESULTS = Path(__file__).resolve().parents[1] / "results"
+
+
+@cache
+def short_runs(config: str) -> dict[str, RunMetrics]:
+    """Every controller of ``config`` for 0.3 s: the report's metrics (the run's plus the bound)."""
+    sc = load_scenario(CONFIGS / f"{config}.yaml", ["duration=0.3"])
+    if sc.plant.type == "mujoco":
+        pytest.importorskip("mujoco")
+    return {name: augment_metrics(run_controller(sc, name)) for name in sc.controllers}
+
+
+def committed_metrics(scenario: str, controller: str) -> dict[str, float | None]:
+    with (RESULTS / scenario / "metrics.csv").open() as fh:
+        return {
+            r["metric"]: (float(r["value"]) if r["value"] else None)
+            for r in csv.DictReader(fh)
+            if r["controller"] == controller
+        }
+
+
+def all_registered_keys() -> set[str]:
+    """The exact entries plus every key the shipped runs produced (controller families resolved)."""
+    keys = set(METRICS)
+    for path in RESULTS.glob("*/metrics.csv"):
+        with path.open() as fh:
+            keys |= {r["metric"] for r in csv.DictReader(fh)}
+    return keys
+
+
+@pytest.mark.parametrize("config", ["paper_nominal", "grip_slip", "grip_margin"])
+def test_registry_covers_every_metric_a_run_reports(config: str) -> None:
+    runs = short_runs(config)
+    for name, m in runs.items():
+        assert isinstance(m, RunMetrics)
+        unregistered = [k for k in m if not is_registered(k)]
+        assert not unregistered, f"{config}/{name}: {unregistered}"
+    keys = set().union(*runs.values())
+    assert "error_bound_excess" in keys and "wall_time" in keys
+    assert any(k.startswith("controller.") for k in keys)  # the MPC's own metrics are covered too
+    if config.startswith("grip"):
+        assert {"slip_time", "min_grip_margin_steady", "measured_drop_height"} <= keys
+
+
+def test_compute_metrics_returns_the_registered_typed_result() -> None:
+    sc = load_scenario(CONFIGS / "grip_slip.yaml", ["duration=0.2"])
+    res = run_controller(sc, "mpc")
+    assert isinstance(res.metrics, RunMetrics)
+    assert all(is_registered(k) for k in res.metrics)
+    assert res.metrics["wall_time"] == res.log.wall_time  # one definition of wall time: the loop's
+
+
+def test_unregistered_metrics_cannot_appear() -> None:
+    for key in ("bogus", "controller.bogus", "controller.step_time_us_p42", "max_gap_steady"):
+        assert not is_registered(key)
+        with pytest.raises(UnregisteredMetricError, match="registry.py"):
+            RunMetrics({"max_gap": 0.0, key: 1.0})
+
+
+def test_run_metrics_is_a_read_only_mapping() -> None:
+    m = RunMetrics({"max_gap": 0.25, "impacts": 2})
+    assert m == {"max_gap": 0.25, "impacts": 2.0} and dict(m) == {"max_gap": 0.25, "impacts": 2.0}
+    assert m.get("slip_time") is None and list(m) == ["max_gap", "impacts"]
+    assert type(m["impacts"]) is float
+    with pytest.raises(TypeError):
+        m["max_gap"] = 1.0  # type: ignore[index]
+    assert pickle.loads(pickle.dumps(m)) == m  # runs travel to figure and sweep workers
+    more = m.with_values({"slip_time": 0.0})
+    assert set(more) == {"max_gap", "impacts", "slip_time"} and set(m) == {"max_gap", "impacts"}
+    assert m.spec("max_gap").unit == "m"
+
+
+def test_every_label_carries_its_unit_and_every_entry_a_definition() -> None:
+    for key in sorted(all_registered_keys()):
+        s = spec(key)
+        assert s.key == key
+        assert s.unit and s.title == f"{s.label} [{s.unit}]", key
+        assert "[" not in s.label, f"{key}: the unit belongs in `unit`, not in the label"
+        assert s.definition and "\n" not in s.definition and "{" not in s.definition + s.label, key
+        assert s.steady == key.endswith("_steady"), key
+        assert (s.golden_tolerance is None) == s.timing, key
+
+
+def test_timing_detection_matches_the_measured_metrics() -> None:
+    timing = {k for k in all_registered_keys() if spec(k).timing}
+    assert timing == {"wall_time"} | {
+        f"controller.{n}_us_{s}" for n in ("step_time", "osqp_run_time") for s in ("p50", "p90", "p99", "max")
+    }
+    pattern = timing_pattern()
+    assert {k for k in all_registered_keys() if pattern.search(k)} == timing
+    assert SWEEP_TIMING_METRIC.pattern == pattern.pattern
+
+
+def test_derived_tables_list_only_registered_metrics() -> None:
+    assert [k for k, _, _ in TABLE] == list(REPORT_TABLE)
+    for key, label, better in TABLE:
+        assert label == spec(key).title and better is spec(key).better
+    assert SUMMARY_KEYS == tuple((k, spec(k).title) for k in RUN_SUMMARY)
+    assert DEFAULT_METRICS == tuple((k, spec(k).title) for k in SWEEP_DEFAULT)
+    assert set(SUCCESS_ZERO_METRICS) == {"separation_time", "slip_time", "dropped"}
+    for view in (REPORT_TABLE, RUN_SUMMARY, SWEEP_DEFAULT, SUCCESS_ZERO_METRICS):
+        assert all(is_registered(k) for k in view)
+
+
+def test_best_marks_follow_the_registry_direction() -> None:
+    vals = [3.0, -1.0, 0.5, math.nan]
+    assert best_marks(vals, Better.LOWER) == [False, True, False, False]
+    assert best_marks(vals, Better.HIGHER) == [True, False, False, False]
+    assert best_marks(vals, Better.ZERO) == [False, False, True, False]
+    assert best_marks(vals, Better.NONE) == [False] * 4
+    assert best_marks([1.0, None], Better.LOWER) == [False, False]  # one finite value: no best
+
+
+def test_golden_comparison_fails_beyond_a_tolerance() -> None:
+    want = committed_metrics("paper_initial_error", "mpc")
+    fresh = {k: (math.nan if v is None else v) for k, v in want.items()}
+    assert golden_mismatches(want, fresh) == []
+
+    key = "max_abs_position_error_steady"
+    tol = spec(key).golden_tolerance
+    assert tol is not None and want[key]
+    w = want[key]
+    assert w is not None
+    inside = max(0.5 * tol.rel * abs(w), 0.5 * tol.absolute)
+    outside = max(2 * tol.rel * abs(w), 2 * tol.absolute)
+    assert golden_mismatches(want, {**fresh, key: w + inside}) == []
+    problems = golden_mismatches(want, {**fresh, key: w + outside})
+    assert len(problems) == 1 and problems[0].startswith(key)
+
+    assert golden_mismatches(want, {**fresh, "wall_time": 1e6}) == []  # timing: never compared
+    assert golden_mismatches(want, {**fresh, "separation_time": math.nan})  # a value is not n/a
+    assert golden_mismatches(want, {**fresh, "drop_time": 0.1})  # committed n/a: only n/a reproduces it
+    dropped = {k: v for k, v in fresh.items() if k != "impacts"}
+    assert any("metric set changed" in p for p in golden_mismatches(want, dropped))
+
+
+def test_tolerance_uses_the_larger_of_relative_and_absolute() -> None:
+    tol = Tolerance(rel=1e-6, absolute=1e-9)
+    assert tol.accepts(1.0, 1.0 + 9e-7) and not tol.accepts(1.0, 1.0 + 2e-6)
+    assert tol.accepts(0.0, 9e-10) and not tol.accepts(0.0, 2e-9)
+    assert tol.accepts(None, math.nan) and tol.accepts(None, None) and not tol.accepts(None, 0.0)
+    assert not tol.accepts(1.0, math.nan) and not tol.accepts(1.0, None)
+
+
+def test_error_bound_holds_for_any_forces_obeying_newtons_law() -> None:
+    rng = np.random.default_rng(3)
+    n, mo, true_mass = 20_000, 1.0, 1.7
+    a_d, a_o = rng.normal(0, 5, n), rng.normal(0, 5, n)
+    F_I_d = rng.uniform(0, 10, n)
+    F1 = rng.uniform(0, 30, n)
+    F2 = true_mass * a_o - F1  # F1 + F2 = m a on the object
+    eI = F_I_d - np.minimum(F1, -F2)
+    bound = interaction_force_error_bound(a_d, a_o, F1, F_I_d, model_mass=mo, true_mass=true_mass)
+    assert np.all(np.abs(eI) <= bound + 1e-12)
+    # tight: with F1 = F1_d and a_o = a_d >= 0 the only term left is |dm| a_o, and it is attained
+    F1_d = np.array([plan_F1(a, 0.0, f, 0.0, mo).F1_d for a, f in zip(a_d, F_I_d, strict=True)])
+    up = a_d >= 0
+    F2 = true_mass * a_d - F1_d
+    eI = F_I_d - np.minimum(F1_d, -F2)
+    b = interaction_force_error_bound(a_d, a_d, F1_d, F_I_d, model_mass=mo, true_mass=true_mass)
+    assert np.allclose(np.abs(eI[up]), b[up])
+
+
+def test_error_bound_excess_is_rounding_level_on_a_run() -> None:
+    m = short_runs("grip_slip")
+    assert all(abs(r["error_bound_excess"]) < 1e-9 for r in m.values())
+
+
+def test_cli_summary_shows_registry_labels_with_units(tmp_path: Path) -> None:
+    from click.testing import CliRunner
+    from mpc_push_cli.main import main
+
+    cfg = CONFIGS / "paper_nominal.yaml"
+    args = ["run", str(cfg), "--controller", "paper-desired", "--out", str(tmp_path), "--set", "duration=0.2"]
+    res = CliRunner().invoke(main, args)
+    assert res.exit_code == 0, res.output
+    for _, title in SUMMARY_KEYS:
+        assert title in res.output  # the unit survives the terminal table (no rich markup)

@@ -4,28 +4,25 @@ Regenerate with the README's command::
 
     mpc-push compare configs/*.yaml --out results
 
-Timing metrics (wall time, solve times) are machine-dependent and skipped;
-everything else must match the committed metrics.csv to ``REL``/``ABS``.
+The metric set must be unchanged; every metric must match the committed
+metrics.csv to its registry tolerance (``MetricSpec.golden_tolerance`` in
+mpc_push/metrics/registry.py: rel 1e-6 / abs 1e-9 unless an entry says
+otherwise); timing metrics (wall time, solve times) are machine-dependent and
+not compared.
 """
 
 import csv
-import math
 from pathlib import Path
 
 import pytest
 
 from mpc_push.config.scenario import load_scenario
 from mpc_push.experiments.runner import run_controller
+from mpc_push.metrics.registry import golden_mismatches
 from mpc_push.reporting.compare import augment_metrics
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIGS = sorted((ROOT / "configs").glob("*.yaml"))
-REL, ABS = 1e-6, 1e-9
-TIMING_MARKERS = ("wall_time", "_us", "time_us", "run_time")
-
-
-def is_timing(metric: str) -> bool:
-    return any(m in metric for m in TIMING_MARKERS)
 
 
 def committed(name: str) -> dict[tuple[str, str], float | None]:
@@ -48,14 +45,7 @@ def test_committed_metrics_are_reproduced(config: Path) -> None:
     controllers = {c for c, _ in want}
     assert controllers == set(sc.controllers), "results/ was made with other controllers"
     for name in sc.controllers:
-        got = augment_metrics(run_controller(sc, name))
-        keys = {m for c, m in want if c == name}
-        assert keys == set(got), f"{name}: metric set changed"
-        for key in sorted(keys):
-            if is_timing(key):
-                continue
-            w, g = want[(name, key)], got[key]
-            if w is None:
-                assert g is None or not math.isfinite(g), f"{name}.{key}: was n/a, now {g}"
-            else:
-                assert g == pytest.approx(w, rel=REL, abs=ABS), f"{sc.name}/{name}.{key}"
+        got = augment_metrics(run_controller(sc, name))  # the report's metrics: what metrics.csv holds
+        committed_run = {m: v for (c, m), v in want.items() if c == name}
+        problems = golden_mismatches(committed_run, got)
+        assert not problems, f"{sc.name}/{name}: " + "; ".join(problems)

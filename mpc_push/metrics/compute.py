@@ -1,9 +1,11 @@
 """Numbers from a logged run.
 
 Errors are ``desired - actual`` (section 3.3's sign).  Relative errors are
-against the motion's amplitude (position, velocity: amplitude times the
-reference's peak speed) and against ``F_I_d`` (force).  ``*_steady`` metrics
-exclude the first ``transient`` seconds.
+against the motion's amplitude (position) and against ``F_I_d`` (force).
+``*_steady`` metrics exclude the first ``transient`` seconds.  Every metric's
+label, unit and one-line definition is in :mod:`mpc_push.metrics.registry`;
+:func:`compute_metrics` returns a :class:`~mpc_push.metrics.registry.RunMetrics`,
+which holds registered metrics only.
 """
 
 from __future__ import annotations
@@ -13,6 +15,8 @@ import math
 import numpy as np
 from numpy.typing import NDArray
 
+from mpc_push.core.bound import interaction_force_error_bound
+from mpc_push.metrics.registry import RunMetrics
 from mpc_push.plants.base import GAP_TOLERANCE
 from mpc_push.sim.log import RunLog
 
@@ -96,9 +100,26 @@ def slip_metrics(
     }
 
 
+def error_bound_excess(log: RunLog, *, model_mass: float, true_mass: float) -> float:
+    """Largest ``|e_I|`` above the section 3.3 bound along the run [N] (nan for an empty log).
+
+    The bound is :func:`mpc_push.core.bound.interaction_force_error_bound`;
+    ``model_mass`` is the object mass the controller believes, ``true_mass``
+    the plant's.  The metric ``error_bound_excess``: ``<= 0`` up to rounding.
+    """
+    c = log.columns
+    if not len(c["t"]):
+        return math.nan
+    bound = interaction_force_error_bound(
+        c["a_d"], c["a_o"], c["F1"], c["F_I_d"], model_mass=model_mass, true_mass=true_mass
+    )
+    eI = c["F_I_d"] - c["F_I"]
+    return float(np.max(np.abs(eI) - bound))
+
+
 def compute_metrics(
     log: RunLog, *, scale: float, transient: float = 0.5, grip: tuple[float, float, float] | None = None
-) -> dict[str, float]:
+) -> RunMetrics:
     """All scalar metrics of a run (see the module docstring for conventions).
 
     Parameters
@@ -111,6 +132,13 @@ def compute_metrics(
     grip : (mo, mu, gravity), optional
         True object mass [kg], palm friction and gravity [m/s^2]: adds the
         grip-margin and slip metrics of :func:`slip_metrics`.
+
+    Returns
+    -------
+    RunMetrics
+        Registered metrics only (:mod:`mpc_push.metrics.registry`); the
+        section 3.3 bound (:func:`error_bound_excess`) needs the model mass
+        and is added by the caller that knows it.
     """
     c = log.columns
     t = c["t"]
@@ -174,4 +202,4 @@ def compute_metrics(
         out["measured_drop_height"] = float(max(0.0, -np.min(z))) if z.size else math.nan
     for key, value in log.controller_metrics.items():
         out[f"controller.{key}"] = float(value)
-    return out
+    return RunMetrics(out)

@@ -32,70 +32,36 @@ from mpc_push.experiments.outputs import (
 )
 from mpc_push.experiments.processes import worker_initializer
 from mpc_push.experiments.runner import RunResult, transient_of
+from mpc_push.metrics.compute import error_bound_excess
+from mpc_push.metrics.registry import REPORT_TABLE, Better, RunMetrics, spec
 from mpc_push.reporting.figures import COLUMN_WIDTH_IN, pyplot
 
-#: Metrics shown in the comparison table: key, label, which way is better
-#: ("min", "max", "zero" = closest to 0, or None = informative only).
-TABLE: tuple[tuple[str, str, str | None], ...] = (
-    ("separation_time", "separation time [s]", "min"),
-    ("max_gap", "max gap [m]", "min"),
-    ("impacts", "impacts", "min"),
-    ("max_pull_demand", "max model pull demand [N]", "min"),
-    ("min_F1", "min F1 [N]", "max"),
-    ("max_F2", "max F2 [N]", "min"),
-    ("max_abs_position_error", "max |e_x| [m]", "min"),
-    ("max_abs_position_error_steady", "max |e_x| after transient [m]", "min"),
-    ("rms_position_error", "rms e_x [m]", "min"),
-    ("max_abs_velocity_error", "max |e_v| [m/s]", "min"),
-    ("max_abs_velocity_error_steady", "max |e_v| after transient [m/s]", "min"),
-    ("position_settling_time", "e_x settles to 1 % of amplitude [s]", "min"),
-    ("max_abs_interaction_force_error_steady", "max |e_I| after transient [N]", "min"),
-    ("max_rel_interaction_force_error_steady", "max |e_I|/F_I_d after transient", "min"),
-    ("rms_interaction_force_error_steady", "rms e_I after transient [N]", "min"),
-    ("error_bound_excess", "max(|e_I| - bound) (must be <= 0) [N]", None),
-    ("peak_squeeze", "peak squeeze F1 - F2 [N]", "min"),
-    ("max_abs_tau", "peak |tau| [N]", "min"),
-    ("max_abs_u", "peak |u| [N/s]", "min"),
-    ("controller.step_time_us_p50", "step time p50 [us]", "min"),
-    ("controller.step_time_us_p99", "step time p99 [us]", "min"),
-    ("wall_time", "run wall time [s]", "min"),
+#: Rows of the comparison table: key, label with unit, which way is better; from
+#: :data:`mpc_push.metrics.registry.REPORT_TABLE` and the registry's entries.
+TABLE: tuple[tuple[str, str, Better], ...] = tuple(
+    (key, spec(key).title, spec(key).better) for key in REPORT_TABLE
 )
 
 
-def error_bound_excess(result: RunResult) -> float:
-    """Largest ``|e_I| - (|e_1| + m_o |e_x''| + |dm| |x_o''|)`` along the run (section 3.3).
+def augment_metrics(result: RunResult) -> RunMetrics:
+    """The run's metrics plus those that need the scenario: the section 3.3 error bound.
 
-    ``e_1 = F1_d - F1`` with ``F1_d`` from eq. 21 using the *desired*
-    acceleration and the *model* mass ``m_o``; ``dm`` = true minus model mass.
-    The inequality follows from Newton's law for the object alone, so on a
-    correct plant log it can only be violated by rounding.
+    ``error_bound_excess`` (:func:`mpc_push.metrics.compute.error_bound_excess`)
+    needs the model's object mass besides the log.
     """
-    c = result.log.columns
-    mo = result.scenario.model_params().mo
-    dm = result.scenario.plant_params().mo - mo
-    a_d, a = c["a_d"], c["a_o"]
-    F1_d = 0.5 * mo * (a_d + np.abs(a_d)) + c["F_I_d"]
-    e1 = F1_d - c["F1"]
-    eI = c["F_I_d"] - c["F_I"]
-    bound = np.abs(e1) + mo * np.abs(a_d - a) + abs(dm) * np.abs(a)
-    return float(np.max(np.abs(eI) - bound)) if len(eI) else math.nan
+    sc = result.scenario
+    excess = error_bound_excess(result.log, model_mass=sc.model_params().mo, true_mass=sc.plant_params().mo)
+    return RunMetrics({**result.metrics, "error_bound_excess": excess})
 
 
-def augment_metrics(result: RunResult) -> dict[str, float]:
-    """The run's metrics plus the report-level ones (error bound)."""
-    m = dict(result.metrics)
-    m["error_bound_excess"] = error_bound_excess(result)
-    return m
-
-
-def best_marks(values: Sequence[float | None], rule: str | None) -> list[bool]:
-    """Which entries are the best by ``rule`` (ties all marked; NaN never best)."""
+def best_marks(values: Sequence[float | None], better: Better) -> list[bool]:
+    """Which entries are the best by ``better`` (ties all marked; NaN never best)."""
     vals = [v if v is not None and math.isfinite(v) else None for v in values]
     finite = [v for v in vals if v is not None]
-    if rule is None or len(finite) < 2:
+    if better is Better.NONE or len(finite) < 2:
         return [False] * len(vals)
-    target = {"min": min(finite), "max": max(finite), "zero": min(finite, key=abs)}[rule]
-    key = abs if rule == "zero" else (lambda x: x)
+    key = abs if better is Better.ZERO else (lambda x: x)
+    target = max(finite) if better is Better.HIGHER else min(finite, key=key)
     tol = 1e-12 + 1e-9 * abs(key(target))
     return [v is not None and abs(key(v) - key(target)) <= tol for v in vals]
 

@@ -30,25 +30,21 @@ import numpy as np
 
 from mpc_push.experiments.outputs import atomic_dir, inside, package_versions, write_text_atomic
 from mpc_push.experiments.sweep import Axis, Sweep, SweepRun, csv_cell
+from mpc_push.metrics.registry import SWEEP_DEFAULT, is_registered, spec
 from mpc_push.reporting.compare import fmt
 from mpc_push.reporting.figures import COLUMN_WIDTH_IN, pyplot
 
-#: Metrics plotted and tabulated unless the sweep file names its own ``metrics``.
-DEFAULT_METRICS: tuple[tuple[str, str], ...] = (
-    ("separation_time", "separation time [s]"),
-    ("max_gap", "max palm-object gap [m]"),
-    ("slip_time", "slip time [s]"),
-    ("max_abs_position_error_steady", "max |e_x| after transient [m]"),
-    ("max_abs_interaction_force_error_steady", "max |e_I| after transient [N]"),
-    ("max_abs_tau", "peak |tau| [N]"),
-)
+#: Metrics plotted and tabulated unless the sweep file names its own ``metrics``: key and
+#: label with unit, from :data:`mpc_push.metrics.registry.SWEEP_DEFAULT` and the registry.
+DEFAULT_METRICS: tuple[tuple[str, str], ...] = tuple((key, spec(key).title) for key in SWEEP_DEFAULT)
 PERCENTILES = (10, 25, 50, 75, 90)
 BAND = (10, 90)
 """The shaded band of the figures: these percentiles over seeds (and any axes not shown)."""
 
 
 def _label(metric: str) -> str:
-    return dict(DEFAULT_METRICS).get(metric, metric)
+    """The registry's label with unit; an unregistered name (a sweep file's typo) as given."""
+    return spec(metric).title if is_registered(metric) else metric
 
 
 def _slug(text: str) -> str:

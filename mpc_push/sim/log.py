@@ -56,6 +56,8 @@ class RunLog:
     columns: dict[str, NDArray[np.float64]]
     dt: float
     controller_metrics: dict[str, float] = field(default_factory=dict)
+    #: s, wall clock of the closed loop, set by ``simulate``: the metric ``wall_time``
+    #: (its one definition: ``mpc_push/metrics/registry.py``).
     wall_time: float = 0.0
     failure: str | None = None  # set when the run ended early (non-finite value, ...)
     drop_time: float | None = None  # s, when the plant reported the object dropped (run ends)

@@ -1,0 +1,716 @@
+"""The metric registry: one entry per metric a run can report.
+
+Each :class:`MetricSpec` says what a metric is (a one-line definition), how
+to show it (label and unit), which way is better, whether it measures the
+computer rather than the controller (``timing``), whether it excludes the
+transient (``steady``), whether a successful sweep run must have it at 0
+(``success_zero``) and how closely a rerun must reproduce it
+(``tolerance``, for the comparison against the committed ``results/``).
+
+Metrics of the run itself are registered by key (:data:`METRICS`).
+Controller-provided metrics (``controller.<name>``, from a controller's
+``metrics()``) are registered as families matched by a regular expression
+(:data:`CONTROLLER_METRICS`); :func:`spec` resolves any key to its entry and
+raises :class:`UnregisteredMetricError` for a key no entry covers, so a
+:class:`RunMetrics` can only hold registered metrics.
+
+Everything that shows, selects or compares metrics derives from here: the
+comparison table (:data:`REPORT_TABLE`), the ``run`` summary
+(:data:`RUN_SUMMARY`), the sweep's default metrics (:data:`SWEEP_DEFAULT`),
+its success rule (:func:`success_metrics`) and timing detection
+(:func:`timing_pattern`), and the golden comparison
+(:func:`golden_mismatches`).
+
+Conventions (computed in ``mpc_push/metrics/compute.py``): errors are
+``desired - actual``; ``e_x = x_d - x_o``, ``e_v = v_d - v_o``,
+``e_I = F_I_d - F_I`` with ``F_I = min(F1, -F2)``; "after transient" excludes
+the first ``metrics.transient`` seconds of the scenario.
+
+This module imports nothing heavy: the CLI reads it at start-up.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from collections.abc import Iterator, Mapping
+from dataclasses import dataclass, field, replace
+from enum import Enum
+from functools import lru_cache
+
+__all__ = [
+    "CONTROLLER_METRICS",
+    "DEFAULT_TOLERANCE",
+    "METRICS",
+    "REPORT_TABLE",
+    "RUN_SUMMARY",
+    "SWEEP_DEFAULT",
+    "Better",
+    "MetricPattern",
+    "MetricSpec",
+    "RunMetrics",
+    "Tolerance",
+    "UnregisteredMetricError",
+    "golden_mismatches",
+    "is_registered",
+    "spec",
+    "success_metrics",
+    "timing_pattern",
+]
+
+
+class UnregisteredMetricError(KeyError):
+    """A metric key that no registry entry covers."""
+
+    def __init__(self, key: str) -> None:
+        super().__init__(key)
+        self.key = key
+
+    def __str__(self) -> str:
+        return f"metric {self.key!r} is not registered; add it to mpc_push/metrics/registry.py"
+
+
+class Better(Enum):
+    """Which way a metric is better (what a report marks as the best value)."""
+
+    LOWER = "lower"
+    HIGHER = "higher"
+    ZERO = "closer to zero"
+    NONE = "none"  # informative only: no best value
+
+
+@dataclass(frozen=True)
+class Tolerance:
+    """How closely a rerun must reproduce a committed value.
+
+    A fresh value ``g`` reproduces a committed ``w`` when
+    ``|g - w| <= max(rel |w|, absolute)`` (``pytest.approx``'s rule); a
+    committed n/a (``None`` or non-finite) is reproduced only by n/a.
+    """
+
+    rel: float = 1e-6
+    absolute: float = 1e-9
+
+    def accepts(self, committed: float | None, fresh: float | None) -> bool:
+        """True when ``fresh`` reproduces ``committed``."""
+        want_na = committed is None or not math.isfinite(committed)
+        got_na = fresh is None or not math.isfinite(fresh)
+        if want_na or got_na:
+            return want_na and got_na
+        assert committed is not None and fresh is not None
+        return abs(fresh - committed) <= max(self.rel * abs(committed), self.absolute)
+
+
+DEFAULT_TOLERANCE = Tolerance()
+"""The golden comparison's tolerance unless an entry says otherwise."""
+
+
+@dataclass(frozen=True)
+class MetricSpec:
+    """One registered metric.
+
+    Parameters
+    ----------
+    key : str
+        The name in ``metrics.json``, ``metrics.csv`` and ``runs.csv``.
+    label : str
+        Human label without the unit (reports show :attr:`title`).
+    unit : str
+        SI unit, ``"-"`` for a ratio, ``"count"`` for a count, ``"0/1"`` for a flag.
+    better : Better
+        Which way is better.
+    definition : str
+        One line: what the number is.
+    timing : bool
+        Measures the computer (wall-clock), not the controller: differs from
+        run to run and machine to machine; never compared against ``results/``.
+    steady : bool
+        Excludes the transient (the first ``metrics.transient`` seconds).
+    success_zero : bool
+        A sweep run succeeds only if this metric, where the run has it, is 0.
+    tolerance : Tolerance
+        Golden-comparison tolerance (ignored for timing metrics: see
+        :attr:`golden_tolerance`).
+    """
+
+    key: str
+    label: str
+    unit: str
+    better: Better
+    definition: str
+    timing: bool = False
+    steady: bool = False
+    success_zero: bool = False
+    tolerance: Tolerance = DEFAULT_TOLERANCE
+
+    @property
+    def title(self) -> str:
+        """The label with its unit, e.g. ``separation time [s]``."""
+        return f"{self.label} [{self.unit}]"
+
+    @property
+    def golden_tolerance(self) -> Tolerance | None:
+        """The tolerance of the comparison against ``results/``; ``None``: not compared (timing)."""
+        return None if self.timing else self.tolerance
+
+
+@dataclass(frozen=True)
+class MetricPattern:
+    """A family of metrics whose keys match ``regex`` (in full).
+
+    ``template`` gives every field of the family's entries; its ``label``
+    and ``definition`` may name the regex's groups (``{stat}``), filled in
+    from the matched key by :meth:`resolve`.  ``template.key`` is the
+    family's display name.
+    """
+
+    regex: str
+    template: MetricSpec
+
+    def resolve(self, key: str) -> MetricSpec | None:
+        """The entry of ``key``, or ``None`` when ``key`` is not in this family."""
+        m = re.fullmatch(self.regex, key)
+        if m is None:
+            return None
+        groups = m.groupdict()
+        t = self.template
+        return replace(t, key=key, label=t.label.format(**groups), definition=t.definition.format(**groups))
+
+
+_L, _H, _Z, _N = Better.LOWER, Better.HIGHER, Better.ZERO, Better.NONE
+
+_RUN_METRICS: tuple[MetricSpec, ...] = (
+    # -- the run ----------------------------------------------------------------
+    MetricSpec("steps", "control steps", "count", _N, "number of control steps in the log"),
+    MetricSpec(
+        "duration", "simulated time", "s", _N, "simulated time of the log: steps times the control period"
+    ),
+    MetricSpec(
+        "failed",
+        "run failed",
+        "0/1",
+        _L,
+        "1 if the simulation ended early (a non-finite value or a simulation error), else 0",
+    ),
+    MetricSpec(
+        "dropped",
+        "object dropped",
+        "0/1",
+        _L,
+        "1 if the plant reported the object dropped (the run ends there), else 0",
+        success_zero=True,
+    ),
+    MetricSpec(
+        "drop_time", "drop time", "s", _N, "when the plant reported the object dropped; n/a if it did not"
+    ),
+    MetricSpec(
+        "wall_time",
+        "simulation wall time",
+        "s",
+        _L,
+        "wall-clock seconds (time.perf_counter) of the closed loop in mpc_push/sim/loop.py's simulate, "
+        "first control step to last (RunLog.wall_time); excludes building the plant and controller, "
+        "the metrics and writing files",
+        timing=True,
+    ),
+    # -- contact ------------------------------------------------------------------
+    MetricSpec(
+        "separation_time",
+        "separation time",
+        "s",
+        _L,
+        "total time either palm-object gap exceeded gap_tolerance, at plant-step resolution",
+        success_zero=True,
+    ),
+    MetricSpec(
+        "max_gap",
+        "max palm-object gap",
+        "m",
+        _L,
+        "largest gap between a palm and the object, over plant steps and logged samples",
+    ),
+    MetricSpec(
+        "impacts", "impacts", "count", _L, "inelastic impacts: a separated palm hitting the object again"
+    ),
+    MetricSpec(
+        "gap_tolerance",
+        "gap tolerance",
+        "m",
+        _N,
+        "gap above which a palm counts as separated (GAP_TOLERANCE in mpc_push/plants/base.py)",
+    ),
+    MetricSpec(
+        "max_pull_demand",
+        "max model pull demand",
+        "N",
+        _L,
+        "largest pull the controller's own model predicts one period ahead for the command it applied, "
+        "max(F2, -F1, 0); n/a where never predicted",
+    ),
+    MetricSpec(
+        "min_F1",
+        "min F1",
+        "N",
+        _H,
+        "smallest palm-1 contact force (push-only: >= 0), over plant steps and logged samples",
+    ),
+    MetricSpec(
+        "max_F2",
+        "max F2",
+        "N",
+        _L,
+        "largest palm-2 contact force (push-only: <= 0), over plant steps and logged samples",
+    ),
+    MetricSpec(
+        "role_swaps",
+        "palm role swaps",
+        "count",
+        _N,
+        "sign changes of F1 + F2 = m_o a, ignoring samples with |F1 + F2| < 0.05 N: how often the pushing "
+        "palm changes",
+    ),
+    MetricSpec("peak_squeeze", "peak squeeze F1 - F2", "N", _L, "max |F1 - F2| over the log"),
+    # -- tracking -----------------------------------------------------------------
+    MetricSpec("max_abs_position_error", "max |e_x|", "m", _L, "max |x_d - x_o| over the log"),
+    MetricSpec("rms_position_error", "rms e_x", "m", _L, "root mean square of x_d - x_o over the log"),
+    MetricSpec(
+        "max_abs_position_error_steady",
+        "max |e_x| after transient",
+        "m",
+        _L,
+        "max |x_d - x_o| after the transient",
+        steady=True,
+    ),
+    MetricSpec(
+        "max_rel_position_error_steady",
+        "max |e_x| / amplitude after transient",
+        "-",
+        _L,
+        "max |x_d - x_o| after the transient over the motion's amplitude; absent for a zero amplitude",
+        steady=True,
+    ),
+    MetricSpec(
+        "position_settling_time",
+        "e_x settles to 1 % of amplitude",
+        "s",
+        _L,
+        "first time after which |x_d - x_o| stays within 1 % of the motion's amplitude; n/a if never",
+    ),
+    MetricSpec("max_abs_velocity_error", "max |e_v|", "m/s", _L, "max |v_d - v_o| over the log"),
+    MetricSpec("rms_velocity_error", "rms e_v", "m/s", _L, "root mean square of v_d - v_o over the log"),
+    MetricSpec(
+        "max_abs_velocity_error_steady",
+        "max |e_v| after transient",
+        "m/s",
+        _L,
+        "max |v_d - v_o| after the transient",
+        steady=True,
+    ),
+    # -- interaction force --------------------------------------------------------
+    MetricSpec("max_abs_interaction_force_error", "max |e_I|", "N", _L, "max |F_I_d - F_I| over the log"),
+    MetricSpec(
+        "rms_interaction_force_error", "rms e_I", "N", _L, "root mean square of F_I_d - F_I over the log"
+    ),
+    MetricSpec(
+        "max_abs_interaction_force_error_steady",
+        "max |e_I| after transient",
+        "N",
+        _L,
+        "max |F_I_d - F_I| after the transient",
+        steady=True,
+    ),
+    MetricSpec(
+        "max_rel_interaction_force_error_steady",
+        "max |e_I| / F_I_d after transient",
+        "-",
+        _L,
+        "max |F_I_d - F_I| / |F_I_d| after the transient, samples with F_I_d = 0 left out",
+        steady=True,
+    ),
+    MetricSpec(
+        "rms_interaction_force_error_steady",
+        "rms e_I after transient",
+        "N",
+        _L,
+        "root mean square of F_I_d - F_I after the transient",
+        steady=True,
+    ),
+    MetricSpec(
+        "error_bound_excess",
+        "max(|e_I| - bound) (must be <= 0)",
+        "N",
+        _N,
+        "max over the log of |e_I| - (|e_1| + m_o |e_x''| + |dm| |x_o''|), the section 3.3 bound "
+        "(mpc_push/core/bound.py); <= 0 up to rounding on a correct log",
+    ),
+    # -- actuation ----------------------------------------------------------------
+    MetricSpec(
+        "max_abs_tau", "peak |tau|", "N", _L, "max |tau_i| of the controller's actuator forces, both palms"
+    ),
+    MetricSpec("max_abs_u", "peak |u|", "N/s", _L, "max |u_i| = |d tau_i / dt| commanded, both palms"),
+    # -- grip (scenarios with palm friction) --------------------------------------
+    MetricSpec(
+        "min_grip_margin",
+        "min grip margin",
+        "N",
+        _H,
+        "min over the log of mu (F1 - F2) - m_o g: friction capacity above the object's weight",
+    ),
+    MetricSpec(
+        "min_grip_margin_steady",
+        "min grip margin after transient",
+        "N",
+        _H,
+        "min of mu (F1 - F2) - m_o g after the transient",
+        steady=True,
+    ),
+    MetricSpec("grip_deficit_time", "grip deficit time", "s", _L, "time with mu (F1 - F2) < m_o g"),
+    MetricSpec(
+        "slip_time",
+        "slip time",
+        "s",
+        _L,
+        "time the object slides down under Coulomb friction, integrated from the logged contact forces",
+        success_zero=True,
+    ),
+    MetricSpec(
+        "slip_distance",
+        "slip distance",
+        "m",
+        _L,
+        "how far the object slides down under Coulomb friction, integrated from the logged contact forces",
+    ),
+    MetricSpec("slip_onset", "slip onset", "s", _N, "when the predicted slide starts; n/a if it never does"),
+    MetricSpec(
+        "measured_drop_height",
+        "measured drop height",
+        "m",
+        _L,
+        "max(0, -min z_o): the object's fall on plants that simulate gravity (MuJoCo held; 0 elsewhere)",
+    ),
+)
+
+METRICS: Mapping[str, MetricSpec] = {m.key: m for m in _RUN_METRICS}
+"""The run's own metrics (``mpc_push/metrics/compute.py``), by key."""
+
+_STAT = r"(?P<stat>p50|p90|p99|max)"
+
+CONTROLLER_METRICS: tuple[MetricPattern, ...] = (
+    MetricPattern(
+        rf"controller\.step_time_us_{_STAT}",
+        MetricSpec(
+            "controller.step_time_us_<stat>",
+            "step time {stat}",
+            "us",
+            _L,
+            "{stat} over the run of the wall-clock time of one controller step",
+            timing=True,
+        ),
+    ),
+    MetricPattern(
+        rf"controller\.(?P<solver>[a-z0-9]+)_(?:run|solve)_time_us_{_STAT}",
+        MetricSpec(
+            "controller.<solver>_run_time_us_<stat>",  # osqp_run_time_us_*, cvxpy_solve_time_us_*
+            "{solver} solve time {stat}",
+            "us",
+            _L,
+            "{stat} over the run of the time per QP solve: OSQP's own run_time (osqp), the whole "
+            "Problem.solve call (cvxpy)",
+            timing=True,
+        ),
+    ),
+    MetricPattern(
+        r"controller\.iterations_(?P<stat>p50|max)",
+        MetricSpec(
+            "controller.iterations_<stat>",
+            "QP iterations {stat}",
+            "count",
+            _L,
+            "{stat} over the run of the solver's iterations per QP solve",
+        ),
+    ),
+    MetricPattern(
+        r"controller\.status_(?P<status>[a-z_]+)",
+        MetricSpec(
+            "controller.status_<status>",
+            "steps with QP status {status}",
+            "count",
+            _N,
+            "control steps whose QP ended with status '{status}' (the solver's or the MPC's own)",
+        ),
+    ),
+    MetricPattern(
+        r"controller\.fallback_total",
+        MetricSpec(
+            "controller.fallback_total",
+            "steps on a fallback",
+            "count",
+            _L,
+            "control steps that did not apply a fresh QP solution",
+        ),
+    ),
+    MetricPattern(
+        r"controller\.fallback_(?P<kind>[a-z_]+)",
+        MetricSpec(
+            "controller.fallback_<kind>",
+            "steps with fallback {kind}",
+            "count",
+            _N,
+            "control steps whose command came from fallback '{kind}' ('none': the fresh QP solution)",
+        ),
+    ),
+    MetricPattern(
+        r"controller\.projections",
+        MetricSpec(
+            "controller.projections",
+            "projected commands",
+            "count",
+            _L,
+            "control steps whose command was projected so the model-predicted F1, -F2 stay >= F_min",
+        ),
+    ),
+    MetricPattern(
+        r"controller\.bad_measurements",
+        MetricSpec(
+            "controller.bad_measurements",
+            "bad measurements",
+            "count",
+            _L,
+            "control steps with a non-finite measurement",
+        ),
+    ),
+    MetricPattern(
+        r"controller\.raw_violation_first_max_N",
+        MetricSpec(
+            "controller.raw_violation_first_max_N",
+            "max raw first-move push violation",
+            "N",
+            _L,
+            "largest amount by which the QP's own first move, before projection, breaks F1, -F2 >= F_min",
+        ),
+    ),
+    MetricPattern(
+        r"controller\.raw_violation_plan_max_N",
+        MetricSpec(
+            "controller.raw_violation_plan_max_N",
+            "max raw plan push violation",
+            "N",
+            _L,
+            "largest amount by which an accepted QP plan breaks its push rows F1, -F2 >= F_min (no back-off)",
+        ),
+    ),
+    MetricPattern(
+        r"controller\.pull_demand_max_N",
+        MetricSpec(
+            "controller.pull_demand_max_N",
+            "max pull demand (controller)",
+            "N",
+            _L,
+            "largest model-predicted pull of the applied commands, as the controller counted it",
+        ),
+    ),
+    MetricPattern(
+        r"controller\.grip_dual_(?P<stat>p50|p99|max)",
+        MetricSpec(
+            "controller.grip_dual_<stat>",
+            "grip multiplier {stat}",
+            "1/N",
+            _N,
+            "{stat} over accepted solves of the grip constraint's multiplier (cost per N of grip), "
+            "clipped at grip_l1",
+        ),
+    ),
+    MetricPattern(
+        r"controller\.grip_l1",
+        MetricSpec(
+            "controller.grip_l1",
+            "grip L1 price",
+            "1/N",
+            _N,
+            "the MPC's exact L1 penalty on the grip deficit (a setting, reported with the run)",
+        ),
+    ),
+    MetricPattern(
+        r"controller\.grip_slack_steps",
+        MetricSpec(
+            "controller.grip_slack_steps",
+            "steps using grip slack",
+            "count",
+            _L,
+            "accepted solves whose first grip slack is in use (planned grip deficit)",
+        ),
+    ),
+)
+"""Controller-provided metrics (``controller.<name>``), by pattern: the MPC's
+``metrics()`` in ``mpc_push/controllers/mpc/controller.py``."""
+
+
+@lru_cache(maxsize=4096)
+def _lookup(key: str) -> MetricSpec | None:
+    found = METRICS.get(key)
+    if found is not None:
+        return found
+    for family in CONTROLLER_METRICS:
+        found = family.resolve(key)
+        if found is not None:
+            return found
+    return None
+
+
+def spec(key: str) -> MetricSpec:
+    """The registry entry of ``key``; raises :class:`UnregisteredMetricError` if none covers it."""
+    found = _lookup(key)
+    if found is None:
+        raise UnregisteredMetricError(key)
+    return found
+
+
+def is_registered(key: str) -> bool:
+    """True when an entry covers ``key``."""
+    return _lookup(key) is not None
+
+
+def success_metrics() -> tuple[str, ...]:
+    """Keys a successful sweep run must have at 0 (where it has them), in registry order."""
+    return tuple(m.key for m in _RUN_METRICS if m.success_zero)
+
+
+def timing_pattern() -> re.Pattern[str]:
+    """A regex that matches (``search`` or ``fullmatch``) exactly the registered timing metrics."""
+    parts = [re.escape(m.key) for m in _RUN_METRICS if m.timing]
+    parts += [
+        "(?:" + re.sub(r"\(\?P<\w+>", "(?:", p.regex) + ")" for p in CONTROLLER_METRICS if p.template.timing
+    ]
+    return re.compile(r"^(?:" + "|".join(parts) + r")$")
+
+
+# ---------------------------------------------------------------------------
+# Views: which metrics each consumer shows, in order (labels etc. from the entries)
+# ---------------------------------------------------------------------------
+
+REPORT_TABLE: tuple[str, ...] = (
+    "separation_time",
+    "max_gap",
+    "impacts",
+    "max_pull_demand",
+    "min_F1",
+    "max_F2",
+    "max_abs_position_error",
+    "max_abs_position_error_steady",
+    "rms_position_error",
+    "max_abs_velocity_error",
+    "max_abs_velocity_error_steady",
+    "position_settling_time",
+    "max_abs_interaction_force_error_steady",
+    "max_rel_interaction_force_error_steady",
+    "rms_interaction_force_error_steady",
+    "error_bound_excess",
+    "peak_squeeze",
+    "max_abs_tau",
+    "max_abs_u",
+    "controller.step_time_us_p50",
+    "controller.step_time_us_p99",
+    "wall_time",
+)
+"""Rows of the comparison report's key-metrics table (``mpc-push compare``)."""
+
+RUN_SUMMARY: tuple[str, ...] = (
+    "max_abs_position_error",
+    "max_abs_velocity_error",
+    "max_abs_interaction_force_error_steady",
+    "separation_time",
+    "max_gap",
+    "max_pull_demand",
+    "wall_time",
+)
+"""Rows of ``mpc-push run``'s summary table."""
+
+SWEEP_DEFAULT: tuple[str, ...] = (
+    "separation_time",
+    "max_gap",
+    "slip_time",
+    "max_abs_position_error_steady",
+    "max_abs_interaction_force_error_steady",
+    "max_abs_tau",
+)
+"""Metrics a sweep report plots and tabulates unless the sweep file names its own."""
+
+for _view in (REPORT_TABLE, RUN_SUMMARY, SWEEP_DEFAULT):
+    for _key in _view:
+        spec(_key)  # a view names registered metrics only (raises at import otherwise)
+del _view, _key
+
+
+# ---------------------------------------------------------------------------
+# The typed result
+# ---------------------------------------------------------------------------
+
+
+@dataclass(frozen=True, eq=False)
+class RunMetrics(Mapping[str, float]):
+    """A run's metrics: a read-only ``Mapping[str, float]`` of registered metrics only.
+
+    Reads like the plain dict it replaces (``m["max_gap"]``, ``m.get(...)``,
+    ``dict(m)``, equality with a dict); construction raises
+    :class:`UnregisteredMetricError` for a key the registry does not cover.
+    Values are Python floats (NaN for n/a) in the order given.
+    """
+
+    _values: Mapping[str, float] = field(repr=False)
+
+    def __post_init__(self) -> None:
+        values = {str(k): float(v) for k, v in self._values.items()}
+        for key in values:
+            spec(key)
+        object.__setattr__(self, "_values", values)
+
+    def __getitem__(self, key: str) -> float:
+        return self._values[key]
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self._values)
+
+    def __len__(self) -> int:
+        return len(self._values)
+
+    def __repr__(self) -> str:
+        return f"RunMetrics({self._values!r})"
+
+    def spec(self, key: str) -> MetricSpec:
+        """The registry entry of one of these metrics."""
+        if key not in self._values:
+            raise KeyError(key)
+        return spec(key)
+
+    def with_values(self, values: Mapping[str, float]) -> RunMetrics:
+        """These metrics plus (or overridden by) ``values``, as a new :class:`RunMetrics`."""
+        return RunMetrics({**self._values, **values})
+
+
+# ---------------------------------------------------------------------------
+# The golden comparison
+# ---------------------------------------------------------------------------
+
+
+def golden_mismatches(committed: Mapping[str, float | None], fresh: Mapping[str, float]) -> list[str]:
+    """Why ``fresh`` does not reproduce ``committed`` (empty when it does).
+
+    The metric sets must be equal; every metric with a golden tolerance
+    (:attr:`MetricSpec.golden_tolerance`) must be within it; timing metrics
+    are not compared.  An unregistered key in either raises
+    :class:`UnregisteredMetricError`.
+    """
+    out: list[str] = []
+    missing, extra = sorted(set(committed) - set(fresh)), sorted(set(fresh) - set(committed))
+    if missing or extra:
+        out.append(f"metric set changed: missing {missing}, new {extra}")
+    for key in sorted(set(committed) & set(fresh)):
+        tol = spec(key).golden_tolerance
+        if tol is None:
+            continue
+        want, got = committed[key], fresh[key]
+        if not tol.accepts(want, got):
+            out.append(f"{key}: committed {want!r}, now {got!r} (rel {tol.rel:g}, abs {tol.absolute:g})")
+    for key in extra:
+        spec(key)
+    return out
