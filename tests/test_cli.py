@@ -176,6 +176,7 @@ def test_validate_never_tracebacks_on_mutated_configs(tmp_path: Path) -> None:
     check()
 
 
+@pytest.mark.slow
 def test_compare_writes_a_self_contained_report(tmp_path: Path) -> None:
     out = tmp_path / "cmp"
     cfg = ROOT / "configs" / "paper_initial_error.yaml"

@@ -1,8 +1,10 @@
 """Every shipped scenario runs: configs/*.yaml through the CLI, shortened with --set.
 
 A config that stops validating, crashes, or produces non-finite numbers fails
-here, so none can rot (issue 5).  Sweeps (configs/sweeps/) are not scenarios
+here, so none can rot.  Sweeps (configs/sweeps/) are not scenarios
 and are not run.  MuJoCo scenarios are skipped when mujoco is not installed.
+The fast tier (``pytest -m "not slow"``) runs ``FAST_CONFIGS`` only; the full
+suite runs them all.
 """
 
 from __future__ import annotations
@@ -33,8 +35,8 @@ KEY_METRICS = (
 )
 
 
-#: One scenario per robustness feature (issue 5 item 2); each compares the
-#: paper's two planners with the MPC.
+#: One scenario per robustness feature; each compares the paper's two planners
+#: with the MPC.
 FEATURE_CONFIGS = (
     "model_mismatch",
     "actuator_saturation",
@@ -58,7 +60,15 @@ def test_feature_config_is_shipped_and_compares_all_controllers(name: str) -> No
     assert "choice" in sc.description.lower()  # it says which numbers are ours
 
 
-@pytest.mark.parametrize("config", CONFIGS, ids=[c.stem for c in CONFIGS])
+#: Shortened runs in the fast tier (``pytest -m "not slow"``); every other config is ``slow``.
+FAST_CONFIGS = ("paper_initial_error",)
+
+
+@pytest.mark.parametrize(
+    "config",
+    [pytest.param(c, marks=[] if c.stem in FAST_CONFIGS else [pytest.mark.slow]) for c in CONFIGS],
+    ids=[c.stem for c in CONFIGS],
+)
 def test_config_runs_shortened(config: Path, tmp_path: Path) -> None:
     sc = load_scenario(config)
     if sc.plant.type == "mujoco" and importlib.util.find_spec("mujoco") is None:

@@ -19,7 +19,7 @@ from scipy.signal import butter, sosfiltfilt  # noqa: E402
 from mpc_push.config.scenario import GripConfig, load_scenario  # noqa: E402
 from mpc_push.core.model import Params  # noqa: E402
 from mpc_push.errors import ParameterError, SimulationError  # noqa: E402
-from mpc_push.experiments.runner import build_plant, run_controller  # noqa: E402
+from mpc_push.experiments.runner import build_plant  # noqa: E402
 from mpc_push.plants.base import Plant, accepts_external_force  # noqa: E402
 from mpc_push.plants.mujoco import MujocoPlant  # noqa: E402
 
@@ -194,11 +194,14 @@ def test_held_drop_when_no_palm_touches() -> None:
     assert plant.drop_time == pytest.approx(0.05, abs=3e-3)  # drop_no_contact after opening
 
 
-def test_grip_margin_run_drops_after_the_threshold_and_ends_cleanly() -> None:
-    sc = load_scenario(ROOT / "configs" / "grip_margin.yaml", ["duration=3.6"])
+@pytest.mark.slow
+def test_grip_margin_run_drops_after_the_threshold_and_ends_cleanly(shipped_run) -> None:
+    path = ROOT / "configs" / "grip_margin.yaml"
+    sc = load_scenario(path)
     assert isinstance(build_plant(sc), MujocoPlant)
-    res = run_controller(sc, "paper-actual")
+    res = shipped_run(path, "paper-actual")
     log = res.log
+    assert sc.duration > 3.6  # the drop ends the run
     # F_I_d crosses the threshold at 3.05 s; the object slides 5 cm by ~3.47 s
     assert log.failure is None and log.drop_time is not None
     assert 3.3 < log.drop_time < 3.55
@@ -213,14 +216,21 @@ def lowpass(x: np.ndarray, fc: float = 50.0) -> np.ndarray:
     return sosfiltfilt(butter(2, fc, fs=1.0 / DT, output="sos"), x)
 
 
-def test_agrees_with_the_rigid_plant_on_paper_nominal() -> None:
+@pytest.mark.slow
+def test_agrees_with_the_rigid_plant_on_paper_nominal(shipped_run) -> None:
     """paper_nominal, paper-desired, rigid vs MuJoCo slide (measured: 3.4e-9 m, 2.3e-8 m/s,
     raw forces 1.9e-4 N in the first period and 2.9e-5 N after 10 ms, filtered 3.8e-5 N)."""
     path = ROOT / "configs" / "paper_nominal.yaml"
-    rigid = run_controller(load_scenario(path), "paper-desired")
-    sc = load_scenario(path, ["plant.type=mujoco"])
-    assert sc.plant.variant == "slide"
-    soft = run_controller(sc, "paper-desired")
+    mujoco_path = ROOT / "configs" / "paper_nominal_mujoco.yaml"
+    nominal, on_mujoco = load_scenario(path), load_scenario(mujoco_path)
+    # the shipped MuJoCo config is paper_nominal with the plant swapped
+    assert on_mujoco.plant.type == "mujoco" and on_mujoco.plant.variant == "slide"
+    same = {"name", "description", "plant", "controllers"}
+    assert on_mujoco.model_dump(exclude=same) == nominal.model_dump(exclude=same)
+    assert on_mujoco.plant.params == nominal.plant.params
+    assert on_mujoco.controllers["paper-desired"] == nominal.controllers["paper-desired"]
+    rigid = shipped_run(path, "paper-desired")
+    soft = shipped_run(mujoco_path, "paper-desired")
     a, b = rigid.log.columns, soft.log.columns
     assert soft.log.failure is None and len(soft.log) == len(rigid.log)
     late = a["t"] >= 0.01

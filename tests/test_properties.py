@@ -9,6 +9,7 @@ controllers must be finite.  Derandomised and bounded in time.
 
 import math
 
+import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -61,6 +62,7 @@ controllers:
 """
 
 
+@pytest.mark.slow
 @settings(derandomize=True, max_examples=12, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(scenarios())
 def test_mpc_never_separates_and_every_metric_is_finite(text: str) -> None:

@@ -275,6 +275,7 @@ def test_long_call_equals_many_short_calls() -> None:
 # 6 -------------------------------------------------------------------------
 
 
+@pytest.mark.slow
 def test_converges_about_first_order_through_separation_and_impact() -> None:
     variants = [separation_schedule(20.0 + 1.1 * k, -12.0 - 0.7 * k) for k in range(10)]
     T, dt = 0.4, 2e-3
@@ -434,6 +435,7 @@ def test_observe_does_not_change_the_plant() -> None:
     assert GAP_TOLERANCE > 0.0
 
 
+@pytest.mark.slow
 def test_invariants_on_random_inputs() -> None:
     """Random parameters and force ramps: gaps never negative, forces never pull,
     glued bodies share their state exactly, the object obeys ``mo a = F1 + F2``."""

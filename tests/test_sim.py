@@ -12,12 +12,14 @@ import numpy as np
 import pytest
 from scipy.integrate import quad
 
+from mpc_push.controllers.base import Measurement
 from mpc_push.controllers.paper import PaperController, PaperSettings
 from mpc_push.core import model
 from mpc_push.core.model import Params
 from mpc_push.core.task import Task
 from mpc_push.core.trajectories import SineTrajectory
 from mpc_push.errors import ParameterError, SimulationError
+from mpc_push.plants.model_plant import ModelPlant
 from mpc_push.plants.rigid import RigidPlant
 from mpc_push.sim import (
     COLUMNS,
@@ -39,9 +41,18 @@ def controller(planner: str = "desired") -> PaperController:
     return PaperController(P, TASK, DT, PaperSettings(planner=planner))
 
 
-def run(ctrl=None, plant=None, *, duration: float = 0.3, x_err: float = 0.0, seed: int = 0, **kwargs):
+def run(
+    ctrl=None,
+    plant=None,
+    *,
+    duration: float = 0.3,
+    x_err: float = 0.0,
+    v_err: float = 0.0,
+    seed: int = 0,
+    **kwargs,
+):
     ref = TASK.reference(0.0)
-    x0, v0 = float(ref.x) + x_err, float(ref.v)
+    x0, v0 = float(ref.x) + x_err, float(ref.v) + v_err
     return simulate(
         plant or RigidPlant(P, 1e-4),
         ctrl or controller(),
@@ -101,6 +112,40 @@ def test_defaults_apply_nothing() -> None:
     np.testing.assert_array_equal(c["tau1_applied"], c["tau1"])
     np.testing.assert_array_equal(c["tau2_applied"], c["tau2"])
     np.testing.assert_array_equal(c["x_meas"], c["x_o"])
+
+
+# -- the exact in-contact model as the plant ------------------------------------------
+
+
+def test_simulate_on_the_model_plant_is_the_hand_written_model_loop() -> None:
+    """``simulate(ModelPlant(...))`` is bit for bit ``x = Ad x + Bd u`` with eq. 6 forces."""
+    x0, v0 = -0.5, float(TASK.reference(0.0).v) - 1.0
+    tau0 = model.rest_actuator_forces(x0, v0, P)
+    log = run(plant=ModelPlant(P), duration=0.5, x_err=x0, v_err=-1.0)
+    Ad, Bd = model.discrete_x_model(P, DT)
+    ctrl = controller()
+    x = np.array([x0, v0, *tau0])
+    ctrl.reset(0.0, Measurement(x[0], x[1]), tau0)
+    rows = []
+    for k in range(500):
+        cmd = ctrl.step(k * DT, Measurement(x[0], x[1]))
+        rows.append((x[0], x[1], *model.contact_forces(x, P), *cmd.u, cmd.info["pull_demand"]))
+        x = Ad @ x + Bd @ cmd.u
+    want = np.array(rows)
+    for i, col in enumerate(("x_o", "v_o", "F1", "F2", "u1", "u2", "pull_demand")):
+        np.testing.assert_array_equal(log.columns[col], want[:, i], err_msg=col)
+
+
+def test_the_model_plant_shows_the_pull_the_rigid_plant_refuses() -> None:
+    """paper-desired from a large initial error: the in-contact model reports a pull (F2 > 0);
+    the truth plant lets palm 2 separate with zero force instead."""
+    on_model = run(plant=ModelPlant(P), duration=0.5, x_err=-0.5)
+    on_truth = run(duration=0.5, x_err=-0.5)
+    m, t = on_model.columns, on_truth.columns
+    assert m["F2"].max() > 1.0 and m["max_F2_step"].max() > 1.0 and m["gap2"].max() == 0.0
+    assert m["pull_demand"].max() > 1.0
+    assert t["F2"].max() <= 0.0 and t["max_F2_step"].max() <= 0.0 and t["gap2"].max() > 1e-3
+    assert t["separated_time"].sum() > 0.0
 
 
 # -- measurement delay ------------------------------------------------------------
@@ -348,6 +393,7 @@ def test_bad_disturbances(make, match) -> None:
 # -- reproducibility ------------------------------------------------------------------
 
 
+@pytest.mark.slow
 def test_trajectory_csv_is_bit_identical_across_processes(tmp_path: Path) -> None:
     """Two separate interpreters (different hash seeds) write the same bytes."""
     overrides = [

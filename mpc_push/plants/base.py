@@ -6,11 +6,21 @@ contact modes).  Controllers never see a plant; the simulator reads an
 the actuator forces ``tau(t) = tau0 + u (t - t0)`` over one control period.
 
 External forces on the object (disturbances) come in as ``f_ext`` [N] along
-+x, constant over one :meth:`Plant.advance` call.  The keyword and its
-default 0.0 were added after the first plants were written: the simulator
-passes ``f_ext`` only to runs that have disturbances, so a plant written
-against the three-argument signature keeps working for every other run
++x, constant over one :meth:`Plant.advance` call.  The keyword is optional:
+the simulator passes ``f_ext`` only to runs that have disturbances, so a
+plant with the three-argument signature runs every other scenario
 (:func:`accepts_external_force` tells which kind a plant is).
+
+The contract every plant keeps (:func:`mpc_push.testing.check_plant` checks
+it): ``observe``/``advance`` before ``reset`` raise
+:class:`~mpc_push.errors.SimulationError`, so does a non-finite ``tau`` or
+``u``; every field of an :class:`Observation` and a :class:`StepReport` is
+finite; ``observe`` changes nothing; the same calls give bit-identical
+results; and a truth plant pushes only: ``F1 >= 0``, ``F2 <= 0``, a palm out
+of contact has exactly zero force, and a palm driven to pull separates.
+Plants shipped: :class:`~mpc_push.plants.rigid.RigidPlant` and the MuJoCo
+plant (truth plants), :class:`~mpc_push.plants.model_plant.ModelPlant` (the
+paper's in-contact model: permanent contact, it reports pulls instead).
 """
 
 from __future__ import annotations
@@ -19,6 +29,7 @@ import inspect
 import math
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
+from typing import Any
 
 from numpy.typing import ArrayLike
 
@@ -67,7 +78,7 @@ class StepReport:
 
 
 class Plant(ABC):
-    """A truth simulator of the three bodies."""
+    """A simulator of the three bodies (see the module docstring for the contract)."""
 
     type: str
 
@@ -106,9 +117,10 @@ def finite_pair(value: ArrayLike, name: str, plant: str, t: float) -> tuple[floa
     A value that is not two numbers is a :class:`ParameterError`; a
     non-finite one is a :class:`SimulationError` naming the plant and the time.
     """
+    pair: Any = value
     try:
-        a, b = value  # type: ignore[misc]
-        a, b = float(a), float(b)
+        first, second = pair
+        a, b = float(first), float(second)
     except (TypeError, ValueError) as exc:
         raise ParameterError(f"{name}: expected two numbers, got {value!r}") from exc
     if not (math.isfinite(a) and math.isfinite(b)):

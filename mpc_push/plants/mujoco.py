@@ -47,10 +47,6 @@ magnitude below the controller's own tracking error (6e-6 m, 2e-5 m/s);
 semi-implicit Euler / ``implicitfast`` at the same step are off by 7e-5 m,
 more than the tracking error (measurements in ``docs/mujoco.md``).
 
-Cost (2-core machine, mujoco 4.0.1): one 1 ms control period (10 steps plus
-one :meth:`~MujocoPlant.observe`) takes about 0.17 ms (``slide``) to 0.19 ms
-(``held``) with ``RK4``, 0.08 ms with ``implicitfast``; the rigid plant 7 us.
-
 Drops (variant ``held``): the object is dropped when it is more than
 ``drop_distance`` (5 cm) below its start, or when no palm has touched it for
 longer than ``drop_no_contact`` (50 ms); :attr:`StepReport.dropped` is then

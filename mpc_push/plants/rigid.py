@@ -55,11 +55,6 @@ not change; mode switches and impacts are located at substep resolution, so a
 run with separations or impacts has an O(h) global error (first order in the
 plant time step ``h``).
 
-Cost (measured on a 2-core machine, numpy 2.4, h = 1e-4 s): one 1 ms
-control period (10 substeps) without an event takes about 7 us (both palms in
-contact) to 9 us (a palm off); a period with a separation or an impact inside
-takes about 25-35 us.
-
 Tolerances: a contact force within :data:`FORCE_TOLERANCE` (1e-9 N) of the
 wrong sign counts as a zero-force contact, it is kept and reported as 0.0;
 relative velocities within :data:`VELOCITY_TOLERANCE` (1e-12 m/s) count as
@@ -70,6 +65,7 @@ share position and velocity bit for bit).
 from __future__ import annotations
 
 import math
+from typing import cast
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -99,11 +95,6 @@ _TAU1, _TAU2, _U1, _U2, _F = range(6, 11)
 _NZ = 11
 # Threshold of the stacked outputs [F1, -F2, g1, g2]: below it = event.
 _THRESHOLD = np.array([-FORCE_TOLERANCE, -FORCE_TOLERANCE, 0.0, 0.0])
-
-
-def mode_flags(mode: int) -> tuple[bool, bool]:
-    """``(contact1, contact2)`` of a mode index."""
-    return _FLAGS[mode]
 
 
 def _mode_system(p: Params, mode: int) -> tuple[Array, Array, Array]:
@@ -368,7 +359,7 @@ class RigidPlant(Plant):
             if mins[0] >= ftol and mins[1] >= ftol and mins[2] >= 0.0 and mins[3] >= 0.0:
                 j = 0  # no event: the usual case
             else:
-                bad = (out < _THRESHOLD).any(axis=1)
+                bad = cast(NDArray[np.bool_], (out < _THRESHOLD).any(axis=1))
                 if first and bad[0]:
                     first = False
                     impacts += self._resolve(s, t1, t2, f)

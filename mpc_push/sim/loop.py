@@ -33,6 +33,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from mpc_push.controllers.base import Controller
+from mpc_push.core import model
 from mpc_push.core.numbers import finite_number, whole_steps
 from mpc_push.core.task import Task
 from mpc_push.errors import ParameterError, SimulationError
@@ -227,5 +228,5 @@ def simulate(
         cols["tau2_applied"][:rows] = cols["tau2"][:rows]
     if rows < n:
         cols = {c: v[:rows] for c, v in cols.items()}
-    cols["F_I"][:] = np.minimum(cols["F1"], -cols["F2"])
+    cols["F_I"][:] = model.interaction_force(cols["F1"], cols["F2"])
     return RunLog(cols, dt, controller.metrics(), wall, failure, drop_time)
