@@ -1,0 +1,364 @@
+"""The estimator a controller calls every step: filter + identification + monitor.
+
+::
+
+    est = Estimator(params, dt, EstimatorSettings(), noise=NoiseLevels(...), delay=d)
+    est.reset(t0, measurement, tau0)
+    every period k >= 1, before computing the command of period k:
+        e = est.update(t, measurement, tau, u_prev)   # tau: actuators now; u_prev: rate of the last period
+
+It sees what a robot has: the :class:`~mpc_push.controllers.base.Measurement`
+(possibly noisy, ``delay`` periods old, forces ``nan`` without sensors) and the
+controller's own commands.  Nothing of the plant.
+
+* :class:`~mpc_push.estimation.kalman.ContactKalmanFilter` -- ``[x_o, v_o, d]``
+  now, with the delay carried forward;
+* :class:`~mpc_push.estimation.identification.MassIdentifier` -- ``m_o`` and
+  ``f`` with their standard deviations, run at the measurement's own time;
+* :class:`~mpc_push.estimation.monitor.ResidualMonitor` -- chi-square test
+  on the model's open-loop prediction residuals (the model-trust flag).
+
+Equations and tuning: ``docs/estimation.md``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from mpc_push.controllers.base import Measurement
+from mpc_push.core.model import Params
+from mpc_push.errors import ParameterError
+from mpc_push.estimation.identification import MassIdentifier
+from mpc_push.estimation.kalman import ContactKalmanFilter
+from mpc_push.estimation.monitor import ResidualMonitor
+from mpc_push.estimation.settings import EstimatorSettings, NoiseLevels
+
+Array = NDArray[np.float64]
+
+
+@dataclass(frozen=True, slots=True)
+class Estimate:
+    """What the estimator believes at time ``t`` (SI units); every field is log-friendly.
+
+    Attributes
+    ----------
+    t : float
+        Time of the estimate [s] (now, not the measurement's time).
+    x_o, v_o : float
+        Object position [m] and velocity [m/s], predicted to now.
+    a_o : float
+        Object acceleration [m/s^2] the model gives now, with ``tau`` now and ``d``.
+    F1, F2 : float
+        Contact forces [N] the model gives now (``F1 >= 0``, ``F2 <= 0`` in contact).
+    disturbance : float
+        Filter's disturbance force on the object [N] (0 without the state): the
+        external force plus whatever the model gets wrong (``(m_o,model - m_o) a`` ...).
+    x_o_std, v_o_std, disturbance_std : float
+        Standard deviations of ``x_o`` [m], ``v_o`` [m/s], ``disturbance`` [N].
+    mo, mo_std : float
+        Identified object mass and its std [kg] (the model's ``m_o`` and ``nan`` when off).
+    f_ext, f_ext_std : float
+        Identified constant external force and its std [N] (``nan`` when off).
+    nis : float
+        This step's normalised innovation squared ``nu^T S^-1 nu`` of the filter
+        (``nan`` if nothing was fused); ``chi^2(n_y)`` on the right model.
+    residual : float
+        The monitor's last normalised open-loop prediction residual (``chi^2(n_y)``
+        on the right model; ``nan`` before the first).
+    residual_window, residual_threshold : float
+        Its sum over the monitor's window and the chi-square alarm threshold.
+    alarm : bool
+        ``residual_window > residual_threshold``: the model does not predict the measurements.
+    alarms : int
+        Alarms so far (rising edges).
+    lag : int
+        Periods between the last fused measurement and now.
+    """
+
+    t: float
+    x_o: float
+    v_o: float
+    a_o: float
+    F1: float
+    F2: float
+    disturbance: float
+    x_o_std: float
+    v_o_std: float
+    disturbance_std: float
+    mo: float
+    mo_std: float
+    f_ext: float
+    f_ext_std: float
+    nis: float
+    residual: float
+    residual_window: float
+    residual_threshold: float
+    alarm: bool
+    alarms: int
+    lag: int
+
+    def as_row(self) -> dict[str, float]:
+        """The fields as floats with ``est_`` prefixed (the log columns :data:`ESTIMATE_COLUMNS`)."""
+        return {f"est_{k}": float(v) for k, v in asdict(self).items() if k != "t"}
+
+    def measurement(self) -> Measurement:
+        """The estimate as a :class:`Measurement` (``F1``, ``F2`` from the model) a controller can take."""
+        return Measurement(self.x_o, self.v_o, self.F1, self.F2)
+
+
+#: Log columns of :meth:`Estimate.as_row`, in order.
+ESTIMATE_COLUMNS: tuple[str, ...] = tuple(
+    f"est_{name}" for name in Estimate.__dataclass_fields__ if name != "t"
+)
+
+
+def time_within(t: ArrayLike, values: ArrayLike, target: float, rel_tol: float = 0.05) -> float:
+    """First time after which ``|values - target| <= rel_tol |target|`` holds to the end [s].
+
+    ``nan`` if it does not hold at the last sample (the metrics layer's
+    "time until within 5 % and stays there", e.g. of ``est_mo``).
+    """
+    t = np.asarray(t, dtype=float)
+    v = np.asarray(values, dtype=float)
+    if t.shape != v.shape or t.ndim != 1 or t.size == 0:
+        raise ParameterError(f"time_within: expected two 1-D arrays of one length, got {t.shape}, {v.shape}")
+    bad = ~(np.abs(v - target) <= rel_tol * abs(target))
+    if bad[-1]:
+        return math.nan
+    idx = np.flatnonzero(bad)
+    return float(t[0]) if idx.size == 0 else float(t[idx[-1] + 1])
+
+
+class Estimator:
+    """Kalman filter, mass identification and model-trust monitor behind one step call.
+
+    Parameters
+    ----------
+    params : Params
+        The model the robot believes: palms exactly (its own), ``m_o`` a belief.
+    dt : float
+        Control period [s].
+    settings : EstimatorSettings, optional
+        Defaults if omitted.
+    noise : NoiseLevels, optional
+        Noise of the robot's sensors; used when ``settings.noise`` is ``None``
+        (one of the two is required).
+    delay : int, optional
+        Measurement delay [control periods]; used when ``settings.delay`` is
+        ``None`` (default 0).
+    """
+
+    def __init__(
+        self,
+        params: Params,
+        dt: float,
+        settings: EstimatorSettings | None = None,
+        *,
+        noise: NoiseLevels | None = None,
+        delay: int | None = None,
+    ) -> None:
+        if not isinstance(params, Params):
+            raise ParameterError(f"params: expected Params, got {type(params).__name__}")
+        self.settings = s = settings or EstimatorSettings()
+        resolved = s.noise if s.noise is not None else noise
+        if resolved is None:
+            raise ParameterError("estimator: the noise levels are needed (settings.noise or noise=)")
+        self.noise = resolved
+        d = s.delay if s.delay is not None else (delay if delay is not None else 0)
+        self.filter = ContactKalmanFilter(params, dt, s, resolved, d)
+        self.dt = self.filter.dt
+        self.delay = self.filter.delay
+        self.identifier = (
+            MassIdentifier(params, self.dt, s.identification, resolved) if s.identification.enabled else None
+        )
+        horizon = max(1, round(s.monitor.horizon / self.dt))
+        blocks = max(1, round(s.monitor.window / (horizon * self.dt)))
+        self.monitor = ResidualMonitor(horizon, blocks, s.monitor.false_alarm, self.dt)
+        self.monitor.set_model(self.filter.A, self.filter.Q)
+        self._std_cache: dict[int, tuple[float, float, float]] = {}
+        self._b, self._c, self._inv_m = params.b, params.c, 1.0 / params.m
+        self._t = 0.0
+        self._ready = False
+        self._steps = 0
+
+    @property
+    def params(self) -> Params:
+        """The model the filter uses now."""
+        return self.filter.params
+
+    def adopt_mass(self, mo: float) -> None:
+        """Use ``mo`` [kg] as the model's object mass from now on (e.g. the identified one).
+
+        Rebuilds the filter's model and steady gains (two DAREs, not for every
+        step); the identifier keeps its estimate and prior.
+        """
+        f = self.filter
+        f.set_params(f.params.replace(mo=mo))
+        self._inv_m = 1.0 / f.params.m
+        self.monitor.set_model(f.A, f.Q)
+        self.monitor.start(f.lagged_state, f.lagged_covariance)  # the open block used the old model
+        self._std_cache.clear()
+
+    # ------------------------------------------------------------------ verbs
+
+    def reset(self, t0: float, measurement: Measurement, tau0: ArrayLike) -> Estimate:
+        """Start at ``t0`` [s] from the first measurement with the actuators at ``tau0`` [N]."""
+        tau0 = np.asarray(tau0, dtype=float).reshape(2)
+        if not np.all(np.isfinite(tau0)):
+            raise ParameterError(f"tau0: must be finite, got {tau0!r}")
+        m = measurement
+        f = self.filter
+        f.reset(m.x_o, m.v_o, m.F1, m.F2, tau0)
+        self.monitor.reset()
+        self.monitor.start(f.lagged_state, f.lagged_covariance)
+        self._std_cache.clear()
+        self._t = float(t0)
+        self._ready = True
+        self._steps = 0
+        if self.identifier is not None:
+            self.identifier.reset()
+            self._identify(m, float(tau0[0] + tau0[1]), 0.0)
+        return self._estimate()
+
+    def update(self, t: float, measurement: Measurement, tau: ArrayLike, u_prev: ArrayLike) -> Estimate:
+        """One control period: fuse the measurement handed in now, predict to ``t``.
+
+        Parameters
+        ----------
+        t : float
+            Time now [s] (one period after the last call).
+        measurement : Measurement
+            What the sensors hand in now (taken ``delay`` periods ago).
+        tau : array, shape (2,)
+            Actuator forces now [N], the start of the period about to be commanded.
+        u_prev : array, shape (2,)
+            Rate held over the last period [N/s].
+        """
+        if not self._ready:
+            raise ParameterError("estimator: call reset() before update()")
+        tau_a = np.asarray(tau, dtype=float).reshape(2)
+        u_a = np.asarray(u_prev, dtype=float).reshape(2)
+        if not (math.isfinite(tau_a[0] + tau_a[1]) and math.isfinite(u_a[0] + u_a[1])):
+            raise ParameterError(f"tau, u_prev: must be finite, got {tau_a!r}, {u_a!r}")
+        m = measurement
+        f = self.filter
+        self._t = float(t)
+        self._steps += 1
+        mon = self.monitor
+        if f.step(m.x_o, m.v_o, m.F1, m.F2, tau_a, u_a):  # a fresh measurement, of the lagged time
+            mon.step(f.last_input)
+            if mon.due:
+                y = f.last_measurement
+                C, D, R = f.measurement_set(len(y) if y is not None else 2)
+                mon.evaluate(y, C, D, R, f.tau_lagged)
+                mon.start(f.lagged_state, f.lagged_covariance)
+            if self.identifier is not None:
+                tau_j, u_j = f.tau_lagged, f.u_lagged
+                self._identify(m, float(tau_j[0] + tau_j[1]), float(u_j[0] + u_j[1]))
+        mon.tick()
+        return self._estimate()
+
+    def _identify(self, m: Measurement, tau_sum: float, u_sum: float) -> None:
+        """Feed the identifier the measurement of the lagged time.
+
+        ``tau_sum`` [N] is ``tau1 + tau2`` then, ``u_sum`` [N/s] the summed rate
+        of the period before.  The gate and the identifier's noise model use
+        the filter's lagged estimate: forces ``F_i`` (in contact), ``a`` and
+        the jerk ``(u1 + u2 - b a - c v) / m`` (eq. 5 differentiated, ``d'`` = 0).
+        """
+        ident = self.identifier
+        if ident is None:
+            return
+        f = self.filter
+        finite = math.isfinite(m.x_o) and math.isfinite(m.v_o)
+        if ident.has_force:
+            F1, F2 = m.F1, m.F2
+            finite = finite and math.isfinite(F1) and math.isfinite(F2)
+        else:
+            F1 = F2 = math.nan
+        a, F1e, F2e = f.outputs(lagged=True)  # the filter's, at the lagged time
+        usable = finite and min(F1e, -F2e) > self.settings.identification.contact_gate
+        v_lag = f.lagged_velocity
+        jerk = (u_sum - self._b * a - self._c * v_lag) * self._inv_m
+        v_std = 0.0 if ident.active else math.sqrt(float(f.lagged_covariance[1, 1]))  # for a restart
+        ident.sample(m.x_o, m.v_o, F1, F2, tau_sum, v_lag, v_std, a, jerk, usable)
+
+    def _stds(self) -> tuple[float, float, float]:
+        f = self.filter
+        key = -1 if f.transient else f.lag  # the steady covariance is constant: cache it
+        stds = self._std_cache.get(key)
+        if stds is None:
+            P = f.covariance
+            stds = (
+                math.sqrt(P[0, 0]),
+                math.sqrt(P[1, 1]),
+                math.sqrt(P[2, 2]) if f.n == 3 else 0.0,
+            )
+            if key >= 0:
+                self._std_cache[key] = stds
+        return stds
+
+    def _estimate(self) -> Estimate:
+        f = self.filter
+        x = f.state
+        a, F1, F2 = f.outputs()
+        sx, sv, sd = self._stds()
+        ident = self.identifier
+        mon = self.monitor
+        if ident is not None:
+            mo, mo_std, fe, fe_std = ident.mass, ident.mass_std, ident.force, ident.force_std
+        else:
+            mo, mo_std, fe, fe_std = f.params.mo, math.nan, math.nan, math.nan
+        return Estimate(
+            t=self._t,
+            x_o=float(x[0]),
+            v_o=float(x[1]),
+            a_o=a,
+            F1=F1,
+            F2=F2,
+            disturbance=float(x[2]) if f.n == 3 else 0.0,
+            x_o_std=sx,
+            v_o_std=sv,
+            disturbance_std=sd,
+            mo=mo,
+            mo_std=mo_std,
+            f_ext=fe,
+            f_ext_std=fe_std,
+            nis=f.last_nis,
+            residual=mon.residual,
+            residual_window=mon.statistic,
+            residual_threshold=mon.threshold,
+            alarm=mon.alarm,
+            alarms=mon.alarms,
+            lag=f.lag,
+        )
+
+    def metrics(self) -> dict[str, float]:
+        """Run-level numbers (floats): monitor alarms, final identification, counts."""
+        mon = self.monitor
+        out = {
+            "est_steps": float(self._steps),
+            "est_monitor_alarms": float(mon.alarms),
+            "est_monitor_alarm_time": float(mon.alarm_steps * self.dt),
+            "est_monitor_evaluations": float(mon.evaluations),
+            "est_monitor_max_ratio": mon.max_ratio,
+            "est_monitor_mean_residual_per_dof": mon.mean_residual_per_dof,
+            "est_disturbance_final": float(self.filter.state[2]) if self.filter.n == 3 else 0.0,
+        }
+        ident = self.identifier
+        if ident is not None:
+            out.update(
+                {
+                    "est_mo_final": ident.mass,
+                    "est_mo_std_final": ident.mass_std,
+                    "est_f_ext_final": ident.force,
+                    "est_f_ext_std_final": ident.force_std,
+                    "est_id_updates": float(ident.updates),
+                    "est_id_skipped": float(ident.skipped),
+                }
+            )
+        return out

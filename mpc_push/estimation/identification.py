@@ -1,0 +1,367 @@
+"""Online identification of the object mass ``m_o`` and a constant external force ``f``.
+
+What is identifiable
+--------------------
+In contact the three bodies move together; the robot knows its palms
+(``m_i, b_i, c_i``: they are its own) and its actuator forces ``tau_i``
+exactly (its own commands).  The object obeys ``m_o a = F1 + F2 + f`` and the
+palms ``m_i a + b_i v + c_i x = tau_i - F_i``.
+
+* With force sensors the object equation alone identifies ``m_o`` and ``f``:
+  ``F1 + F2 = m_o a - f``, no palm parameter needed.
+* Without force sensors the sum of all three equations,
+  ``m a + b v + c x = tau1 + tau2 + f`` with ``m = m1 + m2 + m_o``, still
+  identifies ``m`` (the inputs ``tau`` are known exactly), hence
+  ``m_o = m - m1 - m2``: ``tau1 + tau2 - b v - c x - (m1 + m2) a = m_o a - f``.
+  What is lost is *where* the external force acts: a force on a palm and one
+  on the object move the glued bodies alike, so ``f`` is the total external
+  force on the assembly, and the split of the squeeze between the palms is
+  not seen.  Both need an acceleration that is not constant (persistent
+  excitation): during a constant-acceleration or resting phase ``m_o a`` and
+  ``f`` cannot be told apart, and the filter keeps its prior there.
+
+Regression without differentiating
+----------------------------------
+``a`` is not measured.  Both sides are passed through the same stable filter
+``H(s) = lambda^2 / (s + lambda)^2`` (``H(0) = 1``), started from rest at a
+restart time ``t_r`` with ``v_r`` the velocity estimate then; for ``t >= t_r``,
+exactly (the signals switched on at ``t_r``):
+
+    ``W = s H[v - v_r] = H[a] + delta h_2(t)``,   ``delta = v(t_r) - v_r``,
+    ``H[f] = f s_2(t)``,  ``s_2 = H[1] = 1 - (1 + lambda t) e^(-lambda t)``,  ``h_2 = s_2'``.
+
+With ``theta = [m_o, f, delta]`` the two equations read
+
+    (A, total)   ``y_A = H[tau1 + tau2 - b v - c x] - (m1 + m2) W = m_o W - f s_2 - m delta h_2 + e_A``
+    (B, object)  ``y_B = H[F1 + F2]                                = m_o W - f s_2 - m_o delta h_2 + e_B``
+
+at every sample after a restart: no transient to wait for.  ``delta`` (the
+error of ``v_r``, prior std = the filter's velocity std then) is a nuisance
+parameter that only matters while ``h_2`` has not decayed (``~ 5 / lambda``);
+estimating it removes the start-up error ``m delta h_2`` (1.5 N peak for a
+2.5-sigma velocity error at 5 cm/s noise) that would otherwise bias the
+first, weakly excited samples.  The filters are sampled exactly for inputs
+linear between samples (first-order hold; exact for the ``tau`` ramp, second
+order in ``dt`` for ``x``, ``v``, ``F``: about 1e-5 relative at 1 kHz).
+
+Noise model
+-----------
+``e_A = -b H[n_v] - c H[n_x] - m s H[n_v]`` and ``e_B = H[n_F1 + n_F2] - m_o s H[n_v]``
+(the velocity noise enters through ``W``).  Filtered white noise is not
+white; what matters for the estimate is its spectrum where the regressor
+``W`` has its power, at the motion's RMS frequency ``w`` (estimated online as
+``sqrt(<j^2> / <a^2>)`` from the filter's acceleration and jerk, running means
+over :data:`FREQUENCY_AVERAGING`, capped at ``lambda``).  The white-equivalent
+variances there are
+
+    ``r_AA = (b s_v)^2 + (c s_x)^2 + (m w s_v)^2``,  ``r_BB = 2 s_F^2 + (m_o w s_v)^2``,
+    ``r_AB = m m_o (w s_v)^2``,
+
+each plus :data:`EQUATION_ERROR_FLOOR` squared.  Both equations have the same
+regressor, so fusing them is fusing their best linear combination
+``y = alpha y_A + (1 - alpha) y_B``, ``alpha = (r_BB - r_AB) / (r_AA + r_BB - 2 r_AB)``
+(kept in [0, 1]), variance ``r = alpha^2 r_AA + (1 - alpha)^2 r_BB + 2 alpha (1 - alpha) r_AB``.
+Without force sensors ``alpha = 1``.  Velocity noise hurts little (it is
+differentiated only up to ``w``, not to ``lambda``): at 5 cm/s and 1 N noise
+the total equation carries most of the weight.
+
+Estimator
+---------
+An extended Kalman filter on ``theta`` (``m_o``, ``f`` random walks with the
+drifts ``q`` per sqrt(s); ``delta`` constant), linearised at the estimate
+(``y`` is bilinear in ``m_o`` and ``delta``)::
+
+    P <- P + diag(q_m^2, q_f^2, 0) dt,   then P_ii is capped at the prior P0_ii (m_o, f)
+    phi = [W - delta h_2, -s_2, -m_r h_2],   m_r = alpha m + (1 - alpha) m_o
+    S = phi^T P phi + r,   K = P phi / S,   theta <- theta + K e,   P <- P - K phi^T P
+
+``m_o`` is then clipped to ``mass_range`` times the model's ``m_o``.  The cap
+is the windup protection: without excitation ``P`` grows only back to the
+prior, never beyond, and the drifts keep ``sqrt(P_00)`` from collapsing to
+zero, so a changed mass is followed.  At the defaults on the paper's sine it
+settles at 0.006-0.010 kg: mostly the force's random walk (0.1 N/sqrt(s) is,
+over a second, what 0.01 kg times the ~10 m/s^2 acceleration looks like).  ``sqrt(P_00)`` is the
+standard deviation of ``m_o`` a robust controller may use as its margin.  A
+sample is used only while the contact is believed closed (the filter's
+``min(F1, -F2) > contact_gate``); after a gap the filters restart.
+
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from scipy.linalg import expm
+
+from mpc_push.core.model import Params
+from mpc_push.errors import ParameterError
+from mpc_push.estimation.settings import IdentificationSettings, NoiseLevels
+
+#: Smallest equation-error std assumed [N]: sampling, rounding and brief contact transients with perfect
+#: sensors (e.g. a palm lifting off for a few ms at the start while the squeeze builds up).
+EQUATION_ERROR_FLOOR = 1e-2
+#: Time constant of the running means of a^2 and jerk^2 that give the motion's RMS frequency [s].
+FREQUENCY_AVERAGING = 1.0
+
+
+def regressor_filter(bandwidth: float, dt: float) -> tuple[float, float, float, float, float, float, float]:
+    """First-order-hold sampling of ``z1' = l (u - z1)``, ``z2' = l (z1 - z2)``.
+
+    Returns ``(f11, f21, f22, g01, g02, g11, g12)`` with
+    ``z1+ = f11 z1 + g01 u_k + g11 u_k+1`` and ``z2+ = f21 z1 + f22 z2 + g02 u_k + g12 u_k+1``
+    (``u`` linear between the samples; ``f12 = 0``).
+    """
+    lam = bandwidth
+    M = np.zeros((4, 4))  # [z1, z2, u, u']
+    M[0, 0], M[0, 2] = -lam, lam
+    M[1, 0], M[1, 1] = lam, -lam
+    M[2, 3] = 1.0
+    E = expm(M * dt)
+    g0 = E[:2, 2] - E[:2, 3] / dt
+    g1 = E[:2, 3] / dt
+    return (
+        float(E[0, 0]),
+        float(E[1, 0]),
+        float(E[1, 1]),
+        float(g0[0]),
+        float(g0[1]),
+        float(g1[0]),
+        float(g1[1]),
+    )
+
+
+class MassIdentifier:
+    """Recursive estimate of ``theta = [m_o, f]`` with its covariance.
+
+    Parameters
+    ----------
+    params : Params
+        The robot's model: palms known, ``m_o`` the prior mean [kg].
+    dt : float
+        Sample period [s].
+    settings : IdentificationSettings
+    noise : NoiseLevels
+        Measurement noise assumed (sets the equation-error variance).
+    """
+
+    def __init__(
+        self, params: Params, dt: float, settings: IdentificationSettings, noise: NoiseLevels
+    ) -> None:
+        if settings.bandwidth * dt > 1.0:
+            raise ParameterError(
+                f"identification.bandwidth: lambda dt must be <= 1 for the sampled filter, got "
+                f"{settings.bandwidth!r} rad/s at dt = {dt!r} s"
+            )
+        self.params = params
+        self.dt = dt
+        self.settings = settings
+        self.noise = noise
+        self.has_force = noise.force is not None
+        self._lam = settings.bandwidth
+        self._coef = regressor_filter(settings.bandwidth, dt)
+        mo = params.mo
+        self.mass_bounds = (settings.mass_range[0] * mo, settings.mass_range[1] * mo)
+        self._P0 = ((settings.mass_prior_std * mo) ** 2, settings.force_prior_std**2)
+        self._q = ((settings.mass_drift * mo) ** 2 * dt, settings.force_drift**2 * dt)
+        self._beta = min(1.0, dt / FREQUENCY_AVERAGING)
+        # White-equivalent noise variances (docs/estimation.md): of the total equation without the
+        # regressor term, and of F1 + F2.
+        sv, sx = noise.velocity, noise.position
+        self._b, self._c, self._m12 = params.b, params.c, params.m1 + params.m2
+        self._rA0 = (params.b * sv) ** 2 + (params.c * sx) ** 2
+        self._rB0 = 2.0 * noise.force**2 if noise.force is not None else math.inf
+        self.reset()
+
+    def reset(self) -> None:
+        """Back to the prior ``[m_o, 0]``, ``diag(P0)``; the filters wait for a restart."""
+        self.theta = [self.params.mo, 0.0, 0.0]  # m_o [kg], f [N], delta [m/s]
+        # Symmetric P of theta, stored as its upper triangle (P00, P01, P02, P11, P12, P22).
+        self._P = [self._P0[0], 0.0, 0.0, self._P0[1], 0.0, 0.0]
+        self._active = False
+        self._a2 = self._j2 = 0.0
+        self.omega = self._lam
+        self.r = math.nan
+        self.updates = 0
+        self.skipped = 0
+        self.restarts = 0
+
+    @property
+    def covariance(self) -> list[list[float]]:
+        """Covariance of ``theta = [m_o, f, delta]`` [kg, N, m/s] (a copy, 3 x 3)."""
+        p00, p01, p02, p11, p12, p22 = self._P
+        return [[p00, p01, p02], [p01, p11, p12], [p02, p12, p22]]
+
+    # -------------------------------------------------------------- samples
+
+    def sample(
+        self,
+        x_o: float,
+        v_o: float,
+        F1: float,
+        F2: float,
+        tau_sum: float,
+        v_ref: float,
+        v_ref_std: float,
+        a_ref: float,
+        jerk_ref: float,
+        usable: bool,
+    ) -> None:
+        """One measurement sample (every period, in time order).
+
+        Parameters
+        ----------
+        x_o, v_o, F1, F2 : float
+            Measured position [m], velocity [m/s] and contact forces [N] (forces used with sensors only).
+        tau_sum : float
+            ``tau1 + tau2`` at the sample time [N].
+        v_ref, v_ref_std : float
+            Velocity estimate at this sample and its std [m/s]: ``v_r`` and the
+            prior of ``delta`` if the filters restart here.
+        a_ref, jerk_ref : float
+            Model estimates of the acceleration [m/s^2] and jerk [m/s^3]: the
+            motion's RMS frequency for the noise model.
+        usable : bool
+            Whether the contact is believed closed and the sample finite.
+        """
+        self._predict()
+        b = self._beta
+        self._a2 += b * (a_ref * a_ref - self._a2)
+        self._j2 += b * (jerk_ref * jerk_ref - self._j2)
+        if not usable:
+            self._active = False
+            self.skipped += 1
+            return
+        rA = tau_sum - self._b * v_o - self._c * x_o
+        rB = F1 + F2 if self.has_force else 0.0
+        e = v_o - v_ref if not self._active else v_o - self._vr
+        if not self._active:  # restart: filters from rest, the identity holds from here on
+            self._restart(v_ref, v_ref_std)
+            self._u = (rA, rB, e)
+            return
+        f11, f21, f22, g01, g02, g11, g12 = self._coef
+        z = self._z
+        uA, uB, uE = self._u
+        # (z1, z2) per channel: r_A, r_B, v - v_r, and the constant 1 (u = 1 on both ends)
+        zA1, zA2, zB1, zB2, zE1, zE2, z11, z12 = z
+        z[0] = f11 * zA1 + g01 * uA + g11 * rA
+        z[1] = f21 * zA1 + f22 * zA2 + g02 * uA + g12 * rA
+        if self.has_force:
+            z[2] = f11 * zB1 + g01 * uB + g11 * rB
+            z[3] = f21 * zB1 + f22 * zB2 + g02 * uB + g12 * rB
+        z[4] = f11 * zE1 + g01 * uE + g11 * e
+        z[5] = f21 * zE1 + f22 * zE2 + g02 * uE + g12 * e
+        z[6] = f11 * z11 + g01 + g11
+        z[7] = f21 * z11 + f22 * z12 + g02 + g12
+        self._u = (rA, rB, e)
+        lam = self._lam
+        W = lam * (z[4] - z[5])  # s H[v - v_r] = H[a] + delta h_2
+        s2 = z[7]  # H[1]
+        h2 = lam * (z[6] - z[7])  # d/dt H[1]: the impulse response
+        yA = z[1] - self._m12 * W
+        y, r, m_r = self._combine(yA, z[3])
+        self._correct(W, s2, h2, m_r, y, r)
+
+    def _restart(self, v_ref: float, v_ref_std: float) -> None:
+        """Filters from rest at this sample; ``delta = v(t_r) - v_r`` gets its prior."""
+        self._vr = v_ref
+        self._z = [0.0] * 8  # (z1, z2) of r_A, r_B, v - v_r and 1
+        self._active = True
+        self.restarts += 1
+        P = self._P
+        self.theta[2] = 0.0
+        P[2] = P[4] = 0.0
+        P[5] = v_ref_std * v_ref_std
+
+    def _combine(self, yA: float, yB: float) -> tuple[float, float, float]:
+        """The best linear combination of the two equations, its variance and its ``delta`` mass.
+
+        Both are ``m_o W - f s_2 - m_e delta h_2 + e`` (``m_e = m`` for the
+        total equation, ``m_o`` for the object's): ``e_A`` of variance
+        ``(b s_v)^2 + (c s_x)^2 + (m w s_v)^2``, ``e_B`` of ``2 s_F^2 + (m_o w s_v)^2``,
+        correlated by ``m m_o (w s_v)^2`` (the shared regressor noise), at the
+        motion's RMS frequency ``w``; the weights are kept in [0, 1].
+        """
+        w = self._lam
+        if self._a2 > 0.0:
+            w = min(math.sqrt(self._j2 / self._a2), self._lam)
+        self.omega = w
+        mo = self.theta[0]
+        m = self._m12 + mo
+        d2 = (w * self.noise.velocity) ** 2
+        floor = EQUATION_ERROR_FLOOR**2
+        rAA = self._rA0 + m * m * d2 + floor
+        if not self.has_force:
+            self.r = rAA
+            return yA, rAA, m
+        rBB = self._rB0 + mo * mo * d2 + floor
+        rAB = m * mo * d2
+        den = rAA + rBB - 2.0 * rAB
+        alpha = min(max((rBB - rAB) / den, 0.0), 1.0) if den > 0.0 else 0.5
+        r = alpha * alpha * rAA + (1.0 - alpha) ** 2 * rBB + 2.0 * alpha * (1.0 - alpha) * rAB
+        self.r = r
+        return alpha * yA + (1.0 - alpha) * yB, r, alpha * m + (1.0 - alpha) * mo
+
+    def _predict(self) -> None:
+        P = self._P
+        P[0] += self._q[0]
+        P[3] += self._q[1]
+        # Windup cap: no variance above the prior (scale the row and column down).
+        cap_m, cap_f = self._P0
+        if P[0] > cap_m:
+            s = math.sqrt(cap_m / P[0])
+            P[0], P[1], P[2] = cap_m, P[1] * s, P[2] * s
+        if P[3] > cap_f:
+            s = math.sqrt(cap_f / P[3])
+            P[3], P[1], P[4] = cap_f, P[1] * s, P[4] * s
+
+    def _correct(self, W: float, s2: float, h2: float, m_r: float, y: float, r: float) -> None:
+        """EKF update with ``y = m_o W - f s_2 - m_r delta h_2`` linearised at the estimate."""
+        mo, f, delta = self.theta
+        # phi = d y / d (m_o, f, delta); d m_r / d m_o = 1
+        a0, a1, a2 = W - delta * h2, -s2, -m_r * h2
+        p00, p01, p02, p11, p12, p22 = self._P
+        h0 = p00 * a0 + p01 * a1 + p02 * a2
+        h1 = p01 * a0 + p11 * a1 + p12 * a2
+        h2_ = p02 * a0 + p12 * a1 + p22 * a2
+        S = a0 * h0 + a1 * h1 + a2 * h2_ + r
+        e = y - (mo * W - f * s2 - m_r * delta * h2)
+        k0, k1, k2 = h0 / S, h1 / S, h2_ / S
+        lo, hi = self.mass_bounds
+        self.theta = [min(max(mo + k0 * e, lo), hi), f + k1 * e, delta + k2 * e]
+        self._P = [
+            max(p00 - k0 * h0, 0.0),
+            p01 - k0 * h1,
+            p02 - k0 * h2_,
+            max(p11 - k1 * h1, 0.0),
+            p12 - k1 * h2_,
+            max(p22 - k2 * h2_, 0.0),
+        ]
+        self.updates += 1
+
+    # ------------------------------------------------------------- read-outs
+
+    @property
+    def active(self) -> bool:
+        """Whether the regressor filters are running (a restart is due at the next usable sample if not)."""
+        return self._active
+
+    @property
+    def mass(self) -> float:
+        """Estimated object mass [kg]."""
+        return self.theta[0]
+
+    @property
+    def mass_std(self) -> float:
+        """Standard deviation of :attr:`mass` [kg]."""
+        return math.sqrt(self._P[0])
+
+    @property
+    def force(self) -> float:
+        """Estimated constant external force along +x [N] (on the assembly without force sensors)."""
+        return self.theta[1]
+
+    @property
+    def force_std(self) -> float:
+        """Standard deviation of :attr:`force` [N]."""
+        return math.sqrt(self._P[3])
