@@ -1,0 +1,113 @@
+"""The examples run as a user runs them, and so does the README's own-loop snippet.
+
+Each script in ``examples/`` runs in its own interpreter (exit code 0, the
+numbers it prints are sane); ``python -m mpc_push`` is the CLI.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+EXAMPLES = ROOT / "examples"
+
+
+def _run(*args: str | Path) -> subprocess.CompletedProcess[str]:
+    res = subprocess.run(
+        [sys.executable, *map(str, args)], cwd=ROOT, capture_output=True, text=True, timeout=120, check=False
+    )
+    assert res.returncode == 0, res.stdout + res.stderr
+    return res
+
+
+def _number(output: str, label: str) -> float:
+    match = re.search(rf"^{re.escape(label)}: (\S+)", output, re.MULTILINE)
+    assert match, f"no {label!r} in:\n{output}"
+    return float(match.group(1))
+
+
+def test_every_example_is_tested() -> None:
+    assert sorted(p.name for p in EXAMPLES.glob("*.py")) == ["own_loop.py", "run_scenario.py"]
+
+
+def test_own_loop_paper_controller() -> None:
+    out = _run(EXAMPLES / "own_loop.py").stdout
+    assert "controller: paper, 1000 steps" in out
+    assert _number(out, "final |e_x|") < 1e-4
+    assert abs(_number(out, "final F_I") - 5.0) < 1e-2
+    assert _number(out, "min F1 after 0.05 s") >= 0.0
+    assert _number(out, "max F2 after 0.05 s") <= 0.0
+    assert _number(out, "separated") == 0.0
+
+
+def test_own_loop_mpc_from_an_initial_error() -> None:
+    out = _run(EXAMPLES / "own_loop.py", "--controller", "mpc", "--position-error", "0.1").stdout
+    assert "controller: mpc" in out
+    assert _number(out, "final |e_x|") < 1e-4
+    assert _number(out, "max pull demand") == 0.0
+    assert _number(out, "separated") == 0.0
+
+
+def test_run_scenario_prints_every_controller_and_writes_runs(tmp_path: Path) -> None:
+    out = _run(EXAMPLES / "run_scenario.py", "--out", tmp_path).stdout
+    assert "scenario: paper_initial_error (1 s, plant rigid)" in out
+    rows = {
+        line.split()[0]: line.split()[1:] for line in out.splitlines() if line.startswith(("paper", "mpc"))
+    }
+    assert set(rows) == {"paper-desired", "paper-actual", "mpc"}
+    separation = {name: float(values[2]) for name, values in rows.items()}
+    # The paper's finding 4: the 'desired' planner asks palm 2 to pull, the palm separates.
+    assert separation["paper-desired"] > 0.1
+    assert separation["paper-actual"] == separation["mpc"] == 0.0
+    for name in rows:
+        assert (tmp_path / "paper_initial_error" / name / "metrics.json").is_file()
+
+
+def test_python_m_mpc_push_is_the_cli() -> None:
+    assert "validate" in _run("-m", "mpc_push", "--help").stdout
+    assert "paper_nominal.yaml: OK" in _run("-m", "mpc_push", "validate", "configs/paper_nominal.yaml").stdout
+
+
+def _readme_snippet() -> str:
+    text = (ROOT / "README.md").read_text(encoding="utf-8")
+    section = text.split("## Using a controller in your own loop", 1)[1]
+    return section.split("```python\n", 1)[1].split("```", 1)[0]
+
+
+def test_readme_own_loop_snippet_runs_on_the_rigid_plant() -> None:
+    """The README's snippet as printed, its placeholders wired to a rigid plant."""
+    from mpc_push import Params
+    from mpc_push.plants.rigid import RigidPlant
+
+    dt = 1e-3
+    plant = RigidPlant(Params(), timestep=1e-4)
+    robot = {"tau": np.array([math.pi, math.pi])}  # the snippet's start: x = 0, v = pi, F = 0
+    plant.reset(0.0, 0.0, math.pi, robot["tau"])
+
+    def read_position() -> float:
+        return plant.observe(robot["tau"]).x_o
+
+    def read_velocity() -> float:
+        return plant.observe(robot["tau"]).v_o
+
+    def apply_actuator_forces(tau: np.ndarray, rate: np.ndarray) -> None:
+        plant.advance(tau, rate, dt)
+        robot["tau"] = tau + rate * dt
+
+    namespace = {
+        "read_position": read_position,
+        "read_velocity": read_velocity,
+        "apply_actuator_forces": apply_actuator_forces,
+    }
+    exec(compile(_readme_snippet(), "README.md", "exec"), namespace)  # noqa: S102 - our own README
+    end = plant.observe(robot["tau"])
+    assert abs(end.t - 1.0) < 1e-9
+    assert abs(end.x_o - math.sin(math.pi * end.t)) < 1e-3
+    assert end.contact1 and end.contact2
+    assert abs(min(end.F1, -end.F2) - 5.0) < 1e-2
