@@ -249,6 +249,7 @@ def test_exact_on_the_exact_model_without_noise(noise) -> None:
     assert np.max(np.abs(tr.col("disturbance"))) < 1e-7
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("noise", [MODERATE_F, HEAVY], ids=["moderate-force", "heavy"])
 def test_filter_unbiased_and_consistent(noise) -> None:
     """Exact model, noisy sensors: mean error ~ 0 over seeds; errors inside the reported std.
@@ -356,6 +357,7 @@ def test_mass_converges(sensors, ratio, f_ext) -> None:
     assert std[-1] < 0.02 * P.mo  # the confidence narrows to the drift floor (1 % of the model m_o)
 
 
+@pytest.mark.slow
 def test_mass_std_is_a_calibrated_confidence() -> None:
     """Over seeds the error is inside 2 std most of the time (heavy noise, 2x mass, no forces).
 
@@ -433,6 +435,7 @@ def test_monitor_flags_a_wrong_mass(mo, noise, by) -> None:
     assert alarm.mean() > 0.5
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(
     "noise", [MODERATE_F, HEAVY, HEAVY_F], ids=["moderate-force", "heavy", "heavy-force"]
 )

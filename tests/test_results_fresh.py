@@ -17,7 +17,6 @@ from pathlib import Path
 import pytest
 
 from mpc_push.config.scenario import load_scenario
-from mpc_push.experiments.runner import run_controller
 from mpc_push.metrics.registry import golden_mismatches
 from mpc_push.reporting.compare import augment_metrics
 
@@ -36,8 +35,9 @@ def committed(name: str) -> dict[tuple[str, str], float | None]:
         }
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("config", CONFIGS, ids=[c.stem for c in CONFIGS])
-def test_committed_metrics_are_reproduced(config: Path) -> None:
+def test_committed_metrics_are_reproduced(config: Path, shipped_run) -> None:
     sc = load_scenario(config)
     if sc.plant.type == "mujoco":
         pytest.importorskip("mujoco")
@@ -45,7 +45,8 @@ def test_committed_metrics_are_reproduced(config: Path) -> None:
     controllers = {c for c, _ in want}
     assert controllers == set(sc.controllers), "results/ was made with other controllers"
     for name in sc.controllers:
-        got = augment_metrics(run_controller(sc, name))  # the report's metrics: what metrics.csv holds
+        # the report's metrics: what metrics.csv holds; the run is shared with the other tests of the session
+        got = augment_metrics(shipped_run(config, name))
         committed_run = {m: v for (c, m), v in want.items() if c == name}
         problems = golden_mismatches(committed_run, got)
         assert not problems, f"{sc.name}/{name}: " + "; ".join(problems)
