@@ -27,5 +27,5 @@ controllers:
   # poles: choice (the paper only says "placing the poles at any desired locations")
   paper-desired: {type: paper, planner: desired, motion_poles: [-20, -20, -20], force_pole: -50, feedforward: true}
   paper-actual:  {type: paper, planner: actual, motion_poles: [-20, -20, -20], force_pole: -50, feedforward: true}
-  # our contribution: OSQP MPC with F1 >= 0, F2 <= 0 hard (defaults documented in mpc_push/controllers/mpc.py)
+  # our contribution: OSQP MPC with F1 >= 0, F2 <= 0 hard (every key and default: mpc_push/controllers/mpc/settings.py)
   mpc: {type: mpc, horizon: 20}

@@ -28,11 +28,7 @@ from mpc_push.core import model
 from mpc_push.core.model import Params
 from mpc_push.core.task import Task
 from mpc_push.core.trajectories import SineTrajectory
-
-try:  # the truth plant is written in parallel; the x-model stands in until it lands
-    from mpc_push.plants.rigid import RigidPlant
-except ImportError:  # pragma: no cover - depends on the tree
-    RigidPlant = None
+from mpc_push.plants.rigid import RigidPlant
 
 P = Params()
 DT = 1e-3
@@ -55,7 +51,7 @@ def start_state(dx: float = 0.0, dv: float = 0.0) -> tuple[float, float, np.ndar
 def closed_loop(ctrl, steps: int, dx: float = 0.0, dv: float = 0.0, plant: str = "auto"):
     """Run ``ctrl`` on a plant; returns per-step arrays (t, position error, F1, F2, u, info)."""
     x0, v0, tau0 = start_state(dx, dv)
-    use_rigid = plant == "rigid" or (plant == "auto" and RigidPlant is not None)
+    use_rigid = plant in ("rigid", "auto")
     tau = tau0.copy()
     if use_rigid:
         pl = RigidPlant(P, 1e-4)

@@ -4,7 +4,7 @@ State ``x = [x_o, x_o', tau_1, tau_2]`` and input ``u = [tau_1', tau_2']``
 (eq. 7): the actuator forces are integrator states.  Outputs
 ``y = [x_o, F_1] = C x`` (eq. 9).  The decoupling transform
 ``z = T* x = [x_o, x_o', x_o'', F_1]`` (eq. 13) and the state feedback
-``u = alpha(x) + beta v`` (eq. 14-15, with the erratum of DESIGN.md §2) turn
+``u = alpha(x) + beta v`` (eq. 14-15, with the erratum of docs/design.md §2) turn
 the system into a triple integrator ``z1''' = v1`` and a single integrator
 ``z4' = v2``.
 

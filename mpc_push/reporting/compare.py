@@ -1,7 +1,7 @@
 """Comparison reports: tables and figures from metrics and logs.
 
-The only module that imports matplotlib (with the non-interactive Agg
-backend).  Figures follow the paper's Figs. 3-6: contact forces and the
+Figures (matplotlib through :mod:`mpc_push.reporting.figures`, Agg backend)
+follow the paper's Figs. 3-6: contact forces and the
 interaction force against time, position and velocity errors against time,
 for each controller, plus overlays across controllers.
 """
