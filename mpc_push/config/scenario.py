@@ -237,7 +237,44 @@ class Scenario(_Config):
                     ("controllers", name, "force_feedback"),
                     "'measured' needs force sensors: set sensors.force_noise (0.0 for noise-free ones)",
                 )
+            self._check_estimator(name, settings)
         return self
+
+    def _check_estimator(self, name: str, settings: BaseModel) -> None:
+        """A controller's ``estimator`` block against its other settings and the sensors.
+
+        Rejected (the accepted combinations: docs/estimation.md, "In a controller"):
+        ``delay_compensation > 0`` with an estimator (the estimator carries the
+        delay: one mechanism, not two); an estimator told of force sensors the
+        robot does not have (it would wait for forces that never come, and its
+        identifier would have no sample); ``force_feedback: measured`` with an
+        estimator told there are no force sensors (it would ignore the force
+        fed back).
+        """
+        est = getattr(settings, "estimator", None)
+        if est is None:
+            return
+        path = ("controllers", name)
+        if getattr(settings, "delay_compensation", 0):
+            raise LocatedError(
+                (*path, "delay_compensation"),
+                "cannot be combined with an estimator (the estimator carries the measurement delay, "
+                f"sensors.delay_steps = {self.sensors.delay_steps}): set delay_compensation to 0 "
+                "or remove the estimator",
+            )
+        noise = est.noise
+        if noise is not None and noise.force is not None and self.sensors.force is None:
+            raise LocatedError(
+                (*path, "estimator", "noise", "force"),
+                "the robot has no force sensors (sensors.force_noise is null): set this to null",
+            )
+        measured = getattr(settings, "force_feedback", None) == "measured"
+        if measured and noise is not None and noise.force is None:
+            raise LocatedError(
+                (*path, "estimator", "noise", "force"),
+                "force_feedback: measured feeds back the estimate of the measured force: the estimator "
+                "needs the force sensors (set their noise, or leave estimator.noise null for the sensors')",
+            )
 
     # -- what the rest of the package builds from ---------------------------------
 

@@ -10,6 +10,21 @@ It sees only a :class:`Measurement` (what sensors give) and its own state —
 the actuator forces ``tau`` it commands, which are the integrator states of
 eq. 7.  ``u = tau'`` is held over the period, so ``tau`` ramps linearly from
 ``cmd.tau`` to ``cmd.tau + cmd.u * dt``.
+
+With an estimator (:meth:`Controller.set_estimator`, or a settings
+``estimator:`` block with its noise given) the controller acts on the
+estimate instead of the raw measurement::
+
+    reset:  estimate = estimator.reset(t0, measurement, tau0)
+    step k >= 1:  estimate = estimator.update(t, measurement, tau, u_prev)   # before _compute
+            x = [estimate.x_o, estimate.v_o, tau1, tau2]
+
+:attr:`Controller.estimate` holds the estimate of the current step (``None``
+without an estimator), :meth:`Controller.model_params_now` the believed
+parameters with the identified mass.  The estimator carries the measurement
+delay itself, so delay compensation is off (the two cannot be combined), and
+a non-finite measurement is bridged by its prediction.  ``docs/estimation.md``
+("In a controller") describes the combinations a scenario accepts.
 """
 
 from __future__ import annotations
@@ -18,7 +33,7 @@ import math
 from abc import ABC, abstractmethod
 from collections import deque
 from dataclasses import dataclass, field
-from typing import ClassVar
+from typing import TYPE_CHECKING, ClassVar
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -28,7 +43,20 @@ from mpc_push.core.model import Params
 from mpc_push.core.task import Task
 from mpc_push.errors import ParameterError, SimulationError
 
+if TYPE_CHECKING:  # estimation imports Measurement from here: the classes load at run time only
+    from mpc_push.estimation.estimator import Estimate, Estimator
+    from mpc_push.estimation.settings import EstimatorSettings
+
 Array = NDArray[np.float64]
+
+#: A controller adopts an identified object mass (:meth:`Controller.mass_to_adopt`) once it differs
+#: from the mass in use by more than this fraction of it, and by more than
+#: :data:`MASS_UPDATE_STDS` of its standard deviation.
+MASS_UPDATE_FRACTION = 0.02
+#: ... and by more than this many standard deviations of the identified mass.
+MASS_UPDATE_STDS = 2.0
+#: ... and at least this long after the last adoption [s].
+MASS_UPDATE_INTERVAL = 0.05
 
 
 @dataclass(frozen=True)
@@ -102,15 +130,31 @@ class Controller(ABC):
         self.params = params
         self.task = task
         self.dt = float(dt)
-        self._Ad, self._Bd = model.discrete_x_model(params, dt)
-        self._K, self._beta = model.decoupling_gains(params)
-        self._T = model.T_star(params)
-        #: the model-predicted contact forces one period ahead (logged as ``pull_demand``)
-        self.next_forces = NextForces.of(params, dt)
+        self._set_model(params)
         self._tau = np.zeros(2)
+        self._u_prev = np.zeros(2)
         self._k = 0
         self._delay = 0
         self._history: deque[tuple[Array, Array]] = deque()
+        #: the estimator the controller acts through (None: the raw measurement)
+        self.estimator: Estimator | None = None
+        #: the estimate of the current step (None without an estimator, or before its first reset)
+        self.estimate: Estimate | None = None
+        self._estimating = False  # the estimator has been reset in this run
+        self._adopted_at = -math.inf  # time of the last adopted mass (mass_to_adopt)
+
+    def _set_model(self, params: Params) -> None:
+        """Use ``params`` for the model-based parts: ``T*``, ``K``, ``beta``, ``Ad``, ``Bd``, next forces.
+
+        :attr:`params` stays what the controller was built with (its belief);
+        :attr:`model_in_use` is what these parts were computed for.
+        """
+        self.model_in_use = params
+        self._Ad, self._Bd = model.discrete_x_model(params, self.dt)
+        self._K, self._beta = model.decoupling_gains(params)
+        self._T = model.T_star(params)
+        #: the model-predicted contact forces one period ahead (logged as ``pull_demand``)
+        self.next_forces = NextForces.of(params, self.dt)
 
     def set_delay_compensation(self, steps: int) -> None:
         """Compensate a known measurement delay of ``steps`` control periods.
@@ -125,29 +169,114 @@ class Controller(ABC):
         """
         if isinstance(steps, bool) or not isinstance(steps, int) or steps < 0:
             raise ParameterError(f"delay compensation: expected an integer >= 0, got {steps!r}")
+        if steps and self.estimator is not None:
+            raise ParameterError(
+                "delay compensation cannot be combined with an estimator: the estimator carries the delay"
+            )
         self._delay = steps
         self._history = deque(maxlen=steps) if steps else deque()
 
+    def set_estimator(self, estimator: Estimator | None) -> None:
+        """Act through ``estimator`` from the next :meth:`reset` on (``None``: the raw measurement).
+
+        Build it on the controller's own parameters and control period, e.g.
+        ``Estimator(ctrl.params, ctrl.dt, settings, noise=..., delay=...)``
+        (:class:`~mpc_push.estimation.estimator.Estimator`).  Without a call,
+        a controller whose settings have an ``estimator`` block builds it at
+        :meth:`reset` (its ``noise`` must then be given; ``delay`` null = 0).
+
+        Raises
+        ------
+        ParameterError
+            If delay compensation is on (one mechanism for the delay) or the
+            estimator's control period differs from the controller's.
+        """
+        if estimator is not None:
+            if self._delay:
+                raise ParameterError(
+                    f"an estimator cannot be combined with delay compensation ({self._delay} periods): "
+                    "the estimator carries the delay; set delay_compensation to 0"
+                )
+            if not math.isclose(estimator.dt, self.dt, rel_tol=1e-12, abs_tol=0.0):
+                raise ParameterError(
+                    f"estimator: control period {estimator.dt!r} s differs from the controller's "
+                    f"{self.dt!r} s"
+                )
+        self.estimator = estimator
+        self.estimate = None
+        self._estimating = False
+
+    def _settings_estimator(self) -> EstimatorSettings | None:
+        """The ``estimator`` block of the controller's settings (``None`` if it has none)."""
+        return getattr(getattr(self, "settings", None), "estimator", None)
+
     # -- public verbs -------------------------------------------------------
     def reset(self, t0: float, measurement: Measurement, tau0: ArrayLike) -> None:
-        """Start a run at ``t0`` with the actuators at ``tau0`` [N]."""
+        """Start a run at ``t0`` with the actuators at ``tau0`` [N].
+
+        An estimator is reset with the same measurement (if it is finite;
+        otherwise at the first finite one) and a model adopted in the last run
+        (:meth:`adopt_mass`) is dropped.
+        """
         tau0 = np.asarray(tau0, dtype=float).reshape(2)
         if not np.all(np.isfinite(tau0)):
             raise ParameterError(f"tau0: must be finite, got {tau0!r}")
         self._tau = tau0.copy()
+        self._u_prev = np.zeros(2)
         self._k = 0
         self._history.clear()
+        self._adopted_at = -math.inf
+        est = self.estimator
+        if est is None and self._settings_estimator() is not None:
+            est = self._build_estimator()
+        if self.model_in_use is not self.params:  # back to the belief it was built with
+            self._set_model(self.params)
+            if est is not None and est.params.mo != self.params.mo:
+                est.adopt_mass(self.params.mo)
+        self.estimate = None
+        self._estimating = False
+        if est is not None and math.isfinite(measurement.x_o) and math.isfinite(measurement.v_o):
+            self.estimate = est.reset(t0, measurement, tau0)
+            self._estimating = True
         self._reset(t0, measurement)
+
+    def _build_estimator(self) -> Estimator:
+        """The estimator of the settings' ``estimator`` block, installed (its noise must be given)."""
+        from mpc_push.estimation.estimator import Estimator
+
+        s = self._settings_estimator()
+        if s is not None and s.noise is None:
+            raise ParameterError(
+                f"the {self.type} controller's estimator has noise: null, which means the sensors' noise: "
+                "give estimator.noise, or call set_estimator(Estimator(..., noise=..., delay=...))"
+            )
+        est = Estimator(self.params, self.dt, s)
+        self.set_estimator(est)
+        return est
 
     def step(self, t: float, measurement: Measurement) -> Command:
         """Compute the command for the period starting at ``t``."""
-        xo, vo = measurement.x_o, measurement.v_o
         tau1, tau2 = self._tau.tolist()
-        finite = math.isfinite(xo) and math.isfinite(vo)
-        if finite:
-            if self._delay:
+        est = self.estimator
+        if est is None:
+            xo, vo = measurement.x_o, measurement.v_o
+            finite = math.isfinite(xo) and math.isfinite(vo)
+            if finite and self._delay:
                 xo, vo = self._predict_delayed(xo, vo)
                 measurement = Measurement(xo, vo, measurement.F1, measurement.F2)
+        else:
+            if self._estimating:
+                if self._k:
+                    self.estimate = est.update(t, measurement, self._tau, self._u_prev)
+            elif math.isfinite(measurement.x_o) and math.isfinite(measurement.v_o):  # a late start
+                self.estimate = est.reset(t, measurement, self._tau)
+                self._estimating = True
+            e = self.estimate
+            finite = e is not None and math.isfinite(e.x_o) and math.isfinite(e.v_o)
+            if e is not None and finite:
+                xo, vo = e.x_o, e.v_o
+                measurement = e.measurement()
+        if finite:
             x = np.array((xo, vo, tau1, tau2))
             u, info = self._compute(t, x, measurement)
         else:
@@ -166,10 +295,55 @@ class Controller(ABC):
             info["pull_demand"] = math.nan
         tau = self._tau
         self._tau = tau + u * self.dt
+        self._u_prev = u
         self._k += 1
         if self._delay:
             self._history.append((tau, u))
         return Command(tau=tau, u=u, info=info)
+
+    def model_params_now(self) -> Params:
+        """The parameters believed now: :attr:`params` with ``m_o`` the identified mass.
+
+        The identified mass is the current estimate's ``mo`` when an estimator
+        with identification is set (and has started); otherwise the model's.
+        """
+        est, e = self.estimator, self.estimate
+        if est is None or est.identifier is None or e is None or not math.isfinite(e.mo):
+            return self.params
+        return self.params.replace(mo=e.mo)
+
+    def mass_to_adopt(self, t: float) -> float | None:
+        """The identified mass [kg] if it is time to adopt it, else ``None``.
+
+        It is time when the estimate differs from the mass in use
+        (:attr:`model_in_use`) by more than :data:`MASS_UPDATE_FRACTION` of it
+        and by more than :data:`MASS_UPDATE_STDS` of its standard deviation
+        (so noise is not adopted), at least :data:`MASS_UPDATE_INTERVAL` after
+        the last adoption.
+        """
+        est, e = self.estimator, self.estimate
+        if est is None or est.identifier is None or e is None or t - self._adopted_at < MASS_UPDATE_INTERVAL:
+            return None
+        mo_hat, mo_used = e.mo, self.model_in_use.mo
+        if not (math.isfinite(mo_hat) and math.isfinite(e.mo_std)):
+            return None
+        if abs(mo_hat - mo_used) > max(MASS_UPDATE_FRACTION * mo_used, MASS_UPDATE_STDS * e.mo_std):
+            return float(mo_hat)
+        return None
+
+    def adopt_mass(self, t: float, mo: float) -> None:
+        """From time ``t`` [s] on, use the object mass ``mo`` [kg] in the model-based parts.
+
+        Recomputes ``T*``, ``K``, ``beta``, ``Ad``, ``Bd`` and the next-force
+        map (:meth:`_set_model`) and has the estimator adopt it too
+        (:meth:`~mpc_push.estimation.estimator.Estimator.adopt_mass`), so the
+        filter's model and the law's agree.  :meth:`reset` goes back to
+        :attr:`params`.
+        """
+        self._set_model(self.params.replace(mo=mo))
+        if self.estimator is not None:
+            self.estimator.adopt_mass(mo)
+        self._adopted_at = float(t)
 
     def _predict_delayed(self, xo: float, vo: float) -> tuple[float, float]:
         """``(x_o, v_o)`` now, from a measurement ``len(history)`` periods old."""

@@ -11,6 +11,27 @@
 It runs sampled: ``u`` is computed at the sample instant and held over the
 period.  ``z3`` (the acceleration) and ``z4 = F1`` come from the model and the
 controller's own ``tau``; nothing of the plant's internals is used.
+
+With an estimator (``estimator:`` in the settings; ``docs/estimation.md``)
+two things change, both through the base class
+(:class:`~mpc_push.controllers.base.Controller`):
+
+* **State.**  ``x = [x_o, v_o, tau1, tau2]`` takes ``x_o``, ``v_o`` from the
+  estimate (filtered, predicted across the measurement delay, bridged across
+  missing samples) instead of the raw measurement; with ``force_feedback:
+  measured`` the fed-back ``F1`` is the estimate's (the filtered measured
+  force, predicted to now).  The law itself is unchanged: ``z = T* x``.
+* **Mass.**  With identification on, the identified ``m_o`` replaces the
+  believed one in ``T*`` (hence ``z3``, ``z4``), ``K``, ``beta`` (the closed
+  forms of :mod:`mpc_push.core.model`) and the planner's ``m_o`` (eq. 21), and
+  the estimator's filter adopts it too.  Not every step: only when the
+  estimate has moved from the mass in use by more than 2 % of it and by more
+  than two of its standard deviations, at most every 50 ms
+  (:meth:`~mpc_push.controllers.base.Controller.mass_to_adopt`), so the law
+  does not chase the identification noise.  Why: with a wrong mass, eq. 21
+  plans ``F1_d`` for the wrong inertial force and ``z4`` (``F1`` from the
+  model) is wrong by ``m1 dm a / m``, so the grip error carries the
+  ``|dm| |x_o''|`` term of the section 3.3 bound; the right mass removes it.
 """
 
 from __future__ import annotations
@@ -25,6 +46,7 @@ from mpc_push.controllers.base import Array, Controller, Measurement
 from mpc_push.core.model import Params
 from mpc_push.core.planner import plan_F1
 from mpc_push.core.task import Task
+from mpc_push.estimation.settings import EstimatorSettings
 
 NegativeFloat = Annotated[float, Field(lt=0.0, allow_inf_nan=False)]
 
@@ -56,6 +78,11 @@ class PaperSettings(BaseModel):
         description="z4 = F1 from the model (C2 x) or from a measured contact force "
         "(needs sensors.force_noise)",
     )
+    estimator: EstimatorSettings | None = Field(
+        None,
+        description="act on a Kalman estimate (state, delay, identified mass) instead of the raw "
+        "measurement; null = the raw measurement (docs/estimation.md)",
+    )
 
 
 def motion_gains(poles: tuple[float, float, float]) -> tuple[float, float, float]:
@@ -79,8 +106,8 @@ class PaperController(Controller):
     def law(self, t: float, x: Array, measurement: Measurement) -> tuple[Array, dict[str, float]]:
         """Evaluate the control law (eq. 15-21) at time ``t`` for the model state ``x``.
 
-        It reads only the controller's constants (model, gains, task, settings)
-        and changes nothing; ``tau`` is taken from ``x``.  So another controller
+        It reads only the controller's constants (model in use, gains, task,
+        settings) and changes nothing; ``tau`` is taken from ``x``.  So another controller
         may evaluate it for any state, e.g. one it predicted (the MPC's
         fallback does).  :meth:`step` applies it to the measured state.
 
@@ -101,16 +128,17 @@ class PaperController(Controller):
             ``F1_d`` (the planner's force [N]), ``F_I_d`` [N], and the
             decoupled inputs ``v1`` [m/s^3], ``v2`` [N/s].
         """
-        p, s = self.params, self.settings
+        s = self.settings
+        mo = self.model_in_use.mo
         z1, z2, z3, z4 = (self._T @ x).tolist()
         xd, vd, ad, jd = self.task.reference_at(t)
         FId, dFId = self.task.force_reference_at(t)
 
         v1 = jd + self._k2 * (ad - z3) + self._k1 * (vd - z2) + self._k0 * (xd - z1)
         if s.planner == "desired":
-            plan = plan_F1(ad, jd, FId, dFId, p.mo, self.dt)
+            plan = plan_F1(ad, jd, FId, dFId, mo, self.dt)
         else:  # the acceleration the model state implies, and its commanded rate v1
-            plan = plan_F1(z3, v1, FId, dFId, p.mo, self.dt)
+            plan = plan_F1(z3, v1, FId, dFId, mo, self.dt)
         F1 = z4
         if s.force_feedback == "measured" and math.isfinite(measurement.F1):
             F1 = measurement.F1
@@ -119,4 +147,7 @@ class PaperController(Controller):
         return u, {"F1_d": plan.F1_d, "F_I_d": FId, "v1": v1, "v2": v2}
 
     def _compute(self, t: float, x: Array, measurement: Measurement) -> tuple[Array, dict[str, float]]:
+        mo = self.mass_to_adopt(t)  # None without an estimator that identifies the mass
+        if mo is not None:
+            self.adopt_mass(t, mo)
         return self.law(t, x, measurement)

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -17,6 +17,7 @@ from mpc_push.controllers.base import Controller
 from mpc_push.controllers.registry import controller_class
 from mpc_push.core import model
 from mpc_push.errors import ConfigError
+from mpc_push.estimation.settings import EstimatorSettings, NoiseLevels
 from mpc_push.experiments.outputs import (
     atomic_dir,
     dumps_json,
@@ -29,11 +30,44 @@ from mpc_push.metrics.compute import compute_metrics
 from mpc_push.plants.base import Plant
 from mpc_push.sim import RunLog, simulate
 
+if TYPE_CHECKING:
+    from mpc_push.estimation.estimator import Estimator
+
 
 def build_controller(scenario: Scenario, name: str) -> Controller:
+    """The controller ``name`` of ``scenario``, with its estimator (:func:`build_estimator`) if it has one."""
     settings = scenario.controllers[name]
     cls = controller_class(settings.type)
-    return cls(scenario.model_params(), scenario.task_object(), scenario.control.timestep, settings)
+    ctrl = cls(scenario.model_params(), scenario.task_object(), scenario.control.timestep, settings)
+    est_settings = getattr(settings, "estimator", None)
+    if est_settings is not None:
+        ctrl.set_estimator(build_estimator(scenario, est_settings))
+    return ctrl
+
+
+def sensor_noise_levels(scenario: Scenario) -> NoiseLevels:
+    """The noise of the scenario's sensors, as the robot's datasheet gives it to an estimator."""
+    s = scenario.sensors
+    return NoiseLevels(position=s.position, velocity=s.velocity, force=s.force)
+
+
+def build_estimator(scenario: Scenario, settings: EstimatorSettings) -> Estimator:
+    """An :class:`~mpc_push.estimation.estimator.Estimator` on the controllers' believed model.
+
+    Its ``noise`` and ``delay`` left ``null`` are the scenario's ``sensors``
+    (noise levels and ``delay_steps``): what the robot is known to have.
+    Never the plant's parameters: the estimator starts from the belief
+    (``model.params``), as the controller does.
+    """
+    from mpc_push.estimation.estimator import Estimator  # scipy: loaded when a run needs it
+
+    return Estimator(
+        scenario.model_params(),
+        scenario.control.timestep,
+        settings,
+        noise=sensor_noise_levels(scenario),
+        delay=scenario.sensors.delay_steps,
+    )
 
 
 def build_plant(scenario: Scenario) -> Plant:
@@ -110,7 +144,11 @@ def run_controller(scenario: Scenario, name: str) -> RunResult:
         actuator_limit=scenario.plant.actuator_limit,
     )
     metrics = compute_metrics(
-        log, scale=scenario.task_object().scale, transient=transient_of(scenario), grip=grip_of(scenario)
+        log,
+        scale=scenario.task_object().scale,
+        transient=transient_of(scenario),
+        grip=grip_of(scenario),
+        true_mass=scenario.plant_params().mo,
     )
     return RunResult(scenario, name, log, metrics)
 

@@ -16,6 +16,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from mpc_push.core.bound import interaction_force_error_bound
+from mpc_push.estimation.estimator import time_within
 from mpc_push.metrics.registry import RunMetrics
 from mpc_push.plants.base import GAP_TOLERANCE
 from mpc_push.sim.log import RunLog
@@ -117,8 +118,57 @@ def error_bound_excess(log: RunLog, *, model_mass: float, true_mass: float) -> f
     return float(np.max(np.abs(eI) - bound))
 
 
+#: The identified mass counts as settled within this fraction of the true mass (``est_mass_settling_time``).
+MASS_SETTLED_FRACTION = 0.05
+
+
+def effort_u2(log: RunLog) -> float:
+    """``int (u1^2 + u2^2) dt`` over the log [N^2/s]: ``u`` is held over each period, so the sum is exact.
+
+    Rows without a command (a failed run's last row) are left out.
+    """
+    c = log.columns
+    u2 = c["u1"] ** 2 + c["u2"] ** 2
+    return float(np.sum(u2[np.isfinite(u2)]) * log.dt)
+
+
+def estimation_metrics(log: RunLog, true_mass: float | None) -> dict[str, float]:
+    """Metrics of the estimate a controller acted on (its ``est_*`` columns); ``{}`` without them.
+
+    ``true_mass`` [kg] is the plant's object mass, from the scenario (the
+    metrics layer may know the truth; the controller never does): with it and
+    an identifying estimator, the time until the identified mass is within
+    :data:`MASS_SETTLED_FRACTION` of it for good
+    (:func:`~mpc_push.estimation.estimator.time_within`) and the final relative
+    error.  Always: the monitor's alarms and the largest ratio of its window
+    statistic to its threshold (above 1 is an alarm).
+    """
+    c = log.columns
+    if not log.has_estimate:
+        return {}
+    t, mo, mo_std = c["t"], c["est_mo"], c["est_mo_std"]
+    ok = np.isfinite(mo)  # rows the estimator filled (a failed run's last row may not be)
+    out: dict[str, float] = {}
+    if true_mass is not None and np.isfinite(mo_std).any() and ok.any():
+        out["est_mass_settling_time"] = time_within(t[ok], mo[ok], true_mass, MASS_SETTLED_FRACTION)
+        out["est_mass_error_final"] = float(abs(mo[ok][-1] - true_mass) / true_mass)
+    alarms = c["est_alarms"][np.isfinite(c["est_alarms"])]
+    out["est_alarms"] = float(alarms[-1]) if alarms.size else math.nan
+    window, threshold = c["est_residual_window"], c["est_residual_threshold"]
+    evaluated = np.isfinite(window) & np.isfinite(threshold) & (threshold > 0)
+    out["est_residual_ratio_max"] = (
+        float(np.max(window[evaluated] / threshold[evaluated])) if evaluated.any() else 0.0
+    )
+    return out
+
+
 def compute_metrics(
-    log: RunLog, *, scale: float, transient: float = 0.5, grip: tuple[float, float, float] | None = None
+    log: RunLog,
+    *,
+    scale: float,
+    transient: float = 0.5,
+    grip: tuple[float, float, float] | None = None,
+    true_mass: float | None = None,
 ) -> RunMetrics:
     """All scalar metrics of a run (see the module docstring for conventions).
 
@@ -132,6 +182,10 @@ def compute_metrics(
     grip : (mo, mu, gravity), optional
         True object mass [kg], palm friction and gravity [m/s^2]: adds the
         grip-margin and slip metrics of :func:`slip_metrics`.
+    true_mass : float, optional
+        The plant's object mass [kg]: with a log of an estimating controller,
+        adds the mass-identification metrics of :func:`estimation_metrics`
+        (the monitor's metrics come with any such log).
 
     Returns
     -------
@@ -184,6 +238,7 @@ def compute_metrics(
         "peak_squeeze": _max_abs(c["F1"] - c["F2"]),
         "max_abs_tau": _max_abs(np.concatenate([c["tau1"], c["tau2"]])),
         "max_abs_u": _max_abs(np.concatenate([c["u1"], c["u2"]])),
+        "effort_u2": effort_u2(log),
         "position_settling_time": settling_time(t, ex, 0.01 * scale),
         "wall_time": float(log.wall_time),
         "gap_tolerance": GAP_TOLERANCE,
@@ -200,6 +255,7 @@ def compute_metrics(
         # measured vertical fall, for plants that simulate it (MuJoCo 'held'; 0 elsewhere)
         z = c["z_o"]
         out["measured_drop_height"] = float(max(0.0, -np.min(z))) if z.size else math.nan
+    out.update(estimation_metrics(log, true_mass))
     for key, value in log.controller_metrics.items():
         out[f"controller.{key}"] = float(value)
     return RunMetrics(out)

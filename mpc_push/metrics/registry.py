@@ -348,6 +348,45 @@ _RUN_METRICS: tuple[MetricSpec, ...] = (
         "max_abs_tau", "peak |tau|", "N", _L, "max |tau_i| of the controller's actuator forces, both palms"
     ),
     MetricSpec("max_abs_u", "peak |u|", "N/s", _L, "max |u_i| = |d tau_i / dt| commanded, both palms"),
+    MetricSpec(
+        "effort_u2",
+        "effort int u^2 dt",
+        "N^2/s",
+        _L,
+        "integral over the log of u1^2 + u2^2 (the commanded actuator rates, held over each period)",
+    ),
+    # -- estimation (controllers with an estimator) --------------------------------
+    MetricSpec(
+        "est_mass_settling_time",
+        "mass estimate within 5 % for good",
+        "s",
+        _L,
+        "first time after which the identified m_o stays within 5 % of the plant's true m_o "
+        "(mpc_push.estimation.time_within); n/a if not at the end; only with identification",
+    ),
+    MetricSpec(
+        "est_mass_error_final",
+        "final mass estimate error",
+        "-",
+        _L,
+        "|identified m_o - true m_o| / true m_o at the last step; only with identification",
+    ),
+    MetricSpec(
+        "est_alarms",
+        "model-trust alarms",
+        "count",
+        _N,
+        "rising edges of the estimator's model-trust monitor (docs/estimation.md section 3): "
+        "on the right model about 0, on a wrong model an alarm is the right answer",
+    ),
+    MetricSpec(
+        "est_residual_ratio_max",
+        "max monitor ratio",
+        "-",
+        _N,
+        "max over the log of the monitor's windowed residual sum / its chi-square threshold "
+        "(> 1 is an alarm); 0 before the first evaluation",
+    ),
     # -- grip (scenarios with palm friction) --------------------------------------
     MetricSpec(
         "min_grip_margin",
@@ -608,6 +647,11 @@ REPORT_TABLE: tuple[str, ...] = (
     "peak_squeeze",
     "max_abs_tau",
     "max_abs_u",
+    "effort_u2",
+    "est_mass_settling_time",
+    "est_mass_error_final",
+    "est_alarms",
+    "est_residual_ratio_max",
     "controller.step_time_us_p50",
     "controller.step_time_us_p99",
     "wall_time",
@@ -615,8 +659,8 @@ REPORT_TABLE: tuple[str, ...] = (
 """Rows of the comparison report's key-metrics table (``mpc-push compare``)."""
 
 RUN_SUMMARY: tuple[str, ...] = (
-    "max_abs_position_error",
-    "max_abs_velocity_error",
+    "max_abs_position_error_steady",  # after the transient: the whole-run max is the initial error
+    "max_abs_velocity_error_steady",
     "max_abs_interaction_force_error_steady",
     "separation_time",
     "max_gap",

@@ -12,7 +12,11 @@ from numpy.typing import NDArray
 #: ``tau1_applied``/``tau2_applied`` what the plant's actuators exert (after
 #: saturation), ``f_ext`` the mean external force on the object over the
 #: period that starts at ``t``; ``x_meas``/``v_meas`` what the controller was
-#: handed at ``t`` (delayed, if the sensors are).
+#: handed at ``t`` (delayed, if the sensors are).  A controller with an
+#: estimator adds, after these, the estimate it acted on at ``t``:
+#: ``mpc_push.estimation.estimator.ESTIMATE_COLUMNS`` (``est_x_o``, ...,
+#: ``est_mo``, ``est_alarm``, ...; booleans and counts as floats); a log without
+#: them is of a controller that acted on the raw measurement.
 COLUMNS: tuple[str, ...] = (
     "t",
     "x_d",
@@ -65,5 +69,11 @@ class RunLog:
     def __len__(self) -> int:
         return len(self.columns["t"])
 
+    @property
+    def has_estimate(self) -> bool:
+        """Whether the controller acted through an estimator (the ``est_*`` columns are logged)."""
+        return "est_mo" in self.columns
+
     def as_matrix(self) -> NDArray[np.float64]:
+        """The :data:`COLUMNS` as a matrix, one row per step (the ``est_*`` columns left out)."""
         return np.column_stack([self.columns[c] for c in COLUMNS])

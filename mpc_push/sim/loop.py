@@ -17,6 +17,12 @@ One log row per control step ``t_k = k dt``.  At each step the simulator
 The controller never sees the plant, the disturbances or the saturation: its
 ``tau`` is its own integrator state (eq. 7).  Rows hold SI units.
 
+A controller with an estimator (:attr:`~mpc_push.controllers.base.Controller.estimator`)
+adds the estimate it acted on at each step to the log, as the columns
+:data:`~mpc_push.estimation.estimator.ESTIMATE_COLUMNS` after
+:data:`~mpc_push.sim.log.COLUMNS`; the log of a controller without one has
+exactly :data:`~mpc_push.sim.log.COLUMNS`.
+
 Faults: a non-finite value (observation, command, plant state) or any other
 :class:`~mpc_push.errors.SimulationError` ends the run at that step;
 :attr:`RunLog.failure` names the step and time, the rows logged so far stay,
@@ -26,6 +32,7 @@ and no exception leaves :func:`simulate`.
 from __future__ import annotations
 
 import math
+import operator
 import time
 from collections.abc import Sequence
 
@@ -144,6 +151,15 @@ def simulate(
         obs = plant.observe(applied, f_ext=float(f_mean[0]))
     first = measure(obs, draws[0], has_force)
     controller.reset(0.0, first, tau)
+    # The estimate the controller acted on, one row per step (only for a controller with an estimator).
+    est_names: tuple[str, ...] = ()
+    est_rows = np.empty((0, 0))
+    if getattr(controller, "estimator", None) is not None:
+        from mpc_push.estimation.estimator import ESTIMATE_COLUMNS  # scipy: only when estimating
+
+        est_names = ESTIMATE_COLUMNS
+        est_rows = np.full((n, len(est_names)), np.nan)
+        est_of = operator.attrgetter(*(c.removeprefix("est_") for c in est_names))
 
     # Delay line: slot k % (d + 1) holds the measurement of step k; the slot
     # read at step k, (k + 1) % (d + 1), holds step k - d (or ``first``).
@@ -196,6 +212,10 @@ def simulate(
             rows = k + 1
 
             cmd = step(t, meas)
+            if est_names:
+                e = controller.estimate
+                if e is not None:
+                    est_rows[k] = est_of(e)
             u = cmd.u
             if limit is None:
                 rep = advance(cmd.tau, u, dt, f_ext=f) if external else advance(cmd.tau, u, dt)
@@ -226,6 +246,8 @@ def simulate(
     if limit is None:
         cols["tau1_applied"][:rows] = cols["tau1"][:rows]
         cols["tau2_applied"][:rows] = cols["tau2"][:rows]
+    for i, name in enumerate(est_names):
+        cols[name] = np.ascontiguousarray(est_rows[:, i])
     if rows < n:
         cols = {c: v[:rows] for c, v in cols.items()}
     cols["F_I"][:] = model.interaction_force(cols["F1"], cols["F2"])

@@ -12,6 +12,8 @@ from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
+from mpc_push.estimation.settings import EstimatorSettings
+
 PositiveFloat = Annotated[float, Field(gt=0.0, allow_inf_nan=False)]
 NonNegativeFloat = Annotated[float, Field(ge=0.0, allow_inf_nan=False)]
 
@@ -134,6 +136,7 @@ class MpcSettings(_Frozen):
               accept_inaccurate: true
             plan_fresh_steps: 5        # [steps]
             delay_compensation: 0      # [control periods] known sensor delay to predict across
+            estimator: null            # Kalman estimate instead of the raw measurement (docs/estimation.md)
     """
 
     type: Literal["mpc"] = Field("mpc", description="controller kind: this MPC")
@@ -152,6 +155,11 @@ class MpcSettings(_Frozen):
         le=1000,
         description="known measurement delay the controller predicts across with its own model "
         "and commands [control periods]; 0 = none",
+    )
+    estimator: EstimatorSettings | None = Field(
+        None,
+        description="act on a Kalman estimate (state, delay, identified mass) instead of the raw "
+        "measurement; null = the raw measurement (docs/estimation.md)",
     )
 
     @model_validator(mode="before")
