@@ -45,20 +45,54 @@ def main() -> None:
 @set_option
 @user_errors
 def validate(files: Sequence[Path], overrides: Sequence[str]) -> None:
-    """Check scenario FILES; print OK or the first error of each (exit 2 if any fails)."""
+    """Check scenario or sweep FILES; print OK or the errors of each (exit 2 if any fails).
+
+    A file with top-level ``axes`` or ``base`` is a sweep file: it is checked
+    with its base scenario and every grid point, and the run count is printed
+    (--set does not apply to sweeps; a sweep's own ``overrides`` do).
+    """
     from mpc_push.config.scenario import load_scenario
 
     errors = []
     for path in files:
         try:
+            if _is_sweep_file(path):
+                from mpc_push.experiments.sweep_definition import load_sweep
+
+                sw = load_sweep(path)
+                click.echo(
+                    f"{path}: OK (sweep {sw.name}: {len(sw.runs)} runs = {len(sw.points)} points x "
+                    f"{len(sw.controllers)} controllers x {len(sw.seeds)} seeds)"
+                )
+                continue
             sc = load_scenario(path, overrides)
         except MpcPushError as exc:
             errors.append(str(exc))
             click.echo(str(exc), err=True)
         else:
             click.echo(f"{path}: OK ({sc.name}: {', '.join(sc.controllers)})")
+            note = _short_run_note(sc)
+            if note:
+                click.echo(f"{path}: note: {note}", err=True)
     if errors:
         sys.exit(2)
+
+
+def _is_sweep_file(path: Path) -> bool:
+    """A mapping with top-level ``axes`` or ``base`` (a scenario has neither); unreadable: False."""
+    from mpc_push.config.safe_yaml import read_yaml_file
+
+    try:
+        value = read_yaml_file(path).value
+    except MpcPushError:
+        return False  # the scenario loader reports the problem
+    return isinstance(value, dict) and ("axes" in value or "base" in value)
+
+
+def _short_run_note(sc: Any) -> str | None:
+    from mpc_push.reporting.compare import short_run_note
+
+    return short_run_note(sc)
 
 
 @main.command()
@@ -116,7 +150,12 @@ def run(file: Path, controllers: Sequence[str], out: Path, overrides: Sequence[s
     type=click.Path(file_okay=False, path_type=Path),
     default=Path("results"),
     show_default=True,
-    help="Output folder; writes OUT/<scenario>/.",
+    help="Output folder; writes OUT/<scenario>/ (report at the top, one folder per controller).",
+)
+@click.option(
+    "--animate",
+    is_flag=True,
+    help="Also write OUT/<scenario>/<controller>/animation.gif per controller (see mpc-push animate).",
 )
 @click.option(
     "--controllers",
@@ -127,12 +166,23 @@ def run(file: Path, controllers: Sequence[str], out: Path, overrides: Sequence[s
 )
 @set_option
 @user_errors
-def compare(files: Sequence[Path], out: Path, controllers: str, overrides: Sequence[str]) -> None:
+def compare(
+    files: Sequence[Path], out: Path, animate: bool, controllers: str, overrides: Sequence[str]
+) -> None:
     """Run every controller of each scenario FILE under identical conditions and write a report.
 
     Writes OUT/<scenario>/: report.md, report.html (self-contained), metrics.csv
-    (tidy), PNG figures in the style of the paper's Figs. 3-6 and overlays.
+    (tidy), PNG figures in the style of the paper's Figs. 3-6 and overlays,
+    and per controller OUT/<scenario>/<controller>/ with the same files as
+    `run` (trajectory.csv, metrics.json, scenario.yaml, manifest.json).
     All files are validated before anything runs or is written.
+
+    \b
+    Rule for an existing OUT/<scenario>/: compare replaces what compare wrote
+    last time (listed in its manifest.json) and keeps everything else, e.g. a
+    `run` folder of a controller it did not run, an animation or your files;
+    a controller folder it writes replaces an older one of that name whole
+    (as `run` does). See docs/outputs.md.
     """
     from mpc_push.config.scenario import load_scenario
     from mpc_push.experiments.runner import run_controller
@@ -152,19 +202,37 @@ def compare(files: Sequence[Path], out: Path, controllers: str, overrides: Seque
                 f"(scenario has: {', '.join(sc.controllers)})"
             )
     t_all = time.perf_counter()
-    for _, sc in scenarios:
+    for i, (f, sc) in enumerate(scenarios, 1):
         names = wanted or list(sc.controllers)
         t0 = time.perf_counter()
         results = []
+        note = _short_run_note(sc)
+        if note:
+            click.echo(f"{sc.name}: note: {note}", err=True)
         with FigurePool() as figures:  # each run's figures render while the next one simulates
-            for name in names:
+            for j, name in enumerate(names, 1):
+                if len(scenarios) > 1 or len(names) > 1:
+                    click.echo(
+                        f"[file {i}/{len(scenarios)}] {sc.name}: running {name} ({j}/{len(names)})", err=True
+                    )
                 res = run_controller(sc, name)
                 if res.log.failure:
                     click.echo(f"{sc.name}/{name}: run failed: {res.log.failure}", err=True)
                 results.append(res)
                 figures.submit(res)
             sim_wall = time.perf_counter() - t0
-            path, cmp = write_comparison(results, out, figures)
+            click.echo(f"[file {i}/{len(scenarios)}] {sc.name}: writing report", err=True)
+            path, cmp = write_comparison(
+                results, out, figures, {"scenario_file": str(f), "overrides": list(overrides)}
+            )
+        if animate:
+            from mpc_push.reporting.animation import animate_columns
+
+            for r in results:
+                gif = animate_columns(
+                    r.log.columns, path / r.controller / "animation.gif", title=f"{sc.name} / {r.controller}"
+                )
+                click.echo(f"wrote {gif.path} ({gif.frames} frames)")
         click.echo(
             f"wrote {path} (simulation {sim_wall:.2f} s wall for "
             f"{sum(r.metrics['duration'] for r in results):.3g} s simulated)"
@@ -178,23 +246,37 @@ def _print_comparison(cmp: Any) -> None:
     from rich.markup import escape
     from rich.table import Table
 
-    from mpc_push.reporting.compare import TABLE, best_marks, fmt
+    from mpc_push.reporting.compare import NA_NOTE, TABLE, best_marks, metric_text
 
     names = list(cmp.metrics)
-    table = Table(title=f"{cmp.scenario_name} (best per row in bold green)")
-    table.add_column("metric")
+    table = Table(title=f"{cmp.scenario_name} (best per row in bold green, marked *)")
+    table.add_column(escape("metric [unit]"))
     for n in names:
         table.add_column(n, justify="right")
     for key, label, better in TABLE:
         vals = [cmp.metrics[n].get(key) for n in names]
         if all(v is None for v in vals):
             continue
-        marks = best_marks(vals, better)
+        marks = best_marks(vals, better, key)
+        shown = [metric_text(key, v) for v in vals]
         table.add_row(
             escape(label),  # a unit like [s] is not markup
-            *(f"[bold green]{fmt(v)}*[/]" if b else fmt(v) for v, b in zip(vals, marks, strict=True)),
+            *(f"[bold green]{t}*[/]" if b else t for t, b in zip(shown, marks, strict=True)),
         )
-    Console().print(table)
+    console = Console()
+    console.print(table)
+    _print_legend(console, cmp.results[0].scenario, names)
+    console.print(escape(NA_NOTE) + " Values within a metric's tolerance of zero show as 0.")
+
+
+def _print_legend(console: Any, sc: Any, names: Sequence[str]) -> None:
+    """What each controller column is: type, one-line summary, key settings."""
+    from rich.markup import escape
+
+    from mpc_push.reporting.compare import controller_rows
+
+    for name, kind, what, settings in controller_rows(sc, names):
+        console.print(escape(f"{name}: {kind}, {what} ({settings})"))
 
 
 @main.command()
@@ -220,26 +302,96 @@ def schema(out: Path | None) -> None:
         write_text_atomic(out, text)
 
 
+run_dir_argument = click.argument(
+    "run_dir", metavar="RUN_DIR", type=click.Path(file_okay=False, path_type=Path)
+)
+
+
+@main.command()
+@run_dir_argument
+@click.option(
+    "--out",
+    "out",
+    type=click.Path(dir_okay=False, path_type=Path),
+    default=None,
+    help="Animation file, .gif or .mp4 (.mp4 needs ffmpeg on PATH). Default: RUN_DIR/animation.gif.",
+)
+@click.option("--fps", type=float, default=20.0, show_default=True, help="Frames per second of the video.")
+@click.option(
+    "--speed",
+    type=float,
+    default=1.0,
+    show_default=True,
+    help="Seconds of run per second of video (0.2: five times slower than real time).",
+)
+@click.option("--start", type=float, default=None, metavar="T", help="First time shown [s] (default: 0).")
+@click.option("--end", type=float, default=None, metavar="T", help="Last time shown [s] (default: the end).")
+@user_errors
+def animate(
+    run_dir: Path, out: Path | None, fps: float, speed: float, start: float | None, end: float | None
+) -> None:
+    """Animate a run: palm 1 | object | palm 2 on the line, forces as arrows, separation highlighted.
+
+    RUN_DIR is a `run` folder OUT/<scenario>/<controller>/ or a controller
+    folder of a `compare` output (it holds trajectory.csv). The main panel is
+    the object's frame, to scale in mm, so gaps of millimetres are visible
+    while the object travels metres (a strip above shows the world frame, one
+    below the gaps against time). One frame every SPEED/FPS s of run, from
+    --start to --end, at most 3000 frames.
+    """
+    from mpc_push.reporting.animation import animate_run
+
+    res = animate_run(run_dir, out, fps=fps, speed=speed, start=start, end=end)
+    click.echo(
+        f"wrote {res.path} ({res.frames} frames, {res.span[0]:g}..{res.span[1]:g} s, "
+        f"{res.separated_frames} with a palm separated)"
+    )
+
+
+@main.command()
+@run_dir_argument
+@click.option(
+    "--out",
+    "out",
+    type=click.Path(file_okay=False, path_type=Path),
+    default=None,
+    help="Folder for the figures (default: RUN_DIR).",
+)
+@user_errors
+def plot(run_dir: Path, out: Path | None) -> None:
+    """Draw a run's trajectory figures as PNG and SVG.
+
+    RUN_DIR as for `animate`. Writes plot_position (x_o, x_d and e_x),
+    plot_forces (F1, F2; F_I with F_I_d) and plot_gaps (gap1, gap2), each
+    .png and .svg, with the separated intervals shaded; other files in the
+    folder are left alone.
+    """
+    from mpc_push.reporting.run_plots import read_run, write_run_plots
+
+    for path in write_run_plots(read_run(run_dir), out):
+        click.echo(f"wrote {path}")
+
+
 def _print_summary(title: str, results: Sequence[Any]) -> None:
     from rich.console import Console
     from rich.markup import escape
     from rich.table import Table
 
+    from mpc_push.reporting.compare import NA_NOTE, metric_text
+
     table = Table(title=title)
-    table.add_column("metric")
+    table.add_column(escape("metric [unit]"))
     for r in results:
         table.add_column(r.controller, justify="right")
     for key, label in SUMMARY_KEYS:
-        table.add_row(escape(label), *(_fmt(r.metrics.get(key)) for r in results))  # [s] is no markup
-    Console().print(table)
-
-
-def _fmt(value: Any) -> str:
-    if value is None:
-        return "-"
-    if isinstance(value, float):
-        return f"{value:.4g}"
-    return str(value)
+        table.add_row(escape(label), *(metric_text(key, r.metrics.get(key)) for r in results))
+    console = Console()
+    console.print(table)
+    if results:
+        sc = results[0].scenario
+        _print_legend(console, sc, [r.controller for r in results])
+        note = _short_run_note(sc)
+        console.print(escape(NA_NOTE + (f" {note}" if note else "")))
 
 
 main.add_command(sweep)

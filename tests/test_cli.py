@@ -13,8 +13,10 @@ NOMINAL = ROOT / "configs" / "paper_nominal.yaml"
 
 
 def invoke(args, cwd: Path):
+    """Run the command in ``cwd`` (Click 9 has no isolated_filesystem; chdir is undone after)."""
     runner = CliRunner()
-    with runner.isolated_filesystem(temp_dir=cwd):
+    with pytest.MonkeyPatch.context() as mp:
+        mp.chdir(cwd)
         result = runner.invoke(main, [str(a) for a in args], catch_exceptions=False)
         files = sorted(str(p) for p in Path(".").rglob("*") if p.is_file())
     return result, files
@@ -197,13 +199,19 @@ def test_compare_writes_a_self_contained_report(tmp_path: Path) -> None:
     for png in d.glob("*.png"):
         assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     html = (d / "report.html").read_text()
-    assert html.count("data:image/png;base64,") == 7 and "src='forces" not in html  # figures embedded
+    assert html.count("data:image/png;base64,") == 7 and 'src="forces' not in html  # figures embedded
+    for png in d.glob("*.png"):
+        assert png.with_suffix(".svg").is_file()
     rows = (d / "metrics.csv").read_text().splitlines()
     assert rows[0] == "scenario,controller,metric,value"
     assert any(r.startswith("paper_initial_error,mpc,separation_time,") for r in rows)
     md = (d / "report.md").read_text()
     assert "## What this shows" in md and "`paper-desired` lost contact" in md
     assert "separation time" in res.output and "*" in res.output  # the terminal table marks the best
+    assert "paper-desired: paper, the paper's decoupling" in res.output  # what each column is
+    assert "n/a: the metric does not apply" in res.output and "metric [unit]" in res.output
+    assert "not longer than metrics.transient" in " ".join(res.output.split())  # explained, not nan
+    assert "nan" not in res.output
 
 
 def test_compare_refuses_unknown_controllers_before_running(tmp_path: Path) -> None:
@@ -211,3 +219,47 @@ def test_compare_refuses_unknown_controllers_before_running(tmp_path: Path) -> N
     res, _ = invoke(["compare", NOMINAL, "--out", out, "--controllers", "mpc,nope"], tmp_path)
     assert res.exit_code == 2 and "no controller named 'nope'" in res.output
     assert not out.exists()
+
+
+def test_validate_recognises_a_sweep_file_and_prints_its_run_count(tmp_path: Path) -> None:
+    res, _ = invoke(["validate", ROOT / "configs" / "sweeps" / "mass_mismatch.yaml"], tmp_path)
+    assert res.exit_code == 0, res.output
+    assert "OK (sweep mass_mismatch: 1092 runs = 91 points x 4 controllers x 3 seeds)" in res.output
+    bad = tmp_path / "s.yaml"
+    bad.write_text(f"name: s\nbase: {ROOT / 'configs' / 'paper_nominal.yaml'}\nmetrics: [max_gapp]\n")
+    res, _ = invoke(["validate", bad], tmp_path)
+    assert res.exit_code == 2
+    assert "s.yaml:3 metrics[0]: unknown metric 'max_gapp', did you mean 'max_gap'?" in res.output
+    assert res.output.count("\n") == 1  # one line, not a scenario's errors
+
+
+def test_a_run_shorter_than_its_transient_is_explained_not_nan(tmp_path: Path) -> None:
+    res, _ = invoke(
+        ["run", NOMINAL, "--out", tmp_path / "o", "--controller", "mpc", "--set", "duration=0.3"], tmp_path
+    )
+    assert res.exit_code == 0, res.output
+    assert "nan" not in res.output and "n/a" in res.output
+    assert "The run (0.3 s) is not longer than metrics.transient (0.5 s)" in " ".join(res.output.split())
+    assert "max |e_x| after transient [m]" in res.output  # not the initial error
+    res, _ = invoke(["validate", NOMINAL, "--set", "duration=0.3"], tmp_path)
+    assert res.exit_code == 0 and "note:" in res.output
+
+
+def test_compare_over_several_files_shows_progress(tmp_path: Path) -> None:
+    res, _ = invoke(
+        [
+            "compare",
+            NOMINAL,
+            ROOT / "configs" / "transport_min_jerk.yaml",
+            "--out",
+            tmp_path / "c",
+            "--controllers",
+            "paper-actual",
+            "--set",
+            "duration=0.05",
+        ],
+        tmp_path,
+    )
+    assert res.exit_code == 0, res.output
+    assert "[file 1/2] paper_nominal: running paper-actual (1/1)" in res.output
+    assert "[file 2/2] transport_min_jerk: writing report" in res.output

@@ -10,6 +10,7 @@ import csv
 import io
 import json
 import re
+import sqlite3
 import sys
 from pathlib import Path
 
@@ -19,6 +20,7 @@ from mpc_push_cli.main import main
 
 from mpc_push.config.scenario import parse_scenario
 from mpc_push.errors import ConfigError, OutputError
+from mpc_push.experiments.store import RunStore
 from mpc_push.experiments.sweep import (
     TIMING_METRIC,
     SweepError,
@@ -386,16 +388,16 @@ def test_rerunning_skips_finished_runs_and_reruns_only_missing_ones(tmp_path: Pa
     sweep = load_sweep(small_sweep(tmp_path))
     out = tmp_path / "out"
     first = run_sweep(sweep, out, workers=1, summary=False)
-    assert (first.executed, first.cached) == (4, 0)
-    runs_dir = out / "t" / "runs"
-    assert sorted(p.stem for p in runs_dir.glob("*.json")) == sorted(r.run_id for r in sweep.runs)
+    assert (first.executed, first.cached) == (4, 0) and first.store == out / "t" / "runs.sqlite"
+    with RunStore(first.store) as store:
+        assert sorted(store.stored_codes()) == sorted(r.run_id for r in sweep.runs)
     calls: list[tuple[int, int]] = []
     again = run_sweep(
         sweep, out, workers=1, progress=lambda d, t: calls.append((d, t)), report=write_sweep_report
     )
     assert (again.executed, again.cached) == (0, 4) and calls == [(4, 4)]
-    (runs_dir / f"{sweep.runs[2].run_id}.json").unlink()
-    (runs_dir / f"{sweep.runs[3].run_id}.json").write_text("{truncated")  # unreadable: run again
+    with sqlite3.connect(first.store) as db:  # a run deleted from the store is run again
+        db.execute("DELETE FROM runs WHERE run_id IN (?, ?)", (sweep.runs[2].run_id, sweep.runs[3].run_id))
     third = run_sweep(sweep, out, workers=1, summary=False)
     assert (third.executed, third.cached) == (2, 2)
     rows = read_csv(out / "t" / "runs.csv")  # written by the second call, from all four runs
@@ -428,9 +430,10 @@ axes:
     outcome = run_sweep(load_sweep(path), tmp_path / "out", workers=1, report=write_sweep_report)
     assert [r.status for r in outcome.runs] == ["ok", "error"] and outcome.lost == 0
     assert "non-finite" in outcome.runs[1].error and outcome.runs[1].success is False
-    stored = json.loads((tmp_path / "out" / "t" / "runs" / f"{outcome.runs[1].spec.run_id}.json").read_text())
-    assert stored["status"] == "error" and "non-finite" in stored["error"]
-    assert "force_pole: -1.0e+300" in stored["scenario"]  # what is needed to reproduce it
+    with RunStore(outcome.store) as store:
+        stored = dict(store.results())[outcome.runs[1].spec.run_id]
+        assert stored.status == "error" and "non-finite" in stored.error
+        assert "force_pole: -1.0e+300" in store.scenario(outcome.runs[1].spec.run_id)  # to reproduce it
     rows = read_csv(tmp_path / "out" / "t" / "runs.csv")
     assert [r["status"] for r in rows] == ["ok", "error"] and "non-finite" in rows[1]["error"]
     assert "1 ended with an error" in (tmp_path / "out" / "t" / "report.md").read_text()
@@ -459,12 +462,13 @@ def test_a_folder_of_a_different_definition_is_refused_without_force(tmp_path: P
         run_sweep(wider, out, workers=1, summary=False)
     forced = run_sweep(wider, out, workers=1, summary=False, force=True)
     assert (forced.executed, forced.cached) == (2, 4)  # stored runs are reused by hash
-    # The same files resolving to other scenarios (a new schema default, say): no run matches.
+    # The same files resolving to other scenarios (a new schema default, say): the same
+    # definition, taken without --force (the code-aware cache recomputes what changed).
     marker = out / "t" / "sweep.json"
     stored = json.loads(marker.read_text())
     marker.write_text(json.dumps({**stored, "fingerprint": "from older code"}))
-    with pytest.raises(OutputError, match="same sweep and base files, but they now resolve to different"):
-        run_sweep(wider, out, workers=1, summary=False)
+    same = run_sweep(wider, out, workers=1, summary=False)
+    assert (same.executed, same.cached) == (0, 6)
 
 
 def test_a_shared_executor_runs_the_sweep_and_is_left_open(tmp_path: Path) -> None:
@@ -561,7 +565,7 @@ def test_cli_sweep_writes_the_summary_and_bad_input_exits_2(tmp_path: Path) -> N
     folder = tmp_path / "o" / "t"
     assert len(read_csv(folder / "runs.csv")) == 4
     html = (folder / "report.html").read_text()
-    assert "data:image/png;base64," in html and "<img alt='success_vs_initial-position_error.png'" in html
+    assert "data:image/png;base64," in html and 'alt="success vs initial-position error"' in html
     assert (folder / "figures" / "success_vs_initial-position_error.png").is_file()
 
     bad = write_sweep(tmp_path, "axes:\n  - key: plant.params.mox\n    values: [1.0]\n", "bad.yaml")

@@ -34,7 +34,7 @@ from pydantic import (
 )
 from pydantic_core import PydanticKnownError
 
-from mpc_push.config.diagnostics import KeyProblem, validate_document
+from mpc_push.config.diagnostics import KeyProblem, closest, validate_document
 from mpc_push.config.names import Name
 from mpc_push.config.safe_yaml import Document, read_yaml_file
 from mpc_push.core.validated import LocatedError
@@ -179,6 +179,18 @@ class SweepFile(_Config):
     overrides: tuple[str, ...] = Field((), description="key.path=value items applied to the base, as --set")
     axes: tuple[AxisSpec, ...] = Field((), description="swept key paths, combined as a grid")
     metrics: tuple[str, ...] = Field((), description="metric names the report plots; empty = a standard set")
+
+    @field_validator("metrics")
+    @classmethod
+    def _registered(cls, metrics: tuple[str, ...]) -> tuple[str, ...]:
+        from mpc_push.metrics.registry import METRICS, is_registered
+
+        for i, name in enumerate(metrics):
+            if not is_registered(name):
+                close = closest(name, list(METRICS))
+                hint = f", did you mean {close!r}?" if close else "; see mpc_push/metrics/registry.py"
+                raise LocatedError((i,), f"unknown metric {name!r}{hint}")
+        return metrics
 
     @model_validator(mode="after")
     def _consistent(self) -> SweepFile:

@@ -1,16 +1,22 @@
 """Comparison reports: tables and figures from metrics and logs.
 
-Figures (matplotlib through :mod:`mpc_push.reporting.figures`, Agg backend)
-follow the paper's Figs. 3-6: contact forces and the
-interaction force against time, position and velocity errors against time,
-for each controller, plus overlays across controllers.
+One Markdown text per scenario (``report.md``, through
+:mod:`mpc_push.reporting.markdown`), the HTML page rendered from it
+(``report.html``, figures embedded), the tidy ``metrics.csv`` and the figures
+(PNG and SVG, :mod:`mpc_push.reporting.figures`).  The report reads top-down:
+what the run shows, the overlay of every controller, what each controller
+is, the key metrics with what each one means, then the per-controller
+figures, provenance and the resolved scenario.
+
+Figures follow the paper's Figs. 3-6: contact forces and the interaction
+force against time, position and velocity errors against time, for each
+controller, plus the overlay across controllers.  Lengths are in m
+throughout (the registry's SI units).  This module only displays: every
+number comes from :mod:`mpc_push.metrics` and the logs.
 """
 
 from __future__ import annotations
 
-import base64
-import html
-import io
 import math
 import multiprocessing as mp
 import os
@@ -18,13 +24,14 @@ from collections.abc import Sequence
 from concurrent.futures import Future, ProcessPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
-from typing import BinaryIO
+from typing import Any
 
 import numpy as np
 
 from mpc_push.experiments.outputs import (
     atomic_dir,
     dumps_json,
+    git_commit,
     inside,
     manifest,
     package_versions,
@@ -33,14 +40,45 @@ from mpc_push.experiments.outputs import (
 from mpc_push.experiments.processes import worker_initializer
 from mpc_push.experiments.runner import RunResult, transient_of
 from mpc_push.metrics.compute import error_bound_excess
-from mpc_push.metrics.registry import REPORT_TABLE, Better, RunMetrics, spec
-from mpc_push.reporting.figures import COLUMN_WIDTH_IN, pyplot
+from mpc_push.metrics.registry import REPORT_TABLE, Better, RunMetrics, is_registered, spec
+from mpc_push.reporting.figures import (
+    COLUMN_WIDTH_IN,
+    clip_off_scale,
+    legend_outside,
+    pyplot,
+    render,
+    save,
+    series_range,
+)
+from mpc_push.reporting.layout import WRITTEN_KEY, carry_over, write_controller_folders
+from mpc_push.reporting.markdown import code, escape, fmt, image, metric_text, render_html, round_off, table
+
+__all__ = [
+    "NA_NOTE",
+    "TABLE",
+    "Comparison",
+    "FigurePool",
+    "augment_metrics",
+    "best_marks",
+    "controller_rows",
+    "fmt",
+    "markdown",
+    "metric_text",
+    "short_run_note",
+    "write_comparison",
+]
 
 #: Rows of the comparison table: key, label with unit, which way is better; from
 #: :data:`mpc_push.metrics.registry.REPORT_TABLE` and the registry's entries.
 TABLE: tuple[tuple[str, str, Better], ...] = tuple(
     (key, spec(key).title, spec(key).better) for key in REPORT_TABLE
 )
+
+NA_NOTE = (
+    "n/a: the metric does not apply to that run: the controller does not report it (the step times "
+    "are the MPC's own timers), or it is undefined (no samples after the transient, never settled)."
+)
+"""What ``n/a`` in a table means (reports and the terminal)."""
 
 
 def augment_metrics(result: RunResult) -> RunMetrics:
@@ -54,24 +92,30 @@ def augment_metrics(result: RunResult) -> RunMetrics:
     return RunMetrics({**result.metrics, "error_bound_excess": excess})
 
 
-def best_marks(values: Sequence[float | None], better: Better) -> list[bool]:
-    """Which entries are the best by ``better`` (ties all marked; NaN never best)."""
+def best_marks(values: Sequence[float | None], better: Better, key: str | None = None) -> list[bool]:
+    """Which entries are the best by ``better`` (ties all marked; NaN never best).
+
+    With ``key`` (a registered metric), values within its tolerance
+    (:attr:`~mpc_push.metrics.registry.MetricSpec.tolerance`) count as equal and
+    round-off counts as 0, so a difference below what a rerun reproduces is
+    never marked.  When every finite value ties, nothing is marked.
+    """
+    tol_abs, tol_rel = 1e-12, 1e-9
+    if key is not None and is_registered(key):
+        t = spec(key).tolerance
+        tol_abs, tol_rel = t.absolute, t.rel
+        values = [round_off(key, v) for v in values]
     vals = [v if v is not None and math.isfinite(v) else None for v in values]
     finite = [v for v in vals if v is not None]
     if better is Better.NONE or len(finite) < 2:
         return [False] * len(vals)
-    key = abs if better is Better.ZERO else (lambda x: x)
-    target = max(finite) if better is Better.HIGHER else min(finite, key=key)
-    tol = 1e-12 + 1e-9 * abs(key(target))
-    return [v is not None and abs(key(v) - key(target)) <= tol for v in vals]
-
-
-def fmt(value: float | None) -> str:
-    if value is None or (isinstance(value, float) and math.isnan(value)):
-        return "n/a"
-    if value == 0:
-        return "0"
-    return f"{value:.4g}"
+    norm = abs if better is Better.ZERO else (lambda x: x)
+    target = max(finite) if better is Better.HIGHER else min(finite, key=norm)
+    tol = max(tol_abs, tol_rel * abs(norm(target)))
+    marks = [v is not None and abs(norm(v) - norm(target)) <= tol for v in vals]
+    if sum(marks) == len(finite):
+        return [False] * len(vals)
+    return marks
 
 
 # ---------------------------------------------------------------------------
@@ -79,47 +123,61 @@ def fmt(value: float | None) -> str:
 # ---------------------------------------------------------------------------
 
 
-def fig_forces(result: RunResult, path: Path | BinaryIO) -> None:
+def _forces_figure(result: RunResult) -> Any:
     """Fig. 3/5 style: F1, F2 (left) and F_I with F_I_d (right)."""
     plt = pyplot()
     c = result.log.columns
-    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(2 * COLUMN_WIDTH_IN, 2.0))
-    fig.subplots_adjust(left=0.09, right=0.985, bottom=0.19, top=0.89, wspace=0.3)
+    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(2 * COLUMN_WIDTH_IN, 2.0), layout="constrained")
     ax1.plot(c["t"], c["F1"], label="$F_1$ (palm 1)")
     ax1.plot(c["t"], c["F2"], label="$F_2$ (palm 2)")
     ax1.axhline(0.0, color="k", lw=0.5)
     ax1.set(xlabel="t [s]", ylabel="contact force [N]", title=f"{result.controller}: contact forces")
-    ax1.legend(loc="center right", framealpha=0.8)  # F1 > 0 above, F2 < 0 below: the middle is free
+    legend_outside(ax1)
     ax2.plot(c["t"], c["F_I"], label="$F_I$")
     ax2.plot(c["t"], c["F_I_d"], "k--", lw=0.7, label="$F_I^d$")
     ax2.set(xlabel="t [s]", ylabel="interaction force [N]", title=f"{result.controller}: interaction force")
-    ax2.legend(loc="lower right", framealpha=0.8)
-    fig.savefig(path)
-    plt.close(fig)
+    legend_outside(ax2)
+    return fig
 
 
-def fig_errors(result: RunResult, path: Path | BinaryIO) -> None:
+def _errors_figure(result: RunResult) -> Any:
     """Fig. 4/6 style: position error (left) and velocity error (right)."""
     plt = pyplot()
     c = result.log.columns
-    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(2 * COLUMN_WIDTH_IN, 2.0))
-    fig.subplots_adjust(left=0.09, right=0.985, bottom=0.19, top=0.89, wspace=0.3)
+    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(2 * COLUMN_WIDTH_IN, 2.0), layout="constrained")
     ax1.plot(c["t"], c["x_d"] - c["x_o"])
     ax1.set(xlabel="t [s]", ylabel="$e_x = x_d - x_o$ [m]", title=f"{result.controller}: position error")
     ax2.plot(c["t"], c["v_d"] - c["v_o"])
-    ax2.set(xlabel="t [s]", ylabel="$e_v$ [m/s]", title=f"{result.controller}: velocity error")
+    ax2.set(xlabel="t [s]", ylabel="$e_v = v_d - v_o$ [m/s]", title=f"{result.controller}: velocity error")
     for ax in (ax1, ax2):
         ax.axhline(0.0, color="k", lw=0.5)
-    fig.savefig(path)
-    plt.close(fig)
+    return fig
 
 
-def fig_overlay(results: Sequence[RunResult], path: Path | BinaryIO) -> None:
-    """All controllers on shared axes: F1, F2, F_I, e_x, gaps."""
+def fig_forces(result: RunResult, path: Path) -> list[Path]:
+    """Write the forces figure as ``path`` (PNG) and its SVG; return both paths."""
+    return save(_forces_figure(result), path)
+
+
+def fig_errors(result: RunResult, path: Path) -> list[Path]:
+    """Write the errors figure as ``path`` (PNG) and its SVG; return both paths."""
+    return save(_errors_figure(result), path)
+
+
+def fig_overlay(results: Sequence[RunResult], path: Path) -> list[Path]:
+    """All controllers on shared axes: F1 and F2, F_I, e_x, the larger gap; PNG and SVG.
+
+    A run far off the others' scale (a diverged loop) is clipped and named on
+    the panel (:func:`mpc_push.reporting.figures.clip_off_scale`).
+    """
     plt = pyplot()
-    fig, axes = plt.subplots(2, 2, figsize=(2 * COLUMN_WIDTH_IN, 3.6))
-    fig.subplots_adjust(left=0.09, right=0.985, bottom=0.1, top=0.94, wspace=0.3, hspace=0.5)
+    fig, axes = plt.subplots(2, 2, figsize=(2 * COLUMN_WIDTH_IN, 3.8), layout="constrained")
     (a1, a2), (a3, a4) = axes
+    signals = {
+        a1: ("N", lambda c: np.concatenate([c["F1"], c["F2"]])),
+        a2: ("N", lambda c: c["F_I"]),
+        a3: ("m", lambda c: c["x_d"] - c["x_o"]),
+    }
     for i, r in enumerate(results):
         c = r.log.columns
         col = f"C{i}"
@@ -127,21 +185,21 @@ def fig_overlay(results: Sequence[RunResult], path: Path | BinaryIO) -> None:
         a1.plot(c["t"], c["F2"], color=col, ls="--")  # the title says which line is which
         a2.plot(c["t"], c["F_I"], color=col, label=r.controller)
         a3.plot(c["t"], c["x_d"] - c["x_o"], color=col, label=r.controller)
-        a4.plot(c["t"], np.maximum(c["gap1"], c["gap2"]) * 1e3, color=col, label=r.controller)
+        a4.plot(c["t"], np.maximum(c["gap1"], c["gap2"]), color=col, label=r.controller)
     if results:
         c0 = results[0].log.columns
         a2.plot(c0["t"], c0["F_I_d"], "k:", lw=0.7, label="$F_I^d$")
+    for ax, (unit, signal) in signals.items():
+        ranges = {r.controller: series_range(signal(r.log.columns)) for r in results}
+        clip_off_scale(ax, {k: v[1] for k, v in ranges.items()}, {k: v[0] for k, v in ranges.items()}, unit)
     a1.axhline(0.0, color="k", lw=0.5)
-    a1.set(xlabel="t [s]", ylabel="force [N]", title="$F_1$ (solid), $F_2$ (dashed)")
+    a1.set(xlabel="t [s]", ylabel="contact force [N]", title="$F_1$ (solid), $F_2$ (dashed)")
     a2.set(xlabel="t [s]", ylabel="$F_I$ [N]", title="interaction force")
     a3.set(xlabel="t [s]", ylabel="$e_x$ [m]", title="position error")
-    a4.set(xlabel="t [s]", ylabel="max gap [mm]", title="palm-object gap (separation)")
-    a2.legend(loc="lower right", framealpha=0.8)
-    for ax in (a3, a4):
-        ax.legend(loc="upper right", framealpha=0.8)
-    a1.legend(loc="center right", framealpha=0.8)
-    fig.savefig(path)
-    plt.close(fig)
+    a4.set(xlabel="t [s]", ylabel="max gap [m]", title="palm-object gap (separation)")
+    handles, labels = a2.get_legend_handles_labels()
+    fig.legend(handles, labels, loc="outside lower center", ncols=min(len(labels), 6), frameon=False)
+    return save(fig, path)
 
 
 # ---------------------------------------------------------------------------
@@ -158,8 +216,20 @@ class Comparison:
     metrics: dict[str, dict[str, float]]  # controller -> metric -> value
 
 
+def short_run_note(sc: Any) -> str | None:
+    """Why the after-transient metrics are n/a when the run is not longer than its transient."""
+    transient = transient_of(sc)
+    if sc.duration > transient:
+        return None
+    return (
+        f"The run ({sc.duration:g} s) is not longer than metrics.transient ({transient:g} s): the "
+        "after-transient metrics have no samples and show n/a. Run longer (duration) or shorten "
+        "the transient (metrics.transient) to get them."
+    )
+
+
 def summary_paragraph(cmp: Comparison) -> str:
-    """'What this shows': sentences generated from the numbers."""
+    """'What this shows': Markdown sentences generated from the numbers."""
     out = []
     sep = {k: m["separation_time"] for k, m in cmp.metrics.items()}
     separated = [k for k, v in sep.items() if v > 0]
@@ -167,136 +237,246 @@ def summary_paragraph(cmp: Comparison) -> str:
     for k in separated:
         m = cmp.metrics[k]
         out.append(
-            f"`{k}` lost contact: a palm was off the object for {m['separation_time']:.3g} s "
-            f"(largest gap {m['max_gap'] * 1e3:.3g} mm, {int(m['impacts'])} re-impacts); its own model "
-            f"asked for up to {fmt(m['max_pull_demand'])} N of pull."
+            f"{code(k)} lost contact: a palm was off the object for {m['separation_time']:.3g} s "
+            f"(largest gap {fmt(m['max_gap'], 3)} m, {int(m['impacts'])} re-impacts); "
+            + _pull_text(m.get("max_pull_demand"))
         )
     if intact:
-        out.append(f"{', '.join(f'`{k}`' for k in intact)} kept both palms on the object throughout.")
-    pos = {k: m["max_abs_position_error_steady"] for k, m in cmp.metrics.items()}
-    fi = {k: m["max_abs_interaction_force_error_steady"] for k, m in cmp.metrics.items()}
-    if pos:
-        bp = min(pos, key=lambda k: pos[k] if math.isfinite(pos[k]) else math.inf)
+        out.append(f"{', '.join(code(k) for k in intact)} kept both palms on the object throughout.")
+    for key, what, unit in (
+        ("max_abs_position_error_steady", "the smallest position error is", "m"),
+        ("max_abs_interaction_force_error_steady", "the interaction force is held best by", "N"),
+    ):
+        vals = {k: m.get(key) for k, m in cmp.metrics.items()}
+        finite = {k: v for k, v in vals.items() if v is not None and math.isfinite(v)}
+        if not finite:
+            continue
+        best = min(finite, key=lambda k: finite[k])
+        others = ", ".join(f"{code(k)} {metric_text(key, v)} {unit}" for k, v in vals.items() if k != best)
+        label = escape(spec(key).label)
         out.append(
-            f"After the transient, the smallest position error is `{bp}`'s ({fmt(pos[bp])} m; "
-            + ", ".join(f"`{k}` {fmt(v)} m" for k, v in pos.items() if k != bp)
+            f"After the transient, {what} {code(best)} ({label} {metric_text(key, finite[best])} {unit}"
+            + (f"; {others}" if others else "")
             + ")."
         )
-    if fi:
-        bf = min(fi, key=lambda k: fi[k] if math.isfinite(fi[k]) else math.inf)
-        out.append(
-            f"The interaction force is held best by `{bf}` (max |e_I| {fmt(fi[bf])} N after the "
-            "transient; " + ", ".join(f"`{k}` {fmt(v)} N" for k, v in fi.items() if k != bf) + ")."
-        )
-    bad = [k for k, m in cmp.metrics.items() if m.get("error_bound_excess", -1) > 1e-9]
+    bad = [
+        k
+        for k, m in cmp.metrics.items()
+        if (round_off("error_bound_excess", m.get("error_bound_excess")) or 0) > 0
+    ]
     if bad:
-        out.append("FINDING: the section 3.3 error bound is exceeded for " + ", ".join(bad) + ".")
+        out.append(
+            "**Finding:** the section 3.3 error bound is exceeded for " + ", ".join(map(code, bad)) + "."
+        )
     else:
-        out.append("The section 3.3 error bound holds along every run.")
+        out.append("The section 3.3 error bound holds along every run (to within round-off).")
+    failed = [(r.controller, r.log.failure) for r in cmp.results if r.log.failure]
+    for name, why in failed:
+        out.append(f"{code(name)}: the run failed early ({escape(str(why))}).")
     return " ".join(out)
 
 
-def _table_rows(cmp: Comparison) -> list[tuple[str, list[str], list[bool]]]:
+def _pull_text(pull: float | None) -> str:
+    shown = round_off("max_pull_demand", pull)
+    if shown is None or not math.isfinite(shown):
+        return "its model's pull demand is not measured."
+    if shown == 0:
+        return "its own model asked for no pull."
+    return f"its own model asked for up to {fmt(shown)} N of pull."
+
+
+def _settings_text(settings: Any) -> str:
+    """The key settings of a controller: planner / horizon, and every value that is not the default."""
+    data = settings.model_dump(mode="json")
+    try:
+        defaults = type(settings)().model_dump(mode="json")
+    except Exception:  # a settings model with required fields: show everything
+        defaults = {}
+    out: list[str] = []
+
+    def walk(d: dict[str, Any], dflt: dict[str, Any], prefix: str) -> None:
+        for k, v in d.items():
+            if k == "type":
+                continue
+            name = f"{prefix}{k}"
+            if isinstance(v, dict) and v is not None:
+                walk(v, dflt.get(k) or {}, f"{name}.")
+            elif name in ("planner", "horizon") or dflt.get(k, object()) != v:
+                out.append(f"{name}: {_value(v)}")
+
+    walk(data, defaults, "")
+    return "; ".join(out) if out else "defaults"
+
+
+def _value(v: Any) -> str:
+    if isinstance(v, (list, tuple)):
+        return "[" + ", ".join(_value(x) for x in v) + "]"
+    if v is None:
+        return "null"
+    if isinstance(v, bool):
+        return str(v).lower()
+    return f"{v:g}" if isinstance(v, float) else str(v)
+
+
+def controller_rows(sc: Any, names: Sequence[str] | None = None) -> list[tuple[str, str, str, str]]:
+    """(name, type, what it is, key settings) for each controller of scenario ``sc``.
+
+    What it is: the one-line summary of its type in
+    :data:`mpc_push.controllers.registry.CONTROLLER_TYPES`.
+    """
+    from mpc_push.controllers.registry import BY_NAME
+
+    rows = []
+    for name in names or list(sc.controllers):
+        settings = sc.controllers[name]
+        kind = BY_NAME.get(settings.type)
+        rows.append((name, settings.type, kind.summary if kind else "", _settings_text(settings)))
+    return rows
+
+
+def _table_rows(cmp: Comparison) -> list[tuple[str, str, list[str], list[bool]]]:
     names = [r.controller for r in cmp.results]
     rows = []
     for key, label, rule in TABLE:
         vals = [cmp.metrics[n].get(key) for n in names]
         if all(v is None for v in vals):
             continue
-        rows.append((label, [fmt(v) for v in vals], best_marks(vals, rule)))
+        rows.append((key, label, [metric_text(key, v) for v in vals], best_marks(vals, rule, key)))
     return rows
 
 
-def markdown(cmp: Comparison, figures: Sequence[str]) -> str:
+def _trajectory_text(sc: Any) -> str:
+    """The reference motion as the resolved scenario gives it, and which parts are the paper's."""
+    tr = sc.task.trajectory
+    if tr.type == "sine":
+        form = (
+            f"the sine x_d(t) = {tr.offset:g} + {tr.amplitude:g} sin(2 pi {tr.frequency:g} t + {tr.phase:g}) "
+            "[m, Hz, rad]"
+        )
+        if tr.amplitude == 1.0 and tr.offset == 0.0 and tr.phase == 0.0:
+            return (
+                f"{form}: the shape and amplitude 1 are the paper's (x_d = sin(w t)); the frequency is ours"
+            )
+        return f"{form}: a sine like the paper's (x_d = sin(w t)), amplitude/offset/phase ours"
+    if tr.type == "min_jerk":
+        return (
+            f"a minimum-jerk rest-to-rest move from {tr.start:g} m to {tr.goal:g} m in {tr.duration:g} s, "
+            f"starting at t = {tr.t_start:g} s: ours (the paper uses the sine x_d = sin(w t))"
+        )
+    return f"{tr.type} (see the resolved scenario): ours"  # pragma: no cover - a new trajectory type
+
+
+def _force_text(sc: Any) -> str:
+    task = sc.task
+    if task.schedule:
+        pts = ", ".join(f"({t:g} s, {f:g} N)" for t, f in task.schedule)
+        return f"F_I_d(t) piecewise linear through {pts}: ours (the paper holds F_I_d = 5 N)"
+    if task.interaction_force == 5.0:
+        return "F_I_d = 5 N: the paper's"
+    return f"F_I_d = {task.interaction_force:g} N: ours (the paper: 5 N)"
+
+
+def _initial_text(sc: Any) -> str:
+    ex, ev = sc.initial.position_error, sc.initial.velocity_error
+    start = "both palms touching the object with F1 = F2 = 0 at t = 0: the paper's zero-force start"
+    if ex == 0.0 and ev == 0.0:
+        return start + "; no initial error"
+    return start + f"; initial object error {ex:g} m, {ev:g} m/s: ours"
+
+
+def provenance_lines(sc: Any, commit: str | None = None) -> list[str]:
+    """Markdown bullets: which numbers are the paper's and which are ours, commit, versions, seed."""
+    v = package_versions()
+    commit = commit if commit is not None else git_commit()
+    return [
+        f"- Reference motion: {escape(_trajectory_text(sc))}.",
+        f"- Interaction force: {escape(_force_text(sc))}.",
+        f"- Start: {escape(_initial_text(sc))}.",
+        "- The paper's other contribution is qualitative: the findings of its section 4, which the "
+        "summary above checks. Everything else (masses, damping, stiffness, sample rates, poles, MPC "
+        "settings, sensors, disturbances, durations) is our documented choice, spelled out in the "
+        "resolved scenario below.",
+        f"- Seed {sc.seed}; git commit {code(commit or 'unknown (not a git checkout)')}.",
+        "- Versions: " + escape(", ".join(f"{k} {val}" for k, val in v.items())) + ".",
+    ]
+
+
+def _metric_definitions(keys: Sequence[str]) -> list[str]:
+    rows = [
+        [
+            escape(spec(k).label),
+            escape(spec(k).unit),
+            escape(spec(k).better.value),
+            escape(spec(k).definition),
+        ]
+        for k in keys
+    ]
+    return table(["metric", "unit", "better", "definition"], rows, align="llll")
+
+
+def markdown(cmp: Comparison, figures: Sequence[str], commit: str | None = None) -> str:
+    """The report as Markdown; ``figures`` are PNG names (an SVG of the same stem sits next to each)."""
     sc = cmp.results[0].scenario
     names = [r.controller for r in cmp.results]
-    lines = [
-        f"# Comparison: {cmp.scenario_name}",
+    overlay = [f for f in figures if f.startswith("overlay")]
+    others = [f for f in figures if f not in overlay]
+    rows = _table_rows(cmp)
+    lines = [f"# Comparison: {escape(cmp.scenario_name)}", "", escape(sc.description.strip()), ""]
+    lines += ["## What this shows", "", summary_paragraph(cmp), ""]
+    note = short_run_note(sc)
+    if note:
+        lines += [f"**Note:** {escape(note)}", ""]
+    for f in overlay:
+        lines += [_figure(f, "every controller: contact forces, interaction force, position error, gap"), ""]
+    lines += [
+        "Curves far off the others' scale (more than 10x) are clipped and named on their panel. "
+        "Lengths are in m, forces in N, times in s throughout.",
         "",
-        sc.description.strip(),
+        "## Controllers",
         "",
-        "## What this shows",
-        "",
-        summary_paragraph(cmp),
+        *table(
+            ["controller", "type", "what it is", "key settings (non-default values)"],
+            [[code(n), code(t), escape(s), escape(k)] for n, t, s, k in controller_rows(sc, names)],
+            align="llll",
+        ),
         "",
         "## Key metrics",
         "",
-        "Best value per row in **bold**. Errors are desired minus actual; 'after transient' excludes the "
-        f"first {_transient(sc):g} s.",
+        "Best value per row in **bold** (differences below a metric's reproducibility tolerance do "
+        "not count; values within it of zero show as 0). Errors are desired minus actual; 'after "
+        f"transient' excludes the first {transient_of(sc):g} s. {escape(NA_NOTE)}",
         "",
-        "| metric | " + " | ".join(names) + " |",
-        "|---|" + "---:|" * len(names),
-    ]
-    for label, vals, best in _table_rows(cmp):
-        cells = [f"**{v}**" if b else v for v, b in zip(vals, best, strict=True)]
-        lines.append(f"| {label} | " + " | ".join(cells) + " |")
-    lines += ["", "## Figures", ""]
-    for f in figures:
-        lines += [f"![{f}]({f})", ""]
-    lines += [
-        "## Provenance",
+        *table(
+            ["metric", *(escape(n) for n in names)],
+            [
+                [escape(label), *(f"**{v}**" if b else v for v, b in zip(vals, best, strict=True))]
+                for _, label, vals, best in rows
+            ],
+        ),
         "",
-        _provenance_text(),
+        "### What each metric is",
         "",
-        "## Resolved scenario",
+        *_metric_definitions([key for key, _, _, _ in rows]),
         "",
-        "```yaml",
-        sc.to_yaml().rstrip(),
-        "```",
+        "## Figures per controller",
         "",
     ]
+    for f in others:
+        lines += [_figure(f, f.removesuffix(".png").replace("_", " ")), ""]
+    lines += ["## Provenance", "", *provenance_lines(sc, commit), ""]
+    lines += ["## Resolved scenario", "", "```yaml", sc.to_yaml().rstrip(), "```", ""]
     return "\n".join(lines)
 
 
-def _transient(sc) -> float:
-    return transient_of(sc)
+def _figure(png: str, alt: str) -> str:
+    svg = png.removesuffix(".png") + ".svg"
+    return f"{image(png, alt)}\n\n{escape(alt)} ([PNG]({png}), [SVG]({svg}))"
 
 
-def _provenance_text() -> str:
-    v = package_versions()
-    return (
-        "Numbers from the paper: the sine reference `x_d = sin(w t)` (amplitude 1), `F_I_d = 5 N`, "
-        "the zero-force start; the qualitative findings of its section 4. Everything else (masses, "
-        "damping, stiffness, frequency, sample rate, poles, initial errors, MPC settings) is our "
-        "documented choice, spelled out in the resolved scenario below. Versions: "
-        + ", ".join(f"{k} {val}" for k, val in v.items())
-        + "."
-    )
-
-
-def html_report(cmp: Comparison, figure_paths: Sequence[Path]) -> str:
-    sc = cmp.results[0].scenario
-    names = [r.controller for r in cmp.results]
-    e = html.escape
-    parts = [
-        "<!DOCTYPE html><html><head><meta charset='utf-8'>",
-        f"<title>{e(cmp.scenario_name)}</title><style>body{{font-family:sans-serif;max-width:60em;margin:auto}}"
-        "table{border-collapse:collapse}td,th{border:1px solid #ccc;padding:2px 6px;text-align:right}"
-        "td:first-child{text-align:left}img{max-width:100%}pre{background:#f6f6f6;padding:4px}</style></head><body>",
-        f"<h1>Comparison: {e(cmp.scenario_name)}</h1><p>{e(sc.description.strip())}</p>",
-        f"<h2>What this shows</h2><p>{e(summary_paragraph(cmp))}</p>",
-        "<h2>Key metrics</h2><p>Best value per row in bold.</p><table><tr><th>metric</th>"
-        + "".join(f"<th>{e(n)}</th>" for n in names)
-        + "</tr>",
-    ]
-    for label, vals, best in _table_rows(cmp):
-        parts.append(
-            "<tr><td>"
-            + e(label)
-            + "</td>"
-            + "".join(
-                f"<td><b>{e(v)}</b></td>" if b else f"<td>{e(v)}</td>"
-                for v, b in zip(vals, best, strict=True)
-            )
-            + "</tr>"
-        )
-    parts.append("</table><h2>Figures</h2>")
-    for p in figure_paths:
-        data = base64.b64encode(p.read_bytes()).decode("ascii")
-        parts.append(f"<p><img alt='{e(p.name)}' src='data:image/png;base64,{data}'></p>")
-    parts.append(f"<h2>Provenance</h2><p>{e(_provenance_text())}</p>")
-    parts.append(f"<h2>Resolved scenario</h2><pre>{e(sc.to_yaml())}</pre></body></html>\n")
-    return "".join(parts)
+def html_report(cmp: Comparison, md_text: str, folder: Path) -> str:
+    """The HTML page: ``md_text`` rendered, the PNGs it names in ``folder`` embedded."""
+    images = {p.name: p for p in folder.glob("*.png")}
+    return render_html(md_text, f"Comparison: {cmp.scenario_name}", images)
 
 
 def _csv_value(v: float | None) -> str:
@@ -314,12 +494,10 @@ def tidy_csv(cmp: Comparison) -> str:
 
 
 def render_run_figures(result: RunResult) -> dict[str, bytes]:
-    """The per-controller PNGs (Fig. 3/5 and 4/6 style), as file name -> bytes."""
-    out = {}
-    for kind, fn in (("forces", fig_forces), ("errors", fig_errors)):
-        buf = io.BytesIO()
-        fn(result, buf)
-        out[f"{kind}_{result.controller}.png"] = buf.getvalue()
+    """The per-controller figures (Fig. 3/5 and 4/6 style) as PNG and SVG, file name -> bytes."""
+    out: dict[str, bytes] = {}
+    out.update(render(_forces_figure(result), f"forces_{result.controller}"))
+    out.update(render(_errors_figure(result), f"errors_{result.controller}"))
     return out
 
 
@@ -367,33 +545,46 @@ class FigurePool:
 
 
 def write_comparison(
-    results: Sequence[RunResult], out_root: Path, figures: FigurePool | None = None
+    results: Sequence[RunResult],
+    out_root: Path,
+    figures: FigurePool | None = None,
+    run_manifest: dict[str, Any] | None = None,
 ) -> tuple[Path, Comparison]:
-    """Write ``out_root/<scenario>/`` (report.md, report.html, metrics.csv, PNGs) atomically.
+    """Write ``out_root/<scenario>/`` (report.md, report.html, metrics.csv, PNG + SVG figures) atomically.
 
     ``figures``: a :class:`FigurePool` the runs were submitted to (their
     figures were rendered in the background); ``None`` renders them here.
+    Each run also gets its folder ``<scenario>/<controller>/`` as ``run`` writes
+    it (``run_manifest``: extra keys of its manifest.json); what the old folder
+    holds that compare did not write is kept (:mod:`mpc_push.reporting.layout`).
     """
     results = list(results)
     sc = results[0].scenario
     cmp = Comparison(sc.name, results, {r.controller: augment_metrics(r) for r in results})
     target = inside(Path(out_root), sc.name)
+    commit = git_commit()
     with atomic_dir(target) as tmp:
-        figs: list[Path] = []
-        p = tmp / "overlay.png"
-        fig_overlay(results, p)
+        pngs: list[str] = []
         for r in results:
-            pngs = figures.collect(r) if figures is not None else render_run_figures(r)
-            for name, data in pngs.items():
+            rendered = figures.collect(r) if figures is not None else render_run_figures(r)
+            for name, data in rendered.items():
                 (tmp / name).write_bytes(data)
-                figs.append(tmp / name)
-        figs.append(p)
+                if name.endswith(".png"):
+                    pngs.append(name)
+        fig_overlay(results, tmp / "overlay.png")
+        pngs.insert(0, "overlay.png")
+        md_text = markdown(cmp, pngs, commit)
         write_text_atomic(tmp / "metrics.csv", tidy_csv(cmp))
-        write_text_atomic(tmp / "report.md", markdown(cmp, [f.name for f in figs]))
-        write_text_atomic(tmp / "report.html", html_report(cmp, figs))
+        write_text_atomic(tmp / "report.md", md_text)
+        write_text_atomic(tmp / "report.html", html_report(cmp, md_text, tmp))
         write_text_atomic(tmp / "scenario.yaml", sc.to_yaml())
+        write_controller_folders(results, tmp, run_manifest)
+        written = sorted({*os.listdir(tmp), "manifest.json"})
         write_text_atomic(
             tmp / "manifest.json",
-            dumps_json(manifest(sc.seed, {"controllers": [r.controller for r in results]})),
+            dumps_json(
+                manifest(sc.seed, {"controllers": [r.controller for r in results], WRITTEN_KEY: written})
+            ),
         )
+        carry_over(target, tmp)
     return target, cmp

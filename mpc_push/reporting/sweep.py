@@ -15,24 +15,32 @@ runs that completed (status ``ok``).  Percentiles are linear-interpolated
 
 from __future__ import annotations
 
-import base64
 import csv
-import html
 import io
 import math
 import re
 from collections.abc import Sequence
 from dataclasses import dataclass
+from functools import cached_property
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from mpc_push.experiments.outputs import atomic_dir, inside, package_versions, write_text_atomic
+from mpc_push.experiments.outputs import atomic_dir, git_commit, inside, package_versions, write_text_atomic
 from mpc_push.experiments.sweep import Axis, Sweep, SweepRun, csv_cell
 from mpc_push.metrics.registry import SWEEP_DEFAULT, is_registered, spec
-from mpc_push.reporting.compare import fmt
-from mpc_push.reporting.figures import COLUMN_WIDTH_IN, pyplot
+from mpc_push.reporting.figures import (
+    COLUMN_WIDTH_IN,
+    clip_off_scale,
+    key_label,
+    legend_outside,
+    log_ticks,
+    pyplot,
+    save,
+    series_range,
+)
+from mpc_push.reporting.markdown import code, escape, image, metric_text, render_html, table
 
 #: Metrics plotted and tabulated unless the sweep file names its own ``metrics``: key and
 #: label with unit, from :data:`mpc_push.metrics.registry.SWEEP_DEFAULT` and the registry.
@@ -63,6 +71,16 @@ class _Groups:
 
     sweep: Sweep
     runs: Sequence[SweepRun]
+
+    @cached_property
+    def tree(self) -> Any:
+        """The base scenario as plain data (names a controller's settings type for axis labels)."""
+        from mpc_push.config.safe_yaml import load_yaml
+
+        try:
+            return load_yaml(self.sweep.base_text(), "<base>").value
+        except Exception:  # a label falls back to the key path
+            return {}
 
     def select(self, controller: str | None = None, **fixed: Any) -> list[SweepRun]:
         """Runs of ``controller`` whose axis values equal ``fixed`` (by axis index ``a<i>``)."""
@@ -108,30 +126,34 @@ def _x_positions(axis: Axis) -> tuple[list[Any], list[float], list[str] | None]:
     return list(axis.values), list(range(len(axis.values))), [_value_text(v) for v in axis.values]
 
 
-def fig_success(groups: _Groups, i: int, path: Path) -> None:
+def _axis_label(groups: _Groups, axis: Axis) -> str:
+    """The axis's key path with the schema's name and unit (:func:`~mpc_push.reporting.figures.key_label`)."""
+    return key_label(axis.key, groups.tree)
+
+
+def fig_success(groups: _Groups, i: int, path: Path) -> list[Path]:
     """Success rate vs axis ``i``, one line per controller (over seeds and the other axes)."""
     plt = pyplot()
     sweep = groups.sweep
     axis = sweep.axes[i]
     values, xs, ticks = _x_positions(axis)
-    fig, ax = plt.subplots(figsize=(COLUMN_WIDTH_IN, 2.2))
-    fig.subplots_adjust(left=0.16, right=0.97, bottom=0.2, top=0.88)
+    fig, ax = plt.subplots(figsize=(COLUMN_WIDTH_IN, 2.2), layout="constrained")
     for c_i, c in enumerate(sweep.controllers):
         ys = [100 * success_rate(groups.select(c, **{f"a{i}": v})) for v in values]
         ax.plot(xs, ys, marker="o", ms=2.5, color=f"C{c_i}", label=c)
-    ax.set(xlabel=axis.key, ylabel="success [%]", ylim=(-5, 105), title=f"success rate vs {axis.key}")
+    ax.set(xlabel=_axis_label(groups, axis), ylabel="success [%]", ylim=(-5, 105), title="success rate")
     if ticks:
         ax.set_xticks(xs, ticks)
-    ax.legend(loc="best", framealpha=0.8)
-    fig.savefig(path)
-    plt.close(fig)
+    legend_outside(ax)
+    return save(fig, path)
 
 
-def fig_metric(groups: _Groups, metric: str, i: int, path: Path) -> None:
+def fig_metric(groups: _Groups, metric: str, i: int, path: Path) -> list[Path]:
     """``metric`` vs axis ``i``: one panel per controller; median line and p10-p90 band.
 
     With two or more axes, one line per value of the first other axis; the
-    band covers the seeds (and any further axes).
+    band covers the seeds (and any further axes).  On a linear scale, a line
+    far off the others' scale is clipped and named on its panel.
     """
     plt = pyplot()
     sweep = groups.sweep
@@ -142,8 +164,9 @@ def fig_metric(groups: _Groups, metric: str, i: int, path: Path) -> None:
     # Many lines: a colour bar instead of a legend that would hide a panel.
     colorbar = other is not None and len(series) > 6 and sweep.axes[other].numeric
     n = len(sweep.controllers)
-    fig, axes = plt.subplots(1, n, figsize=(2 * COLUMN_WIDTH_IN, 2.2), sharey=True, squeeze=False)
-    fig.subplots_adjust(left=0.09, right=0.9 if colorbar else 0.985, bottom=0.2, top=0.86, wspace=0.08)
+    fig, axes = plt.subplots(
+        1, n, figsize=(2 * COLUMN_WIDTH_IN, 2.3), sharey=True, squeeze=False, layout="constrained"
+    )
     cmap = plt.get_cmap("viridis")
     numeric_other = other is not None and sweep.axes[other].numeric
     lows, highs = (float(series[0]), float(series[-1])) if numeric_other else (0.0, 1.0)
@@ -156,6 +179,8 @@ def fig_metric(groups: _Groups, metric: str, i: int, path: Path) -> None:
 
     all_vals = metric_values(groups.runs, metric)
     scale = _y_scale(all_vals)
+    peaks: dict[str, float] = {}
+    bottoms: dict[str, float] = {}
     for ax, c in zip(axes[0], sweep.controllers, strict=True):
         for s_i, s in enumerate(series):
             color = "C0" if other is None else cmap(shade(s_i, s))
@@ -171,25 +196,36 @@ def fig_metric(groups: _Groups, metric: str, i: int, path: Path) -> None:
             label = None if other is None else f"{_value_text(s)}"
             ax.plot(xs, med, color=color, marker="o", ms=2, label=label)
             ax.fill_between(xs, lo, hi, color=color, alpha=0.2, lw=0)
-        ax.set(xlabel=axis.key, title=c)
+            name = c if other is None else f"{c}, {sweep.axes[other].key}={_value_text(s)}"
+            bottoms[name], peaks[name] = series_range([*lo, *hi])
+        ax.set(title=c)
         if scale is not None:
-            ax.set_yscale(*scale[:1], **scale[1])
+            ax.set_yscale(scale[0], **scale[1])
         if ticks:
             ax.set_xticks(xs, ticks)
+    if scale is None:
+        clip_off_scale(axes[0][0], peaks, bottoms, spec(metric).unit if is_registered(metric) else "")
+    else:
+        log_ticks(axes[0][0], scale[0], scale[1].get("linthresh"))
+    fig.supxlabel(_axis_label(groups, axis), fontsize=7)
     axes[0][0].set_ylabel(_label(metric))
     if colorbar and other is not None:
         import matplotlib as mpl
 
         norm = mpl.colors.Normalize(lows, highs)
-        cax = fig.add_axes((0.915, 0.2, 0.012, 0.66))
-        fig.colorbar(mpl.cm.ScalarMappable(norm=norm, cmap=cmap), cax=cax, label=sweep.axes[other].key)
+        fig.colorbar(
+            mpl.cm.ScalarMappable(norm=norm, cmap=cmap),
+            ax=axes[0].tolist(),
+            label=_axis_label(groups, sweep.axes[other]),
+            aspect=30,
+            pad=0.01,
+        )
     elif other is not None:
-        axes[0][-1].legend(
-            title=sweep.axes[other].key, loc="best", framealpha=0.8, fontsize=5, title_fontsize=5
+        legend_outside(
+            axes[0][-1], title=_axis_label(groups, sweep.axes[other]), fontsize=5, title_fontsize=5
         )
     fig.suptitle(f"{_label(metric)}: median, band p{BAND[0]}-p{BAND[1]} over seeds", fontsize=7)
-    fig.savefig(path)
-    plt.close(fig)
+    return save(fig, path)
 
 
 def _y_scale(values: np.ndarray) -> tuple[str, dict[str, float]] | None:
@@ -203,20 +239,21 @@ def _y_scale(values: np.ndarray) -> tuple[str, dict[str, float]] | None:
     return ("symlog", {"linthresh": float(np.percentile(positive, 5))})
 
 
-def fig_success_map(groups: _Groups, path: Path) -> None:
+def fig_success_map(groups: _Groups, path: Path) -> list[Path]:
     """Success rate over the first two axes, one panel per controller."""
     plt = pyplot()
     sweep = groups.sweep
     a0, a1 = sweep.axes[0], sweep.axes[1]
     n = len(sweep.controllers)
-    fig, axes = plt.subplots(1, n, figsize=(2 * COLUMN_WIDTH_IN, 2.4), sharey=True, squeeze=False)
-    fig.subplots_adjust(left=0.1, right=0.9, bottom=0.2, top=0.86, wspace=0.08)
-    image = None
+    fig, axes = plt.subplots(
+        1, n, figsize=(2 * COLUMN_WIDTH_IN, 2.5), sharey=True, squeeze=False, layout="constrained"
+    )
+    image_ = None
     for ax, c in zip(axes[0], sweep.controllers, strict=True):
         grid = np.array(
             [[100 * success_rate(groups.select(c, a0=v0, a1=v1)) for v0 in a0.values] for v1 in a1.values]
         )
-        image = ax.imshow(
+        image_ = ax.imshow(
             grid,
             origin="lower",
             aspect="auto",
@@ -231,32 +268,28 @@ def fig_success_map(groups: _Groups, path: Path) -> None:
                     ax.text(x, y, f"{rate:.0f}", ha="center", va="center", fontsize=4.5)
         ax.set_xticks(range(len(a0.values)), [_value_text(v) for v in a0.values], rotation=90)
         ax.set_yticks(range(len(a1.values)), [_value_text(v) for v in a1.values])
-        ax.set(xlabel=a0.key, title=c)
-    axes[0][0].set_ylabel(a1.key)
-    if image is not None:
-        cax = fig.add_axes((0.92, 0.2, 0.015, 0.66))
-        fig.colorbar(image, cax=cax, label="success [%]")
+        ax.set(title=c)
+    fig.supxlabel(_axis_label(groups, a0), fontsize=7)
+    axes[0][0].set_ylabel(_axis_label(groups, a1))
+    if image_ is not None:
+        fig.colorbar(image_, ax=axes[0].tolist(), label="success [%]", aspect=30, pad=0.01)
     fig.suptitle("success rate (no separation, no slip/drop) over seeds", fontsize=7)
-    fig.savefig(path)
-    plt.close(fig)
+    return save(fig, path)
 
 
 def _figures(groups: _Groups, metrics: Sequence[str], folder: Path) -> list[Path]:
+    """Every figure as PNG and SVG; returns the PNGs."""
     sweep = groups.sweep
     paths: list[Path] = []
     if len(sweep.axes) >= 2:
-        p = folder / "success_map.png"
-        fig_success_map(groups, p)
-        paths.append(p)
+        paths.append(fig_success_map(groups, folder / "success_map.png")[0])
     for i, axis in enumerate(sweep.axes):
-        p = folder / f"success_vs_{_slug(axis.key)}.png"
-        fig_success(groups, i, p)
-        paths.append(p)
+        paths.append(fig_success(groups, i, folder / f"success_vs_{_slug(axis.key)}.png")[0])
     for metric in metrics:
         for i, axis in enumerate(sweep.axes):
-            p = folder / f"{_slug(metric)}_vs_{_slug(axis.key)}.png"
-            fig_metric(groups, metric, i, p)
-            paths.append(p)
+            paths.append(
+                fig_metric(groups, metric, i, folder / f"{_slug(metric)}_vs_{_slug(axis.key)}.png")[0]
+            )
     return paths
 
 
@@ -266,7 +299,8 @@ def _figures(groups: _Groups, metrics: Sequence[str], folder: Path) -> list[Path
 
 
 def _pct(x: float) -> str:
-    return "n/a" if math.isnan(x) else f"{100 * x:.0f} %"
+    """A rate as ``100\u00a0%`` (a no-break space: never wrapped in a table cell)."""
+    return "n/a" if math.isnan(x) else f"{100 * x:.0f}\u00a0%"
 
 
 def success_tables(groups: _Groups) -> list[tuple[str, list[str], list[list[str]]]]:
@@ -317,7 +351,9 @@ def percentile_table(groups: _Groups, metrics: Sequence[str]) -> tuple[list[str]
         runs = groups.select(c)
         for m in metrics:
             vals = metric_values(runs, m)
-            rows.append([c, _label(m), str(vals.size), *(fmt(v) for v in percentiles(vals))])
+            rows.append(
+                [code(c), escape(_label(m)), str(vals.size), *(metric_text(m, v) for v in percentiles(vals))]
+            )
     return header, rows
 
 
@@ -425,53 +461,41 @@ def summary_csv(groups: _Groups, metrics: Sequence[str]) -> str:
     return buf.getvalue()
 
 
-def _provenance(sweep: Sweep, runs: Sequence[SweepRun], commits: Sequence[str]) -> str:
+def _provenance(sweep: Sweep, runs: Sequence[SweepRun], commits: Sequence[str]) -> list[str]:
     v = package_versions()
-    text = (
-        f"Sweep file `{sweep.source}`, base scenario `{sweep.base}`; {len(sweep.runs)} runs "
+    now = git_commit()
+    lines = [
+        f"- Sweep file {code(sweep.source)}, base scenario {code(sweep.base)}; {len(sweep.runs)} runs "
         f"({len(sweep.points)} grid points x {len(sweep.controllers)} controllers x "
-        f"{len(sweep.seeds)} seeds). "
-    )
-    if commits:
-        text += "Runs computed at git commit(s): " + ", ".join(f"`{c}`" for c in commits) + ". "
-    return text + "Versions: " + ", ".join(f"{k} {val}" for k, val in v.items()) + "."
+        f"{len(sweep.seeds)} seeds).",
+        "- Runs computed at git commit(s): " + (", ".join(code(c) for c in commits) or "unknown") + "; "
+        f"report written at {code(now or 'unknown (not a git checkout)')}.",
+        "- Versions: " + escape(", ".join(f"{k} {val}" for k, val in v.items())) + ".",
+        "- Every run: `runs.csv` (one row per run) and `runs/<hash>.json` (metrics and the resolved "
+        "scenario). Per grid point: `summary.csv`.",
+    ]
+    return lines
 
 
-def _md_table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> list[str]:
-    def line(cells: Sequence[str]) -> str:
-        return "| " + " | ".join(c.replace("|", "\\|") for c in cells) + " |"
-
-    return [line(header), "|---|" + "---:|" * (len(header) - 1), *(line(r) for r in rows)]
-
-
-def _html_table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> str:
-    e = html.escape
-    return (
-        "<table><tr>"
-        + "".join(f"<th>{e(h)}</th>" for h in header)
-        + "</tr>"
-        + "".join("<tr>" + "".join(f"<td>{e(c)}</td>" for c in r) + "</tr>" for r in rows)
-        + "</table>"
-    )
-
-
-def _axes_text(sweep: Sweep) -> list[str]:
+def _axes_text(groups: _Groups) -> list[str]:
     out = []
-    for a in sweep.axes:
+    for a in groups.sweep.axes:
         vals = ", ".join(_value_text(v) for v in a.values)
-        out.append(f"`{a.key}` ({a.kind}, {len(a.values)} values): {vals}")
+        out.append(f"{escape(_axis_label(groups, a))}: {a.kind}, {len(a.values)} values: {escape(vals)}")
     return out
 
 
 def write_sweep_report(
     folder: Path, sweep: Sweep, runs: Sequence[SweepRun], commits: Sequence[str] = ()
 ) -> list[Path]:
-    """Write report.md, report.html, summary.csv and figures/ into ``folder``; return the paths."""
+    """Write report.md, report.html, summary.csv, figures/ (PNG + SVG) into ``folder``; return the paths."""
     groups = _Groups(sweep, list(runs))
     metrics = _metrics_shown(sweep, runs)
     fig_dir = inside(folder, "figures")
     with atomic_dir(fig_dir) as tmp:
-        figs = [fig_dir / p.name for p in _figures(groups, metrics, tmp)]
+        pngs = _figures(groups, metrics, tmp)
+        figs = [fig_dir / p.name for p in pngs]
+        svgs = [fig_dir / p.with_suffix(".svg").name for p in pngs]
     s_tables = success_tables(groups)
     p_header, p_rows = percentile_table(groups, metrics)
     found = findings(groups)
@@ -483,77 +507,80 @@ def write_sweep_report(
         "scenario measures them, no slip (slip_time = 0) and no drop (dropped = 0). Success rates "
         "count every run; percentiles use the runs that completed."
     )
+    first = next((f for f in figs if f.name == "success_map.png"), figs[0] if figs else None)
 
-    md = [
-        f"# Sweep: {sweep.name}",
-        "",
-        sweep.description.strip(),
-        "",
+    md = [f"# Sweep: {escape(sweep.name)}", "", escape(sweep.description.strip()), ""]
+    md += ["## What this shows", "", escape(intro), ""]
+    md += [f"- {line}" for line in found + bounds] + [""]
+    if first is not None:
+        md += [image(f"figures/{first.name}", "success rate over the grid"), ""]
+    md += [
         "## Definition",
         "",
-        f"Base `{sweep.base}`; controllers {', '.join(f'`{c}`' for c in sweep.controllers)}; "
+        f"Base {code(sweep.base)}; controllers {', '.join(code(c) for c in sweep.controllers)}; "
         f"seeds {', '.join(map(str, sweep.seeds))}.",
         "",
     ]
     if sweep.overrides:
-        md += ["Overrides: " + ", ".join(f"`{o}`" for o in sweep.overrides) + ".", ""]
-    md += [f"- {line}" for line in _axes_text(sweep)] + ["", "## What this shows", "", intro, ""]
-    md += [f"- {line}" for line in found + bounds] + [""]
+        md += ["Overrides: " + ", ".join(code(o) for o in sweep.overrides) + ".", ""]
+    md += [f"- {line}" for line in _axes_text(groups)] + [""]
+    md += ["### Controllers", "", *_controller_table(sweep, runs), ""]
+    md += ["### Metrics", "", *_metric_table(metrics), ""]
     for title, header, rows in s_tables:
-        md += [f"### {title}", "", *_md_table(header, rows), ""]
+        md += [f"### {escape(title)}", "", *table([escape(h) for h in header], rows), ""]
     md += [
         "## Percentiles over all runs",
         "",
-        *_md_table(p_header, p_rows),
+        "Values within a metric's reproducibility tolerance of zero show as 0; n/a: no completed run "
+        "has the metric.",
+        "",
+        *table(p_header, p_rows, align="llr" + "r" * len(PERCENTILES)),
         "",
         "## Figures",
         "",
-        f"Bands: p{BAND[0]}-p{BAND[1]} over seeds (and over the axes not shown).",
+        f"Bands: p{BAND[0]}-p{BAND[1]} over seeds (and over the axes not shown). On a linear axis, a "
+        "line far off the others' scale (more than 10x) is clipped and named on the panel. "
+        "Lengths in m. Each figure is also an SVG next to its PNG.",
         "",
     ]
-    md += [f"![{f.name}](figures/{f.name})\n" for f in figs]
-    md += [
-        "## Provenance",
-        "",
-        _provenance(sweep, runs, commits),
-        "",
-        "Every run: `runs.csv` (one row per run) and `runs/<hash>.json` (metrics and the resolved "
-        "scenario). Per grid point: `summary.csv`.",
-        "",
-    ]
-
-    e = html.escape
-    parts = [
-        "<!DOCTYPE html><html><head><meta charset='utf-8'>",
-        f"<title>{e(sweep.name)}</title><style>body{{font-family:sans-serif;max-width:64em;margin:auto}}"
-        "table{border-collapse:collapse;margin-bottom:1em}"
-        "td,th{border:1px solid #ccc;padding:2px 6px;"
-        "text-align:right}td:first-child{text-align:left}img{max-width:100%}</style></head><body>",
-        f"<h1>Sweep: {e(sweep.name)}</h1><p>{e(sweep.description.strip())}</p><h2>Definition</h2>",
-        f"<p>Base {e(str(sweep.base))}; controllers {e(', '.join(sweep.controllers))}; seeds "
-        f"{e(', '.join(map(str, sweep.seeds)))}.</p>",
-    ]
-    if sweep.overrides:
-        parts.append(f"<p>Overrides: {e(', '.join(sweep.overrides))}.</p>")
-    parts.append("<ul>" + "".join(f"<li>{e(x)}</li>" for x in _axes_text(sweep)) + "</ul>")
-    parts.append(
-        f"<h2>What this shows</h2><p>{e(intro)}</p><ul>"
-        + "".join(f"<li>{e(x)}</li>" for x in found + bounds)
-        + "</ul>"
-    )
-    for title, header, rows in s_tables:
-        parts.append(f"<h3>{e(title)}</h3>{_html_table(header, rows)}")
-    parts.append(f"<h2>Percentiles over all runs</h2>{_html_table(p_header, p_rows)}<h2>Figures</h2>")
-    for f in figs:
-        data = base64.b64encode(f.read_bytes()).decode("ascii")
-        parts.append(f"<p><img alt='{e(f.name)}' src='data:image/png;base64,{data}'></p>")
-    parts.append(
-        f"<h2>Provenance</h2><p>{e(_provenance(sweep, runs, commits))}</p>"
-        f"<h2>Sweep file</h2><pre>{e(sweep.text)}</pre></body></html>\n"
-    )
-
+    for f, svg in zip(figs, svgs, strict=True):
+        alt = f.stem.replace("_", " ")
+        md += [image(f"figures/{f.name}", alt), "", f"{escape(alt)} ([SVG](figures/{svg.name}))", ""]
+    md += ["## Provenance", "", *_provenance(sweep, runs, commits), ""]
     md += ["## Sweep file", "", "```yaml", sweep.text.rstrip(), "```", ""]
-    write_text_atomic(folder / "report.md", "\n".join(md))
-    write_text_atomic(folder / "report.html", "".join(parts))
+    text = "\n".join(md)
+    images = {f"figures/{f.name}": f for f in figs}
+    write_text_atomic(folder / "report.md", text)
+    write_text_atomic(folder / "report.html", render_html(text, f"Sweep: {sweep.name}", images))
     write_text_atomic(folder / "summary.csv", summary_csv(groups, metrics))
-    return [folder / "report.md", folder / "report.html", folder / "summary.csv", *figs]
+    return [folder / "report.md", folder / "report.html", folder / "summary.csv", *figs, *svgs]
+
+
+def _metric_table(metrics: Sequence[str]) -> list[str]:
+    rows = []
+    for m in metrics:
+        if is_registered(m):
+            e = spec(m)
+            rows.append([code(m), escape(e.label), escape(e.unit), escape(e.definition)])
+        else:  # pragma: no cover - the sweep file's metrics are validated against the registry
+            rows.append([code(m), escape(m), "", ""])
+    return table(["key", "metric", "unit", "definition"], rows, align="llll")
+
+
+def _controller_table(sweep: Sweep, runs: Sequence[SweepRun]) -> list[str]:
+    """What each controller is: type, summary and key settings, from the base with the overrides."""
+    from mpc_push.config.scenario import parse_scenario
+    from mpc_push.reporting.compare import controller_rows
+
+    try:
+        sc = parse_scenario(sweep.base_text(), "<base>", sweep.overrides)
+        found = {name: (t, what, k) for name, t, what, k in controller_rows(sc, sweep.controllers)}
+    except Exception:  # the base changed since: the table names the controllers only
+        found = {}
+    rows = []
+    for c in sweep.controllers:
+        t, what, k = found.get(c, ("", "", ""))
+        rows.append([code(c), code(t) if t else "", escape(what), escape(k)])
+    return table(
+        ["controller", "type", "what it is", "key settings (non-default values)"], rows, align="llll"
+    )

@@ -1,0 +1,207 @@
+"""One run's figures from its folder: ``mpc-push plot RUN_DIR``.
+
+A run folder is what ``mpc-push run`` writes (``OUT/<scenario>/<controller>/``)
+or a controller subfolder of a ``mpc-push compare`` output: it holds
+``trajectory.csv`` (columns of :data:`mpc_push.sim.log.COLUMNS`) and usually
+``metrics.json``.  :func:`read_run` loads one; :func:`write_run_plots` draws
+three figures (position and its error; contact forces with ``F_I`` and
+``F_I_d``; the palm-object gaps with the separated intervals shaded) as PNG
+and SVG.  The layout of the output folders is described in docs/outputs.md.
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import os
+import tempfile
+from collections.abc import Mapping
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from numpy.typing import NDArray
+
+from mpc_push.errors import MpcPushError
+from mpc_push.plants.base import GAP_TOLERANCE
+from mpc_push.reporting.figures import COLUMN_WIDTH_IN, pyplot
+
+#: Columns a run folder's trajectory.csv must have for the plots and the animation.
+REQUIRED_COLUMNS: tuple[str, ...] = ("t", "x_o", "x1", "x2", "gap1", "gap2", "F1", "F2", "F_I")
+
+#: File stems ``plot`` writes (each as .png and .svg).
+PLOT_NAMES: tuple[str, ...] = ("plot_position", "plot_forces", "plot_gaps")
+
+#: Shading of the separated intervals (also the gap highlight of the animation).
+SEPARATED_COLOR = "#d62728"
+
+
+class RunFolderError(MpcPushError):
+    """A folder is not a run folder (no readable trajectory.csv)."""
+
+
+@dataclass(frozen=True)
+class RunData:
+    """A run read back from its folder."""
+
+    folder: Path
+    scenario: str
+    controller: str
+    columns: dict[str, NDArray[np.float64]]
+
+    @property
+    def label(self) -> str:
+        return f"{self.scenario} / {self.controller}"
+
+
+def separated(columns: Mapping[str, NDArray[np.float64]]) -> NDArray[np.bool_]:
+    """Per sample: is either palm off the object (gap above the plant's tolerance)?"""
+    return (np.asarray(columns["gap1"]) > GAP_TOLERANCE) | (np.asarray(columns["gap2"]) > GAP_TOLERANCE)
+
+
+def read_run(folder: Path) -> RunData:
+    """Read ``folder/trajectory.csv`` (and the names from ``metrics.json`` if present).
+
+    Raises :class:`RunFolderError` with one line if the folder is missing, has
+    no trajectory, or the trajectory lacks a needed column.
+    """
+    folder = Path(folder)
+    path = folder / "trajectory.csv"
+    if not folder.is_dir():
+        raise RunFolderError(f"{folder}: no such folder")
+    if not path.is_file():
+        subs = sorted(p.name for p in folder.iterdir() if (p / "trajectory.csv").is_file())
+        hint = f"; its controller folders: {', '.join(subs)}" if subs else ""
+        raise RunFolderError(
+            f"{folder}: no trajectory.csv (give a run folder OUT/<scenario>/<controller>/{hint})"
+        )
+    try:
+        with path.open(encoding="utf-8") as fh:
+            header = fh.readline().strip().split(",")
+            data = np.loadtxt(fh, delimiter=",", ndmin=2)
+    except (OSError, ValueError) as exc:
+        raise RunFolderError(f"{path}: not a readable trajectory ({exc})") from None
+    missing = [c for c in REQUIRED_COLUMNS if c not in header]
+    if missing:
+        raise RunFolderError(f"{path}: missing column(s) {', '.join(missing)}")
+    if data.shape[0] == 0 or data.shape[1] != len(header):
+        raise RunFolderError(f"{path}: no rows, or rows that do not match the header")
+    columns = {name: data[:, i].copy() for i, name in enumerate(header)}
+    scenario, controller = folder.resolve().parent.name, folder.resolve().name
+    meta = folder / "metrics.json"
+    if meta.is_file():
+        try:
+            doc = json.loads(meta.read_text(encoding="utf-8"))
+            scenario = str(doc.get("scenario", scenario))
+            controller = str(doc.get("controller", controller))
+        except (OSError, ValueError):
+            pass  # the names from the folder are good enough for a title
+    return RunData(folder, scenario, controller, columns)
+
+
+def _shade_separation(ax, t: NDArray[np.float64], sep: NDArray[np.bool_]) -> None:
+    """Shade the intervals in which a palm is off the object."""
+    if not sep.any():
+        return
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], sep.astype(np.int8), [0]])))
+    dt = float(t[1] - t[0]) if len(t) > 1 else 0.0
+    for i0, i1 in zip(edges[::2], edges[1::2], strict=True):
+        ax.axvspan(t[i0], t[i1 - 1] + dt, color=SEPARATED_COLOR, alpha=0.15, lw=0)
+
+
+def _figures(run: RunData) -> dict[str, object]:
+    plt = pyplot()
+    c = run.columns
+    t = c["t"]
+    sep = separated(c)
+    figs: dict[str, object] = {}
+
+    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(2 * COLUMN_WIDTH_IN, 2.0))
+    fig.subplots_adjust(left=0.09, right=0.985, bottom=0.19, top=0.89, wspace=0.3)
+    if "x_d" in c:
+        ax1.plot(t, c["x_d"], "k--", lw=0.7, label="$x_d$")
+    ax1.plot(t, c["x_o"], label="$x_o$")
+    ax1.set(xlabel="t [s]", ylabel="position [m]", title=f"{run.label}: object position")
+    ax1.legend(loc="upper right", framealpha=0.8)
+    if "x_d" in c:
+        ax2.plot(t, c["x_d"] - c["x_o"])
+        ax2.set(ylabel="$e_x = x_d - x_o$ [m]", title="position error")
+    else:
+        ax2.plot(t, c["x2"] - c["x1"])
+        ax2.set(ylabel="$x_2 - x_1$ [m]", title="palm spread")
+    ax2.axhline(0.0, color="k", lw=0.5)
+    ax2.set(xlabel="t [s]")
+    for ax in (ax1, ax2):
+        _shade_separation(ax, t, sep)
+    figs["plot_position"] = fig
+
+    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(2 * COLUMN_WIDTH_IN, 2.0))
+    fig.subplots_adjust(left=0.09, right=0.985, bottom=0.19, top=0.89, wspace=0.3)
+    ax1.plot(t, c["F1"], label="$F_1$ (palm 1)")
+    ax1.plot(t, c["F2"], label="$F_2$ (palm 2)")
+    ax1.axhline(0.0, color="k", lw=0.5)
+    ax1.set(xlabel="t [s]", ylabel="contact force [N]", title=f"{run.label}: contact forces")
+    ax1.legend(loc="center right", framealpha=0.8)
+    ax2.plot(t, c["F_I"], label="$F_I$")
+    if "F_I_d" in c:
+        ax2.plot(t, c["F_I_d"], "k--", lw=0.7, label="$F_I^d$")
+    ax2.set(xlabel="t [s]", ylabel="interaction force [N]", title="interaction force")
+    ax2.legend(loc="lower right", framealpha=0.8)
+    for ax in (ax1, ax2):
+        _shade_separation(ax, t, sep)
+    figs["plot_forces"] = fig
+
+    fig, ax = plt.subplots(1, 1, figsize=(2 * COLUMN_WIDTH_IN, 1.8))
+    fig.subplots_adjust(left=0.09, right=0.985, bottom=0.21, top=0.87)
+    ax.plot(t, c["gap1"] * 1e3, label="gap 1 (palm 1 - object)")
+    ax.plot(t, c["gap2"] * 1e3, label="gap 2 (object - palm 2)")
+    _shade_separation(ax, t, sep)
+    ax.set(
+        xlabel="t [s]",
+        ylabel="gap [mm]",
+        title=f"{run.label}: palm-object gaps (shaded: separated, {sep.sum() * _dt(t):.3g} s)",
+    )
+    ax.legend(loc="upper right", framealpha=0.8)
+    figs["plot_gaps"] = fig
+    return figs
+
+
+def _dt(t: NDArray[np.float64]) -> float:
+    return float(t[1] - t[0]) if len(t) > 1 else 0.0
+
+
+def write_bytes_atomic(path: Path, data: bytes) -> None:
+    """Write ``data`` to ``path`` via a temporary sibling and a rename (never half-written)."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(data)
+        mask = os.umask(0)
+        os.umask(mask)
+        os.chmod(tmp, 0o666 & ~mask)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def write_run_plots(run: RunData, out: Path | None = None) -> list[Path]:
+    """Draw the run's figures into ``out`` (default: the run folder) as PNG and SVG; return the paths.
+
+    Each file is written atomically; files of other names in the folder are left alone.
+    """
+    plt = pyplot()
+    target = Path(out) if out is not None else run.folder
+    written = []
+    for stem, fig in _figures(run).items():
+        for ext in ("png", "svg"):
+            buf = io.BytesIO()
+            meta = {"Date": None} if ext == "svg" else None  # no timestamp: same run, same file
+            fig.savefig(buf, format=ext, metadata=meta)  # type: ignore[attr-defined]
+            path = target / f"{stem}.{ext}"
+            write_bytes_atomic(path, buf.getvalue())
+            written.append(path)
+        plt.close(fig)
+    return written
