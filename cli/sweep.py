@@ -3,7 +3,9 @@
 
 from __future__ import annotations
 
+import math
 import sys
+import time
 from pathlib import Path
 from typing import Any
 
@@ -35,6 +37,12 @@ from mpc_push_cli.common import EXIT_SIGINT, EXIT_SIGTERM, UserError, user_error
     "instead of local processes; needs mpc-push[dask] here and on the workers.",
 )
 @click.option(
+    "--max-in-flight",
+    type=click.IntRange(min=1),
+    default=None,
+    help="Most runs submitted and not yet finished [default: 2 per worker].",
+)
+@click.option(
     "--force",
     is_flag=True,
     help="Replace the summary of a different sweep definition stored in OUT/<name>/ "
@@ -45,14 +53,17 @@ def sweep(**kwargs: Any) -> None:
 
     Writes OUT/<name>/: runs.csv (one row per run), summary.csv (one row per
     point and controller), report.md, report.html (self-contained), figures/,
-    sweep.json (the definition) and runs/<hash>.json (one file per finished
-    run). Rerunning skips the stored runs; a run that fails is recorded with
-    its error and the sweep goes on.
+    sweep.json (the definition) and runs.sqlite (every finished run, with the
+    code that computed it). Rerunning reuses the runs stored by the same code
+    and recomputes the others; a run that fails is recorded with its error
+    and the sweep goes on.
     """
     user_errors(_sweep)(**kwargs)
 
 
-def _sweep(file: Path, out: Path, workers: int | None, scheduler: str | None, force: bool) -> None:
+def _sweep(
+    file: Path, out: Path, workers: int | None, scheduler: str | None, max_in_flight: int | None, force: bool
+) -> None:
     from rich.console import Console
     from rich.progress import (
         BarColumn,
@@ -88,13 +99,21 @@ def _sweep(file: Path, out: Path, workers: int | None, scheduler: str | None, fo
     )
     bar = Progress(*columns, console=console)
     task = bar.add_task("runs", total=None)
+    plain = PlainProgress(console.is_terminal)
 
     def progress(done: int, total: int) -> None:
-        if bar.tasks[0].total is None:  # the first call: after the checks, the stored runs
+        if not plain.tty:  # a log file or CI: periodic plain lines instead of a live bar
+            plain.update(done, total)
+        elif bar.tasks[0].total is None:  # the first call: after the checks, the stored runs
             bar.start()
             bar.update(task, total=total, completed=done)  # not a speed sample for the ETA
         else:
             bar.update(task, advance=done - bar.tasks[0].completed)
+
+    def report(*args: Any, **kwargs: Any) -> Any:
+        _stop(bar)
+        click.echo("writing report (figures, report.md, report.html, summary.csv) ...", err=True)
+        return write_sweep_report(*args, **kwargs)
 
     try:
         outcome = run_sweep(
@@ -104,7 +123,9 @@ def _sweep(file: Path, out: Path, workers: int | None, scheduler: str | None, fo
             scheduler=scheduler,
             force=force,
             progress=progress,
-            report=write_sweep_report,
+            report=report,
+            max_in_flight=max_in_flight,
+            notify=lambda line: console.print(line, markup=False, highlight=False),
         )
     except KeyboardInterrupt as exc:
         _stop(bar)
@@ -117,7 +138,7 @@ def _sweep(file: Path, out: Path, workers: int | None, scheduler: str | None, fo
 
     console.print(
         f"{outcome.executed} run(s) executed, {outcome.cached} reused from "
-        f"{outcome.folder / 'runs'}; "
+        f"{outcome.store}; "
         f"{outcome.errors} with an error"
     )
     table = Table(title=f"{spec.name}: success (no separation, no slip/drop)")
@@ -143,6 +164,46 @@ def _sweep(file: Path, out: Path, workers: int | None, scheduler: str | None, fo
             err=True,
         )
         sys.exit(1)
+
+
+class PlainProgress:
+    """Progress as plain lines (``runs 12/273 (4%), 2.1 runs/s, ETA 2 min``) when not on a terminal.
+
+    A line at the start, then at most one every :attr:`every` seconds, and at 100 %.
+    """
+
+    every = 10.0
+
+    def __init__(self, tty: bool) -> None:
+        self.tty = tty
+        self._start: tuple[float, int] | None = None
+        self._last = -math.inf
+
+    def update(self, done: int, total: int) -> None:
+        now = time.monotonic()
+        if self._start is None:
+            self._start = (now, done)  # stored runs are not a speed sample
+        t0, d0 = self._start
+        if done < total and now - self._last < self.every and self._last > -math.inf:
+            return
+        self._last = now
+        rate = (done - d0) / (now - t0) if now > t0 and done > d0 else math.nan
+        eta = (total - done) / rate if rate == rate and rate > 0 else math.nan
+        pct = 100 * done / total if total else 100.0
+        text = f"runs {done}/{total} ({pct:.0f}%)"
+        if rate == rate:
+            text += f", {rate:.3g} runs/s, ETA {_duration(eta)}"
+        click.echo(text, err=True)
+
+
+def _duration(seconds: float) -> str:
+    if seconds != seconds:
+        return "unknown"
+    if seconds < 90:
+        return f"{seconds:.0f} s"
+    if seconds < 5400:
+        return f"{seconds / 60:.0f} min"
+    return f"{seconds / 3600:.1f} h"
 
 
 def _stop(bar: Any) -> None:

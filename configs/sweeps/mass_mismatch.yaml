@@ -7,7 +7,8 @@
 # initial velocity error is set to 0 so that the position error is all there
 # is.  Small sensor noise makes the three seeds differ (the bands in the plots).
 #
-# Regenerate: mpc-push sweep configs/sweeps/mass_mismatch.yaml --out results/sweeps --force
+# Regenerate: mpc-push sweep configs/sweeps/mass_mismatch.yaml --out results/sweeps
+# (no --force: runs stored by other code are recomputed, docs/sweeps.md)
 name: mass_mismatch
 description: >
   True object mass 0.5-2 kg (model believes 1 kg) x initial position error

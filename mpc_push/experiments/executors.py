@@ -1,11 +1,16 @@
 """Where a sweep's runs execute: one run in a worker, local process pools, a Dask cluster.
 
-Workers receive only a run's scenario YAML text and the controller's name
-(:func:`execute_run`) and return a plain dict, so the same function runs in a
-local spawn-started process pool (:func:`local_pool`) or on a Dask cluster.
-Each executor yields ``(spec, outcome)`` pairs as runs finish; a run the
-executor itself lost (a crashed worker) comes back marked ``lost`` and is
-not stored, so rerunning the sweep retries it.  Nothing here writes files.
+Workers receive only a run's scenario YAML text, the controller's name and
+the client's code id (:func:`execute_run`) and return a plain dict, so the
+same function runs in a local spawn-started process pool (:func:`local_pool`)
+or on a Dask cluster.  Each executor yields ``(spec, outcome)`` pairs as runs
+finish, with at most ``max_in_flight`` runs submitted and not yet returned
+(:func:`in_flight_bound`): the client holds a bounded number of tasks,
+whatever the size of the sweep.  A run the executor itself lost (a crashed
+worker, a Dask task that failed on every retry) comes back marked ``lost``
+and is not stored, so rerunning the sweep retries it.  A worker whose code
+differs from the client's refuses the run (:class:`CodeIdentityError`), and
+the sweep stops.  Nothing here writes files.
 """
 
 from __future__ import annotations
@@ -13,23 +18,28 @@ from __future__ import annotations
 import math
 import multiprocessing
 import os
+import socket
 import time
-from collections.abc import Iterator, Sequence
-from concurrent.futures import Executor, ProcessPoolExecutor
-from concurrent.futures import as_completed as _futures_as_completed
+from collections.abc import Callable, Iterator, Sequence
+from concurrent.futures import FIRST_COMPLETED, Executor, Future, ProcessPoolExecutor, wait
 from contextlib import contextmanager
 from typing import Any
 
 from mpc_push.config.scenario import parse_scenario
 from mpc_push.errors import MpcPushError
+from mpc_push.experiments.identity import worker_code_id
 from mpc_push.experiments.processes import worker_initializer
 from mpc_push.experiments.sweep_definition import RunSpec
 
 __all__ = [
+    "DASK_RETRIES",
+    "IN_FLIGHT_PER_WORKER",
     "WORKER_ENVIRONMENT",
+    "CodeIdentityError",
     "SweepError",
     "default_workers",
     "execute_run",
+    "in_flight_bound",
     "local_pool",
     "run_dask",
     "run_local",
@@ -42,12 +52,27 @@ class SweepError(MpcPushError):
     """A sweep cannot be executed as asked (e.g. no Dask, scheduler unreachable)."""
 
 
+class CodeIdentityError(SweepError):
+    """A worker runs other mpc-push code than the client that sent it a run."""
+
+
+IN_FLIGHT_PER_WORKER = 2
+"""Runs submitted and not yet returned, per worker: one running, one queued behind it."""
+
+DASK_RETRIES = 3
+"""``retries=`` of every Dask task: a task that raised is run again this many times
+(a task on a worker that died is rescheduled by the scheduler itself)."""
+
+Notify = Callable[[str], None]
+"""``notify(line)``: a one-line message for the user (e.g. the Dask dashboard's address)."""
+
+
 # ---------------------------------------------------------------------------
 # One run (in a worker)
 # ---------------------------------------------------------------------------
 
 
-def execute_run(scenario_yaml: str, controller: str) -> dict[str, Any]:
+def execute_run(scenario_yaml: str, controller: str, code_id: str | None = None) -> dict[str, Any]:
     """Run ``controller`` on the scenario given as YAML text; return a plain dict.
 
     The worker side of a sweep: picklable in, JSON-able out.  Never raises for
@@ -55,12 +80,32 @@ def execute_run(scenario_yaml: str, controller: str) -> dict[str, Any]:
     early (``RunLog.failure``), gives ``status: error`` with the message
     (the metrics of the part that ran are kept in the latter case).
 
+    Parameters
+    ----------
+    scenario_yaml : str
+        The resolved single-controller scenario.
+    controller : str
+        The controller to run.
+    code_id : str, optional
+        The client's :attr:`~mpc_push.experiments.identity.CodeIdentity.code_id`;
+        the run is refused unless this worker's code has the same id.
+
     Returns
     -------
     dict
         ``status`` ('ok' | 'error'), ``error`` (message or ''), ``metrics``
         (name -> float or None for NaN), ``wall_time`` [s].
+
+    Raises
+    ------
+    CodeIdentityError
+        ``code_id`` differs from this worker's.
     """
+    if code_id is not None and code_id != worker_code_id():
+        raise CodeIdentityError(
+            f"worker {socket.gethostname()} pid {os.getpid()} runs mpc-push code {worker_code_id()}, "
+            f"the client {code_id}: install the same mpc-push on every worker and restart them"
+        )
     from mpc_push.experiments.runner import run_controller  # the heavy imports happen in the worker
 
     t0 = time.perf_counter()
@@ -112,19 +157,62 @@ def _lost(exc: BaseException) -> dict[str, Any]:
     }
 
 
-def run_on_executor(specs: Sequence[RunSpec], pool: Executor) -> Iterator[tuple[RunSpec, dict[str, Any]]]:
-    """Submit every run to a ``concurrent.futures`` executor; yield them as they finish."""
-    futures = {pool.submit(execute_run, s.scenario_yaml, s.controller): s for s in specs}
+def in_flight_bound(workers: int, max_in_flight: int | None = None) -> int:
+    """Runs a client keeps submitted: ``max_in_flight``, or :data:`IN_FLIGHT_PER_WORKER` per worker."""
+    if max_in_flight is not None:
+        if max_in_flight < 1:
+            raise SweepError(f"max_in_flight must be >= 1, got {max_in_flight}")
+        return max_in_flight
+    return IN_FLIGHT_PER_WORKER * max(1, workers)
+
+
+def _result(fut: Any) -> dict[str, Any]:
+    """A finished task's outcome; a lost run as :func:`_lost`; a code mismatch raises."""
     try:
-        for fut in _futures_as_completed(futures):
-            spec = futures[fut]
-            try:
-                outcome = fut.result()
-            except Exception as exc:  # noqa: BLE001 - e.g. BrokenProcessPool: the run did not happen
-                outcome = _lost(exc)
-            yield spec, outcome
+        return fut.result()
+    except CodeIdentityError:
+        raise
+    except TypeError as exc:
+        if "execute_run()" in str(exc):  # a worker whose execute_run predates the code check
+            raise CodeIdentityError(
+                f"a worker runs an older mpc-push than the client ({exc}): "
+                "install the same mpc-push on every worker and restart them"
+            ) from None
+        return _lost(exc)
+    except Exception as exc:  # noqa: BLE001 - e.g. BrokenProcessPool, KilledWorker: the run did not happen
+        return _lost(exc)
+
+
+def run_on_executor(
+    specs: Sequence[RunSpec],
+    pool: Executor,
+    *,
+    code_id: str | None = None,
+    max_in_flight: int | None = None,
+) -> Iterator[tuple[RunSpec, dict[str, Any]]]:
+    """Run ``specs`` on a ``concurrent.futures`` executor; yield them as they finish.
+
+    At most ``max_in_flight`` runs are submitted at a time (default
+    :func:`in_flight_bound` of the pool's worker count); the next is submitted
+    as one returns.
+    """
+    bound = in_flight_bound(getattr(pool, "_max_workers", None) or default_workers(), max_in_flight)
+    pending = iter(specs)
+    futures: dict[Future[dict[str, Any]], RunSpec] = {}
+    try:
+        while True:
+            for spec in pending:
+                futures[pool.submit(execute_run, spec.scenario_yaml, spec.controller, code_id)] = spec
+                if len(futures) >= bound:
+                    break
+            if not futures:
+                return
+            done, _ = wait(futures, return_when=FIRST_COMPLETED)
+            for fut in done:
+                spec = futures.pop(fut)
+                yield spec, _result(fut)
     finally:
-        for fut in futures:  # interrupted: drop what has not started (no-op when all are done)
+        for fut in futures:  # interrupted: drop what has not started (nothing left when all are done)
             fut.cancel()
 
 
@@ -152,8 +240,10 @@ def worker_environment() -> Iterator[None]:
 
 
 def _warm_worker() -> None:
-    """Import what a run needs (the first task of every local worker)."""
+    """Import what a run needs and fix the worker's code id (the first task of every local worker)."""
     import mpc_push.experiments.runner  # noqa: F401
+
+    worker_code_id()
 
 
 def local_pool(workers: int) -> ProcessPoolExecutor:
@@ -188,17 +278,56 @@ def local_pool(workers: int) -> ProcessPoolExecutor:
     return pool
 
 
-def run_local(specs: Sequence[RunSpec], workers: int) -> Iterator[tuple[RunSpec, dict[str, Any]]]:
+def run_local(
+    specs: Sequence[RunSpec],
+    workers: int,
+    *,
+    code_id: str | None = None,
+    max_in_flight: int | None = None,
+) -> Iterator[tuple[RunSpec, dict[str, Any]]]:
+    """Run ``specs`` on a new :func:`local_pool` of ``workers`` processes (shut down at the end)."""
     pool = local_pool(workers)
     clean = False
     try:
-        yield from run_on_executor(specs, pool)
+        yield from run_on_executor(specs, pool, code_id=code_id, max_in_flight=max_in_flight)
         clean = True
     finally:
         pool.shutdown(wait=clean, cancel_futures=not clean)
 
 
-def run_dask(specs: Sequence[RunSpec], address: str) -> Iterator[tuple[RunSpec, dict[str, Any]]]:
+def dashboard_link(client: Any) -> str | None:
+    """The address of the Dask scheduler's dashboard, or ``None`` if it serves none."""
+    try:
+        link = client.dashboard_link
+    except (KeyError, AttributeError, OSError, ValueError):  # no "dashboard" service
+        return None
+    return str(link) if link else None
+
+
+def _dask_workers(client: Any) -> int:
+    """Threads of the cluster's workers now (at least 1: workers may still be joining)."""
+    try:
+        return max(1, sum(client.nthreads().values()))
+    except Exception:  # noqa: BLE001 - an unresponsive scheduler: keep the last bound
+        return 1
+
+
+def run_dask(
+    specs: Sequence[RunSpec],
+    address: str,
+    *,
+    code_id: str | None = None,
+    max_in_flight: int | None = None,
+    notify: Notify | None = None,
+) -> Iterator[tuple[RunSpec, dict[str, Any]]]:
+    """Run ``specs`` on the Dask scheduler at ``address``; yield them as they finish.
+
+    At most ``max_in_flight`` tasks are submitted at a time (default
+    :func:`in_flight_bound` of the cluster's threads, recounted every 10 s so
+    workers that join later are used); each task is retried
+    :data:`DASK_RETRIES` times.  ``notify`` receives the dashboard's address
+    when the scheduler serves one.
+    """
     try:
         from distributed import Client
         from distributed import as_completed as dask_as_completed
@@ -210,23 +339,50 @@ def run_dask(specs: Sequence[RunSpec], address: str) -> Iterator[tuple[RunSpec, 
         client = Client(address, timeout=30, set_as_default=False)
     except (OSError, TimeoutError, ValueError) as exc:
         raise SweepError(f"cannot connect to the Dask scheduler at {address!r}: {exc}") from None
-    clean = False
-    futures: list[Any] = []
+    futures: dict[Any, RunSpec] = {}
     try:
-        futures = client.map(
-            execute_run, [s.scenario_yaml for s in specs], [s.controller for s in specs], pure=False
-        )
-        by_key = {f.key: s for f, s in zip(futures, specs, strict=True)}
-        for fut in dask_as_completed(futures, loop=client.loop):  # not a default client
-            spec = by_key[fut.key]
-            try:
-                outcome = fut.result()
-            except Exception as exc:  # noqa: BLE001 - e.g. KilledWorker, a worker without mpc-push
-                outcome = _lost(exc)
+        link = dashboard_link(client)
+        if notify is not None and link:
+            notify(f"Dask dashboard: {link}")
+        counted = time.monotonic()
+        bound = in_flight_bound(_dask_workers(client), max_in_flight)
+        pending = iter(specs)
+
+        def submit(spec: RunSpec) -> Any:
+            fut = client.submit(
+                execute_run,
+                spec.scenario_yaml,
+                spec.controller,
+                code_id,
+                pure=False,
+                retries=DASK_RETRIES,
+            )
+            futures[fut] = spec
+            return fut
+
+        stream = dask_as_completed([submit(s) for s in _take(pending, bound)], loop=client.loop)
+        for fut in stream:  # not a default client: the loop is given
+            spec = futures.pop(fut)
+            outcome = _result(fut)
             fut.release()
+            if max_in_flight is None and time.monotonic() - counted > 10.0:
+                bound, counted = in_flight_bound(_dask_workers(client)), time.monotonic()
+            for s in _take(pending, bound - len(futures)):
+                stream.add(submit(s))
             yield spec, outcome
-        clean = True
     finally:
-        if not clean and futures:
-            client.cancel(futures)
+        if futures:
+            client.cancel(list(futures))
         client.close()
+
+
+def _take(items: Iterator[RunSpec], n: int) -> list[RunSpec]:
+    """The next ``n`` items (fewer at the end; none for ``n <= 0``)."""
+    out: list[RunSpec] = []
+    if n <= 0:
+        return out
+    for item in items:
+        out.append(item)
+        if len(out) >= n:
+            break
+    return out

@@ -4,18 +4,21 @@ The pieces, one module each: a sweep file's schema
 (:mod:`mpc_push.config.sweep`); its expansion into runs, each a validated
 single-controller scenario with its hash
 (:mod:`mpc_push.experiments.sweep_definition`); where runs execute
-(:mod:`mpc_push.experiments.executors`: local processes or Dask); and, here,
-the run store and the summary::
+(:mod:`mpc_push.experiments.executors`: local processes or Dask); the run
+store (:mod:`mpc_push.experiments.store`, one SQLite file); the code identity
+that keys it (:mod:`mpc_push.experiments.identity`); and, here, the sweep
+itself and ``runs.csv``::
 
     sweep = load_sweep("configs/sweeps/mass_mismatch.yaml")   # everything validated
     outcome = run_sweep(sweep, Path("results/sweeps"), workers=2)
 
-Finished runs are stored as ``<out>/<name>/runs/<hash>.json``
-(:func:`~mpc_push.experiments.sweep_definition.run_hash`); running the sweep
-again skips them.  Only the parent process writes files.  The summary
-(``runs.csv`` and the report of :mod:`mpc_push.reporting.sweep`) is rebuilt
-from the stored runs of the current definition each time.  The names of the
-other two modules are importable from here too.
+Finished runs are stored in ``<out>/<name>/runs.sqlite``, keyed by run id
+(:func:`~mpc_push.experiments.sweep_definition.run_hash`) and recording the
+code that computed them; running the sweep again reuses the runs of the same
+code and recomputes the others.  Only the parent process writes files.  The
+summary (``runs.csv`` and the report of :mod:`mpc_push.reporting.sweep`) is
+rebuilt from the stored runs of the current definition each time.  The names
+of the executors module are importable from here too.
 """
 
 from __future__ import annotations
@@ -25,7 +28,10 @@ import datetime as _dt
 import io
 import json
 import math
-from collections.abc import Callable, Sequence
+import os
+import time
+from collections import Counter
+from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import Executor
 from dataclasses import dataclass
 from pathlib import Path
@@ -34,6 +40,8 @@ from typing import Any
 from mpc_push.errors import OutputError
 from mpc_push.experiments.executors import (
     WORKER_ENVIRONMENT,
+    CodeIdentityError,
+    Notify,
     SweepError,
     default_workers,
     execute_run,
@@ -43,7 +51,9 @@ from mpc_push.experiments.executors import (
     run_on_executor,
     worker_environment,
 )
-from mpc_push.experiments.outputs import dumps_json, git_commit, inside, write_text_atomic
+from mpc_push.experiments.identity import code_identity
+from mpc_push.experiments.outputs import dumps_json, git_commit, inside, package_versions, write_text_atomic
+from mpc_push.experiments.store import STORE_FILE, RunRecord, RunStore, StoredResult
 from mpc_push.experiments.sweep_definition import MAX_RUNS, Axis, RunSpec, Sweep, load_sweep, run_hash
 from mpc_push.metrics.registry import success_metrics, timing_pattern
 
@@ -51,6 +61,7 @@ __all__ = [
     "MAX_RUNS",
     "WORKER_ENVIRONMENT",
     "Axis",
+    "CodeIdentityError",
     "RunSpec",
     "Sweep",
     "SweepError",
@@ -107,7 +118,11 @@ def is_success(status: str, metrics: dict[str, float | None]) -> bool:
 
 @dataclass
 class SweepOutcome:
-    """What :func:`run_sweep` did: where, how many runs were executed, reused, failed."""
+    """What :func:`run_sweep` did: where, how many runs were executed, reused, failed.
+
+    ``stale`` of the ``executed`` runs were stored but computed by other code
+    (:mod:`mpc_push.experiments.identity`); ``store`` is the run store's file.
+    """
 
     folder: Path
     runs: list[SweepRun]
@@ -115,6 +130,8 @@ class SweepOutcome:
     cached: int
     lost: int
     report_files: list[Path]
+    stale: int = 0
+    store: Path | None = None
 
     @property
     def errors(self) -> int:
@@ -140,14 +157,10 @@ def _check_folder(folder: Path, sweep: Sweep, force: bool) -> None:
         if stored.get("fingerprint") == sweep.fingerprint() or force:
             return
         if stored.get("sweep_file") == sweep.text and stored.get("base_scenario") == sweep.base_text():
-            # Same files, other scenarios: the code resolves them differently now
-            # (e.g. a new scenario key spelled out with its default).
-            raise OutputError(
-                f"{folder} holds runs of sweep {sweep.name!r} from the same sweep and base files, "
-                "but they now resolve to different scenarios (the scenario schema or its defaults "
-                "changed), so no stored run matches; rerun with --force to recompute them all, "
-                "or choose another --out"
-            )
+            # Same files, other scenarios: the code resolves them differently now (e.g. a
+            # new scenario key spelled out with its default). The same definition, so no
+            # --force: the runs are recomputed by the code-aware cache and said so.
+            return
         raise OutputError(
             f"{folder} holds runs of a different definition of sweep {sweep.name!r} "
             f"(from {stored.get('source', '?')}, {stored.get('runs', '?')} runs); "
@@ -161,19 +174,76 @@ def _check_folder(folder: Path, sweep: Sweep, force: bool) -> None:
         )
 
 
-def _load_stored(path: Path, spec: RunSpec) -> dict[str, Any] | None:
+BATCH_RUNS = 256
+"""Finished runs stored per transaction (at most; see :data:`BATCH_SECONDS`)."""
+
+BATCH_SECONDS = 2.0
+"""A batch is stored at the latest this long after its first run finished."""
+
+
+def _legacy_runs(folder: Path) -> bool:
+    """Whether ``folder/runs/`` holds JSON run files of an mpc-push before the SQLite store."""
     try:
-        data = json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, ValueError):
-        return None  # missing or unreadable: run it (again)
-    if (
-        not isinstance(data, dict)
-        or data.get("run_id") != spec.run_id
-        or data.get("status") not in ("ok", "error")
-        or not isinstance(data.get("metrics"), dict)
-    ):
-        return None
-    return data
+        with os.scandir(folder / "runs") as it:
+            return any(e.name.endswith(".json") for e in it)
+    except OSError:
+        return False
+
+
+def _plan(sweep: Sweep, stored: dict[str, str], code_id: str) -> tuple[list[RunSpec], int, Counter[str], int]:
+    """Split the runs: ``(todo, reused, stale code ids -> count, not stored)``."""
+    todo: list[RunSpec] = []
+    seen: set[str] = set()
+    reused = missing = 0
+    stale: Counter[str] = Counter()
+    for spec in sweep.runs:
+        if spec.run_id in seen:
+            continue  # the same run twice in one grid (e.g. an axis value equal to an override)
+        seen.add(spec.run_id)
+        code = stored.get(spec.run_id)
+        if code == code_id:
+            reused += 1
+            continue
+        todo.append(spec)
+        if code is None:
+            missing += 1
+        else:
+            stale[code] += 1
+    return todo, reused, stale, missing
+
+
+def _resume_line(reused: int, stale: Counter[str], missing: int, code: str) -> str:
+    """One line: how many stored runs are reused, how many recomputed and why."""
+    text = f"reusing {reused} stored run(s) of this code ({code})"
+    if not stale and not missing:
+        return text + "; nothing to recompute"
+    parts = []
+    if stale:
+        ids = ", ".join(f"{n} by {c}" for c, n in stale.most_common(3)) + (", ..." if len(stale) > 3 else "")
+        parts.append(f"{sum(stale.values())} stored by other code ({ids})")
+    if missing:
+        parts.append(f"{missing} not stored")
+    return text + f"; computing {sum(stale.values()) + missing}: " + ", ".join(parts)
+
+
+class _Batcher:
+    """Collects finished runs and stores them in transactions of at most :data:`BATCH_RUNS`."""
+
+    def __init__(self, store: RunStore, scenario_dict: str | None) -> None:
+        self.store, self.scenario_dict = store, scenario_dict
+        self.pending: list[RunRecord] = []
+        self.since = 0.0
+
+    def add(self, record: RunRecord) -> None:
+        if not self.pending:
+            self.since = time.monotonic()
+        self.pending.append(record)
+        if len(self.pending) >= BATCH_RUNS or time.monotonic() - self.since >= BATCH_SECONDS:
+            self.flush()
+
+    def flush(self) -> None:
+        batch, self.pending = self.pending, []
+        self.store.append(batch, self.scenario_dict)
 
 
 def run_sweep(
@@ -187,8 +257,10 @@ def run_sweep(
     summary: bool = True,
     executor: Executor | None = None,
     report: SweepReporter | None = None,
+    max_in_flight: int | None = None,
+    notify: Notify | None = None,
 ) -> SweepOutcome:
-    """Run every not-yet-stored run of ``sweep``; write ``out_root/<name>/``.
+    """Run every run of ``sweep`` not stored by this code; write ``out_root/<name>/``.
 
     Parameters
     ----------
@@ -212,13 +284,21 @@ def run_sweep(
         (a process pool) or run it in place (a thread pool, for debugging).
     report : SweepReporter, optional
         Writes the report next to ``runs.csv`` when ``summary`` is true.
+    max_in_flight : int, optional
+        Most runs submitted and not yet returned (default
+        :func:`~mpc_push.experiments.executors.in_flight_bound`: 2 per worker).
+    notify : callable, optional
+        ``notify(line)`` receives one-line messages: what a resume reuses and
+        recomputes, the Dask dashboard's address, a legacy ``runs/`` folder.
 
     Raises
     ------
     OutputError
         The folder holds a different sweep (without ``force``), or is unsafe.
     SweepError
-        ``scheduler`` given but Dask is not installed or not reachable.
+        ``scheduler`` given but Dask is not installed or not reachable; a
+        worker runs other code (:class:`CodeIdentityError`; the runs finished
+        before it are stored).
     """
     if sum(x is not None for x in (workers, scheduler, executor)) > 1:
         raise SweepError("give one of workers, scheduler and executor")
@@ -226,82 +306,113 @@ def run_sweep(
         raise SweepError(f"workers must be >= 1, got {workers}")
     folder = inside(Path(out_root), sweep.name)
     _check_folder(folder, sweep, force)
-    runs_dir = folder / "runs"
-    runs_dir.mkdir(parents=True, exist_ok=True)
-    commit = git_commit()
-    write_text_atomic(folder / "sweep.json", dumps_json({**sweep.definition(), "git_commit": commit}))
-
-    results: dict[str, dict[str, Any]] = {}
-    commits: dict[str, str | None] = {}  # run id -> git commit that computed it
-    todo: list[RunSpec] = []
-    queued: set[str] = set()
-    for spec in sweep.runs:
-        if spec.run_id in results or spec.run_id in queued:
-            continue  # the same run twice in one grid (e.g. an axis value equal to an override)
-        stored = _load_stored(runs_dir / f"{spec.run_id}.json", spec)
-        if stored is not None:
-            results[spec.run_id] = stored
-            provenance = stored.get("provenance")
-            commits[spec.run_id] = provenance.get("git_commit") if isinstance(provenance, dict) else None
-        else:
-            todo.append(spec)
-            queued.add(spec.run_id)
-    cached = len(results)
-    total = cached + len(todo)
-    if progress is not None:
-        progress(cached, total)
-
-    executed = lost = 0
-    if todo:
-        if executor is not None:
-            stream, where = run_on_executor(todo, executor), type(executor).__name__
-        elif scheduler is not None:
-            stream, where = run_dask(todo, scheduler), f"dask {scheduler}"
-        else:
-            n_workers = workers or default_workers()
-            stream, where = run_local(todo, n_workers), f"local x{n_workers}"
-        for spec, outcome in stream:
-            if outcome.pop("lost", False):
-                lost += 1
-            else:
-                executed += 1
-                record = {
-                    "run_id": spec.run_id,
-                    "sweep": sweep.name,
-                    "controller": spec.controller,
-                    "seed": spec.seed,
-                    "point": [[a.key, v] for a, v in zip(sweep.axes, spec.point, strict=True)],
-                    **outcome,
-                    "scenario": spec.scenario_yaml,
-                    "provenance": {
-                        "git_commit": commit,
-                        "executor": where,
-                        "created_utc": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
-                    },
-                }
-                write_text_atomic(runs_dir / f"{spec.run_id}.json", dumps_json(record))
-                commits[spec.run_id] = commit
-            results[spec.run_id] = outcome
-            if progress is not None:
-                progress(cached + executed + lost, total)
-
-    rows = [
-        SweepRun(
-            spec,
-            results[spec.run_id]["status"],
-            results[spec.run_id].get("error") or "",
-            dict(results[spec.run_id]["metrics"]),
+    folder.mkdir(parents=True, exist_ok=True)
+    say = notify or (lambda line: None)
+    identity = code_identity()
+    code_id, commit = identity.code_id, git_commit()
+    write_text_atomic(
+        folder / "sweep.json",
+        dumps_json({**sweep.definition(), "git_commit": commit, "code": identity.as_dict()}),
+    )
+    if _legacy_runs(folder):
+        say(
+            f"{folder / 'runs'} holds JSON run files of an earlier mpc-push: not read "
+            "(they record no code identity); delete the folder"
         )
-        for spec in sweep.runs
-    ]
+    with RunStore(folder / STORE_FILE) as store:
+        store.register_code(identity.as_dict(), {"versions": package_versions()})
+        stored = store.stored_codes()
+        todo, cached, stale, missing = _plan(sweep, stored, code_id)
+        del stored
+        if cached or stale:
+            say(_resume_line(cached, stale, missing, identity.describe()))
+        total = cached + len(todo)
+        if progress is not None:
+            progress(cached, total)
+
+        executed = lost = 0
+        lost_runs: dict[str, dict[str, Any]] = {}
+        if todo:
+            stream, where = _stream(todo, workers, scheduler, executor, code_id, max_in_flight, notify)
+            batcher = _Batcher(store, store.scenario_dictionary(todo[0].scenario_yaml))
+            try:
+                for spec, outcome in stream:
+                    if outcome.pop("lost", False):
+                        lost += 1
+                        lost_runs[spec.run_id] = outcome
+                    else:
+                        executed += 1
+                        batcher.add(_record(sweep, spec, outcome, code_id, commit, where))
+                    if progress is not None:
+                        progress(cached + executed + lost, total)
+            finally:
+                close = getattr(stream, "close", None)
+                if close is not None:
+                    close()  # stops the executor now (cancels what has not started)
+                batcher.flush()  # interrupted or refused too: what finished is kept
+
+        results: dict[str, StoredResult] = dict(store.results(code_id))
+    rows = []
+    for spec in sweep.runs:
+        got = results.get(spec.run_id)
+        if got is not None:
+            rows.append(SweepRun(spec, got.status, got.error, dict(got.metrics)))
+        else:
+            out = lost_runs[spec.run_id]
+            rows.append(SweepRun(spec, out["status"], out["error"], dict(out["metrics"])))
     files: list[Path] = []
     if summary:
         write_text_atomic(folder / "runs.csv", runs_csv(sweep, rows))
         files = [folder / "runs.csv"]
         if report is not None:
-            used = sorted({commits.get(r.spec.run_id) or "unknown" for r in rows if r.spec.run_id in commits})
+            ids = {r.spec.run_id for r in rows}
+            used = sorted({results[i].git_commit or "unknown" for i in ids if i in results})
             files += report(folder, sweep, rows, used)
-    return SweepOutcome(folder, rows, executed, cached, lost, files)
+    return SweepOutcome(
+        folder, rows, executed, cached, lost, files, stale=sum(stale.values()), store=folder / STORE_FILE
+    )
+
+
+def _stream(
+    todo: Sequence[RunSpec],
+    workers: int | None,
+    scheduler: str | None,
+    executor: Executor | None,
+    code_id: str,
+    max_in_flight: int | None,
+    notify: Notify | None,
+) -> tuple[Iterator[tuple[RunSpec, dict[str, Any]]], str]:
+    """The executor's stream of finished runs and its description for the record."""
+    if executor is not None:
+        return run_on_executor(todo, executor, code_id=code_id, max_in_flight=max_in_flight), type(
+            executor
+        ).__name__
+    if scheduler is not None:
+        return run_dask(
+            todo, scheduler, code_id=code_id, max_in_flight=max_in_flight, notify=notify
+        ), f"dask {scheduler}"
+    n_workers = workers or default_workers()
+    return run_local(todo, n_workers, code_id=code_id, max_in_flight=max_in_flight), f"local x{n_workers}"
+
+
+def _record(
+    sweep: Sweep, spec: RunSpec, outcome: dict[str, Any], code_id: str, commit: str | None, where: str
+) -> RunRecord:
+    return RunRecord(
+        run_id=spec.run_id,
+        code_id=code_id,
+        sweep=sweep.name,
+        controller=spec.controller,
+        seed=spec.seed,
+        point={a.key: v for a, v in zip(sweep.axes, spec.point, strict=True)},
+        status=outcome["status"],
+        error=outcome.get("error") or "",
+        metrics=dict(outcome["metrics"]),
+        scenario_yaml=spec.scenario_yaml,
+        executor=where,
+        created_utc=_dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
+        git_commit=commit,
+    )
 
 
 # ---------------------------------------------------------------------------
