@@ -52,6 +52,7 @@ controllers:
     feedforward: true
     delay_compensation: 0
     force_feedback: model
+    estimator: null
   paper-actual:
     type: paper
     planner: actual
@@ -60,6 +61,7 @@ controllers:
     feedforward: true
     delay_compensation: 0
     force_feedback: model
+    estimator: null
   mpc:
     type: mpc
     horizon: 20
@@ -90,3 +92,4 @@ controllers:
       accept_inaccurate: true
     plan_fresh_steps: 5
     delay_compensation: 0
+    estimator: null

@@ -55,6 +55,7 @@ controllers:
     feedforward: true
     delay_compensation: 0
     force_feedback: model
+    estimator: null
   paper-actual:
     type: paper
     planner: actual
@@ -63,6 +64,7 @@ controllers:
     feedforward: true
     delay_compensation: 0
     force_feedback: model
+    estimator: null
   mpc:
     type: mpc
     horizon: 20
@@ -93,3 +95,4 @@ controllers:
       accept_inaccurate: true
     plan_fresh_steps: 5
     delay_compensation: 0
+    estimator: null

@@ -53,6 +53,7 @@ controllers:
     feedforward: true
     delay_compensation: 0
     force_feedback: model
+    estimator: null
   paper-actual:
     type: paper
     planner: actual
@@ -61,6 +62,7 @@ controllers:
     feedforward: true
     delay_compensation: 0
     force_feedback: model
+    estimator: null
   mpc:
     type: mpc
     horizon: 20
@@ -91,3 +93,4 @@ controllers:
       accept_inaccurate: true
     plan_fresh_steps: 5
     delay_compensation: 0
+    estimator: null

@@ -1,0 +1,208 @@
+name: sensor_noise_estimated
+description: 'sensor_noise with controllers acting on a Kalman estimate (filter + mass identification
+  + model-trust monitor, noise levels from the sensors block) next to the raw-measurement ones: how much
+  of the noise the estimator keeps from the grip force.
+
+  '
+duration: 4.0
+seed: 0
+plant:
+  type: rigid
+  variant: slide
+  timestep: 0.0001
+  params:
+    m1: 1.0
+    m2: 1.0
+    mo: 1.0
+    b1: 1.0
+    b2: 1.0
+    c1: 1.0
+    c2: 1.0
+  actuator_limit: null
+model:
+  params: {}
+task:
+  trajectory:
+    type: sine
+    amplitude: 1.0
+    frequency: 0.5
+    phase: 0.0
+    offset: 0.0
+  interaction_force: 5.0
+  schedule: []
+initial:
+  position_error: 0.0
+  velocity_error: 0.0
+control:
+  timestep: 0.001
+sensors:
+  position_noise: 0.005
+  velocity_noise: 0.05
+  force_noise: 1.0
+  delay_steps: 0
+grip: null
+disturbances: []
+metrics:
+  transient: 0.5
+controllers:
+  paper-actual:
+    type: paper
+    planner: actual
+    motion_poles: [-20.0, -20.0, -20.0]
+    force_pole: -50.0
+    feedforward: true
+    delay_compensation: 0
+    force_feedback: model
+    estimator: null
+  paper-measured:
+    type: paper
+    planner: actual
+    motion_poles: [-20.0, -20.0, -20.0]
+    force_pole: -50.0
+    feedforward: true
+    delay_compensation: 0
+    force_feedback: measured
+    estimator: null
+  mpc:
+    type: mpc
+    horizon: 20
+    weights:
+      position: 1000000.0
+      velocity: 1000.0
+      acceleration: 1.0
+      force: 1.0
+      input: [0.001, 0.0004]
+      grip_l1: 500.0
+      grip_quadratic: 0.1
+    constraints:
+      F_min: 0.0
+      back_off: 0.02
+      tau_max: null
+      rate_max: null
+      mass_uncertainty: 0.0
+    solver:
+      eps_abs: 0.001
+      eps_rel: 0.001
+      max_iter: 200
+      polish: false
+      time_limit: 0.0
+      rho: null
+      adaptive_rho: true
+      check_termination: 5
+      warm_start: true
+      accept_inaccurate: true
+    plan_fresh_steps: 5
+    delay_compensation: 0
+    estimator: null
+  paper-actual-est:
+    type: paper
+    planner: actual
+    motion_poles: [-20.0, -20.0, -20.0]
+    force_pole: -50.0
+    feedforward: true
+    delay_compensation: 0
+    force_feedback: model
+    estimator:
+      type: kalman
+      gain: steady
+      noise: null
+      delay: null
+      process_force: 0.05
+      disturbance: true
+      disturbance_drift: 0.5
+      disturbance_initial_std: 10.0
+      identification:
+        enabled: true
+        bandwidth: 20.0
+        mass_prior_std: 0.5
+        force_prior_std: 10.0
+        mass_drift: 0.01
+        force_drift: 0.1
+        mass_range: [0.1, 10.0]
+        contact_gate: 0.0
+      monitor:
+        horizon: 0.2
+        window: 1.0
+        false_alarm: 0.0001
+  paper-measured-est:
+    type: paper
+    planner: actual
+    motion_poles: [-20.0, -20.0, -20.0]
+    force_pole: -50.0
+    feedforward: true
+    delay_compensation: 0
+    force_feedback: measured
+    estimator:
+      type: kalman
+      gain: steady
+      noise: null
+      delay: null
+      process_force: 0.05
+      disturbance: true
+      disturbance_drift: 0.5
+      disturbance_initial_std: 10.0
+      identification:
+        enabled: true
+        bandwidth: 20.0
+        mass_prior_std: 0.5
+        force_prior_std: 10.0
+        mass_drift: 0.01
+        force_drift: 0.1
+        mass_range: [0.1, 10.0]
+        contact_gate: 0.0
+      monitor:
+        horizon: 0.2
+        window: 1.0
+        false_alarm: 0.0001
+  mpc-est:
+    type: mpc
+    horizon: 20
+    weights:
+      position: 1000000.0
+      velocity: 1000.0
+      acceleration: 1.0
+      force: 1.0
+      input: [0.001, 0.0004]
+      grip_l1: 500.0
+      grip_quadratic: 0.1
+    constraints:
+      F_min: 0.0
+      back_off: 0.02
+      tau_max: null
+      rate_max: null
+      mass_uncertainty: 0.0
+    solver:
+      eps_abs: 0.001
+      eps_rel: 0.001
+      max_iter: 200
+      polish: false
+      time_limit: 0.0
+      rho: null
+      adaptive_rho: true
+      check_termination: 5
+      warm_start: true
+      accept_inaccurate: true
+    plan_fresh_steps: 5
+    delay_compensation: 0
+    estimator:
+      type: kalman
+      gain: steady
+      noise: null
+      delay: null
+      process_force: 0.05
+      disturbance: true
+      disturbance_drift: 0.5
+      disturbance_initial_std: 10.0
+      identification:
+        enabled: true
+        bandwidth: 20.0
+        mass_prior_std: 0.5
+        force_prior_std: 10.0
+        mass_drift: 0.01
+        force_drift: 0.1
+        mass_range: [0.1, 10.0]
+        contact_gate: 0.0
+      monitor:
+        horizon: 0.2
+        window: 1.0
+        false_alarm: 0.0001
