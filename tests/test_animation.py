@@ -103,6 +103,7 @@ def test_plot_writes_png_and_svg(out: Path, tmp_path: Path) -> None:
     ]
 
 
+@pytest.mark.slow
 def test_run_then_compare_keeps_runs_folders(tmp_path: Path) -> None:
     o = tmp_path / "out"
     assert cli("run", INITIAL_ERROR, "--out", o, "--controller", "paper-desired", *SHORT).exit_code == 0
@@ -134,6 +135,7 @@ def test_run_then_compare_keeps_runs_folders(tmp_path: Path) -> None:
     assert (scen / "report.md").is_file() and (scen / "paper-actual" / "trajectory.csv").is_file()
 
 
+@pytest.mark.slow
 def test_compare_animate_writes_one_per_controller(tmp_path: Path) -> None:
     o = tmp_path / "out"
     res = cli("compare", INITIAL_ERROR, "--out", o, "--controllers", "paper-desired", "--animate",

@@ -221,6 +221,7 @@ def test_compare_refuses_unknown_controllers_before_running(tmp_path: Path) -> N
     assert not out.exists()
 
 
+@pytest.mark.slow
 def test_validate_recognises_a_sweep_file_and_prints_its_run_count(tmp_path: Path) -> None:
     res, _ = invoke(["validate", ROOT / "configs" / "sweeps" / "mass_mismatch.yaml"], tmp_path)
     assert res.exit_code == 0, res.output
@@ -245,6 +246,7 @@ def test_a_run_shorter_than_its_transient_is_explained_not_nan(tmp_path: Path) -
     assert res.exit_code == 0 and "note:" in res.output
 
 
+@pytest.mark.slow
 def test_compare_over_several_files_shows_progress(tmp_path: Path) -> None:
     res, _ = invoke(
         [

@@ -251,6 +251,7 @@ def test_exact_model_without_noise_equals_the_loop_without_estimator(raw: str, e
     assert b.metrics["est_alarms"] == 0 and b.metrics["est_mass_error_final"] < 1e-4
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("noise", [(), tuple(HEAVY) + ("sensors.force_noise=1.0",)], ids=["exact", "noisy"])
 def test_delay_with_the_estimator_is_stable_and_keeps_contact(noise: tuple[str, ...]) -> None:
     """measurement_delay (30 ms), no delay_compensation: the raw MPC diverges, the estimating ones do not."""

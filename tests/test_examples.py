@@ -13,6 +13,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLES = ROOT / "examples"
@@ -54,6 +55,7 @@ def test_own_loop_mpc_from_an_initial_error() -> None:
     assert _number(out, "separated") == 0.0
 
 
+@pytest.mark.slow
 def test_run_scenario_prints_every_controller_and_writes_runs(tmp_path: Path) -> None:
     out = _run(EXAMPLES / "run_scenario.py", "--out", tmp_path).stdout
     assert "scenario: paper_initial_error (1 s, plant rigid)" in out

@@ -61,6 +61,7 @@ def report(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return path
 
 
+@pytest.mark.slow
 def test_compare_report_reads_top_down(report: Path) -> None:
     md = (report / "report.md").read_text()
     order = [

@@ -384,6 +384,7 @@ def read_csv(path: Path) -> list[dict[str, str]]:
     return list(csv.DictReader(io.StringIO(path.read_text())))
 
 
+@pytest.mark.slow
 def test_rerunning_skips_finished_runs_and_reruns_only_missing_ones(tmp_path: Path) -> None:
     sweep = load_sweep(small_sweep(tmp_path))
     out = tmp_path / "out"
@@ -416,6 +417,7 @@ def test_rerunning_skips_finished_runs_and_reruns_only_missing_ones(tmp_path: Pa
         assert (out / "t" / name).is_file()
 
 
+@pytest.mark.slow
 def test_a_failing_run_is_recorded_with_its_error_and_the_sweep_goes_on(tmp_path: Path) -> None:
     path = write_sweep(
         tmp_path,
@@ -454,6 +456,7 @@ def test_success_means_no_separation_and_no_slip_or_drop_where_measured() -> Non
     assert not is_success("error", {"separation_time": 0.0})
 
 
+@pytest.mark.slow
 def test_a_folder_of_a_different_definition_is_refused_without_force(tmp_path: Path) -> None:
     out = tmp_path / "out"
     run_sweep(load_sweep(small_sweep(tmp_path)), out, workers=1, summary=False)
@@ -504,6 +507,7 @@ def comparable(path: Path) -> list[dict[str, str]]:
     return [{k: v for k, v in row.items() if not TIMING_METRIC.search(k)} for row in read_csv(path)]
 
 
+@pytest.mark.slow
 def test_local_pool_and_dask_local_cluster_give_identical_runs(tmp_path: Path) -> None:
     from distributed import LocalCluster  # in the test extra: this test must run in CI
 
@@ -552,6 +556,7 @@ def test_scheduler_without_dask_installed_is_a_clear_error(tmp_path: Path, monke
 # ---------------------------------------------------------------------------
 
 
+@pytest.mark.slow
 def test_cli_sweep_writes_the_summary_and_bad_input_exits_2(tmp_path: Path) -> None:
     path = small_sweep(tmp_path)
     runner = CliRunner()

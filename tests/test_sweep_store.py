@@ -245,6 +245,7 @@ def fake_run(scenario_yaml: str, controller: str, code_id: str | None = None) ->
     }
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("bound", [None, 3])
 def test_the_client_holds_a_bounded_number_of_runs_whatever_the_sweep_size(
     tmp_path: Path, monkeypatch, bound: int | None
