@@ -166,7 +166,7 @@ def test_timing_detection_matches_the_measured_metrics() -> None:
     timing = {k for k in all_registered_keys() if spec(k).timing}
     assert timing == {"wall_time"} | {
         f"controller.{n}_us_{s}" for n in ("step_time", "osqp_run_time") for s in ("p50", "p90", "p99", "max")
-    }
+    } | {f"controller.adaptive_update_us_{s}" for s in ("p50", "max")}
     pattern = timing_pattern()
     assert {k for k in all_registered_keys() if pattern.search(k)} == timing
     assert SWEEP_TIMING_METRIC.pattern == pattern.pattern

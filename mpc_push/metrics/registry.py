@@ -435,6 +435,52 @@ METRICS: Mapping[str, MetricSpec] = {m.key: m for m in _RUN_METRICS}
 _STAT = r"(?P<stat>p50|p90|p99|max)"
 
 CONTROLLER_METRICS: tuple[MetricPattern, ...] = (
+    # -- the adaptive MPC (mpc_push/controllers/mpc/adaptive.py; only with adaptive: on) --------------
+    MetricPattern(
+        r"controller\.adaptive_update_us_(?P<stat>p50|max)",
+        MetricSpec(
+            "controller.adaptive_update_us_<stat>",
+            "adaptive QP update time {stat}",
+            "us",
+            _L,
+            "{stat} over the run of the wall time of one in-place QP update (model, OSQP's KKT "
+            "refactorisation, bound table)",
+            timing=True,
+        ),
+    ),
+    MetricPattern(
+        r"controller\.adaptive_(?P<what>updates|update_failures|mass_adoptions|alarm_widenings|alarm_steps)",
+        MetricSpec(
+            "controller.adaptive_<what>",
+            "adaptive MPC: {what}",
+            "count",
+            _N,
+            "the adaptive MPC's {what}: in-place QP updates, updates OSQP refused (a fresh setup "
+            "followed), identified masses adopted, rising edges of the model-trust alarm (each widens "
+            "the robust interval), control steps in alarm",
+        ),
+    ),
+    MetricPattern(
+        r"controller\.adaptive_(?P<what>mass_final|mass_low_final|mass_high_final)",
+        MetricSpec(
+            "controller.adaptive_<what>",
+            "adaptive MPC: {what}",
+            "kg",
+            _N,
+            "at the end of the run: the object mass the prediction uses, and the light and heavy ends "
+            "of the robust interval ({what})",
+        ),
+    ),
+    MetricPattern(
+        r"controller\.adaptive_force_final",
+        MetricSpec(
+            "controller.adaptive_force_final",
+            "adaptive MPC: final force",
+            "N",
+            _N,
+            "the constant force on the object the prediction held at the last step (offset-free tracking)",
+        ),
+    ),
     MetricPattern(
         rf"controller\.step_time_us_{_STAT}",
         MetricSpec(

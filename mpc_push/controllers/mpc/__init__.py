@@ -7,14 +7,18 @@ imported when first asked for.  The modules, one concept each:
 
 =====================  ===============================================================
 ``settings``           the YAML blocks ``type: mpc`` and ``type: mpc-cvxpy``
+``adaptive_settings``  the YAML block ``adaptive:`` (the adaptive MPC's options)
 ``layout``             scales, the decision vector and the constraint rows
-``problem``            the sampled z-model, the cost and rows: P, A, q once; reading a solution
+``problem``            the sampled z-model, the cost and rows: P, A, q once (or on a fixed
+                       pattern, updated in place); reading a solution
 ``preview``            the reference preview and the bound table of a block of steps
 ``solver``             the OSQP session: update, solve, warm start
 ``status``             status codes, acceptance, solution validity, fallback kinds
 ``projection``         the first-move projection onto the push-only half-planes
 ``stats``              per-step statistics and the run metrics
 ``policy``             the step around the QP shared by both controllers: fallback chain
+``adaptive``           the adaptive MPC: identified mass, robust interval, offset-free, least squeeze
+``bandwidth``          weights for a chosen closed-loop bandwidth; the poles weights give
 ``controller``         ``MpcController``: the OSQP MPC
 ``cvxpy_reference``    the QP in cvxpy and ``MpcCvxpyController``
 =====================  ===============================================================

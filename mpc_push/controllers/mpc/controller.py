@@ -12,6 +12,15 @@ The controller composes one object per concept:
   the failure policy and its fallback chain, the first-move projection
   (:mod:`.projection`), the statistics (:mod:`.stats`).
 
+Adaptive MPC (opt-in, ``adaptive:``)
+------------------------------------
+:mod:`.adaptive` (derivations and update rules): the identified mass in the
+prediction, updated in place; robust mass rows narrowing with the
+identification's confidence and widened on the monitor's alarm; a constant
+force on the object in the prediction (offset-free); the least-squeeze force
+objective.  Without ``adaptive`` (or with its defaults) nothing of it runs and
+the MPC is the default one, bit for bit.
+
 Runtime path
 ------------
 ``P``, ``A`` and ``q`` are set up once.  Each step looks its grid time up in
@@ -24,18 +33,36 @@ wrapper, this package, the base class) is measured by
 
 from __future__ import annotations
 
+import time
+
 import numpy as np
 
 from mpc_push.controllers.base import Array, Measurement
+from mpc_push.controllers.mpc.adaptive import (
+    Adaptation,
+    check_estimator,
+    disturbance_force,
+    grip_levels,
+    initial_cases,
+    start_interval,
+)
+from mpc_push.controllers.mpc.adaptive_settings import adaptive_settings
 from mpc_push.controllers.mpc.policy import MpcBase
 from mpc_push.controllers.mpc.preview import Preview, ReferenceTable
 from mpc_push.controllers.mpc.problem import MpcProblem, QpSolution, SolutionReader
+from mpc_push.controllers.mpc.projection import PushProjection
 from mpc_push.controllers.mpc.settings import MpcSettings
 from mpc_push.controllers.mpc.solver import OsqpSession
 from mpc_push.controllers.mpc.stats import GRIP_SLACK_REPORT
 from mpc_push.controllers.mpc.status import STATUS_NAMES
+from mpc_push.controllers.paper import PaperController, PaperSettings
 from mpc_push.core.model import Params
 from mpc_push.core.task import Task
+from mpc_push.errors import ParameterError
+
+#: Length of the bound-table block built inside the step of an in-place update [control
+#: steps]: a fifth of a normal block, so the step pays less; the next block is a full one.
+UPDATE_BLOCK_STEPS = 200
 
 
 class MpcController(MpcBase[tuple[Array, Array]]):
@@ -62,6 +89,8 @@ class MpcController(MpcBase[tuple[Array, Array]]):
         The OSQP problem and its warm-start state.
     reader : SolutionReader
         Maps a scaled solution to natural units.
+    adaptation : Adaptation or None
+        The adaptive MPC's state (:mod:`.adaptive`); None when ``adaptive`` is off.
     """
 
     type = "mpc"
@@ -69,27 +98,142 @@ class MpcController(MpcBase[tuple[Array, Array]]):
     def __init__(self, params: Params, task: Task, dt: float, settings: MpcSettings | None = None) -> None:
         s = settings or MpcSettings()
         super().__init__(params, task, dt, s, solve_time_key="osqp_run_time_us")
-        self.problem = MpcProblem(params, dt, s)
+        ad = adaptive_settings(s)
+        self.adaptation: Adaptation | None = None
+        if ad.enabled:
+            if ad.robust and s.constraints.mass_uncertainty > 0.0:
+                raise ParameterError(
+                    "adaptive.robust sets the mass interval itself: leave constraints.mass_uncertainty at 0"
+                )
+            interval = start_interval(ad, params, None)  # the widest until the first estimate
+            cases = initial_cases(ad, params, interval)
+            self.problem = MpcProblem(
+                params, dt, s, cases=cases, grip_levels=grip_levels(ad), fixed_pattern=ad.mass or ad.robust
+            )
+            self.adaptation = Adaptation(ad, self.problem)
+            self.adaptation.interval = interval
+        else:
+            self.problem = MpcProblem(params, dt, s)
         self.reference = ReferenceTable(self.problem, task, steps=max(1000, 10 * s.horizon))
         self.solver = OsqpSession(self.problem)
         self.reader = SolutionReader.of(self.problem, GRIP_SLACK_REPORT)
 
     def _reset(self, t0: float, measurement: Measurement) -> None:
         super()._reset(t0, measurement)
+        ad = self.adaptation
+        if ad is not None:
+            check_estimator(ad.settings, self.estimator, self.type)
+            ad.clear()
+            # the base class went back to the believed model; the QP follows, from the first estimate
+            if self.problem.fixed_pattern:
+                self.problem.set_model(self.model_in_use, ad.start(self.model_in_use, self.estimate))
+                self._rebuild_model_parts()
         self.reference.clear()
         self.solver.setup()
+
+    def _rebuild_model_parts(self) -> None:
+        """After the model moved: reader, projection and paper fallback on :attr:`model_in_use`."""
+        self.reader = SolutionReader.of(self.problem, GRIP_SLACK_REPORT)
+        self.projection = PushProjection.of(self.next_forces, self.settings.constraints.F_min)
+        self.paper = PaperController(self.model_in_use, self.task, self.dt, PaperSettings(planner="actual"))
+
+    def _prepare(self, t: float, x: Array) -> tuple[Array, float]:
+        ad = self.adaptation
+        if ad is None:
+            return x, 0.0
+        e = self.estimate
+        s = ad.settings
+        if e is not None:
+            ad.see_alarm(e)
+        if e is not None and (s.mass or s.robust):
+            mo = ad.mass_due(t, self.model_in_use.mo, e) if s.mass else None
+            if mo is not None:
+                self.use_object_mass(t, mo)
+            elif ad.interval_due(t, self.model_in_use.mo, e, False):
+                self._update_qp(t, False)
+        force = disturbance_force(e, s.disturbance)
+        ad.force = force
+        if force != 0.0:
+            x = x.copy()
+            x[3] += force  # x_f: T* x_f = T* x + [0, 0, f/m, -m1 f/m] (adaptive.py, 3.)
+        return x, force
+
+    def use_object_mass(self, t: float, mo: float) -> None:
+        """From grid time ``t`` [s] on, predict with the object mass ``mo`` [kg]: the QP updated in place.
+
+        The base class's model and the estimator's filter adopt it
+        (:meth:`~mpc_push.controllers.base.Controller.adopt_mass`), the robust
+        interval is re-centred (from the current estimate), and the QP's
+        matrices, the bound table, the reader, the projection and the paper
+        fallback follow (:mod:`.adaptive`, 1.).  The adaptive MPC calls it when
+        the identified mass has moved enough; it is public for tests and for a
+        mass known from elsewhere.
+
+        Raises
+        ------
+        ParameterError
+            Unless ``adaptive.mass`` or ``adaptive.robust`` is on (the QP has
+            the fixed pattern only then).
+        """
+        ad = self.adaptation
+        if ad is None or not self.problem.fixed_pattern:
+            raise ParameterError(
+                "use_object_mass: needs adaptive.mass or adaptive.robust (a fixed QP pattern)"
+            )
+        self.adopt_mass(t, mo)
+        ad.adopted(t)
+        if self.estimate is not None:
+            ad.interval_due(t, self.model_in_use.mo, self.estimate, True)
+        self._update_qp(t, True)
+
+    def _update_qp(self, t: float, adopted: bool) -> None:
+        """The QP on :attr:`model_in_use` and the current mass interval, in place (adaptive.py, 1.)."""
+        ad = self.adaptation
+        assert ad is not None
+        t_start = time.perf_counter()
+        Px, Ax = self.problem.set_model(self.model_in_use, ad.cases(self.model_in_use, ad.interval))
+        code = self.solver.update_matrices(Px, Ax)
+        if code != 0:  # OSQP refused the values: a fresh setup on the new matrices
+            self.solver.setup()
+        if adopted:  # the bound table on the new model, now (timed with the update)
+            self.reference.rebuild(t, UPDATE_BLOCK_STEPS)
+            self._rebuild_model_parts()
+        else:  # the mass cases alone: their rows' bounds
+            self.reference.refresh_grip()
+        ad.record_update(t_start, code)
 
     def _solve(self, t: float, x: Array) -> tuple[int, Array | None, float, float]:
         block, i = self.reference.at(t)
         F_I_d = float(block.preview.F_I_d[i])
-        status, sol, y = self.solver.solve(block, i, x, self.stats)
+        ad = self.adaptation
+        if ad is None:
+            status, sol, y = self.solver.solve(block, i, x, self.stats)
+            push_min = block.push_min[i]
+        else:
+            force = ad.force
+            targets = ad.targets
+            q = targets.q(t, block, i, force) if targets.active(force) else None
+            status, sol, y = self.solver.solve(block, i, x, self.stats, force, q)
+            push_min = block.push_min[i]
+            if force != 0.0:  # the -F2 half: -F2 = z4 - m_o z3 + f
+                push_min = push_min.copy()
+                push_min[self.problem.N :] -= force / self.problem.scales.slack
+            if sol is not None:
+                targets.remember(t, block, i, sol)
         if sol is None or y is None:
             return status, None, 0.0, F_I_d
         rd = self.reader
         self.memory.accept((sol, block.preview.v[i : i + self.problem.N]))  # a view: survives a rebuild
-        self.stats.record_plan(*rd.quality(sol, y, block.push_min[i]))
+        self.stats.record_plan(*rd.quality(sol, y, push_min))
         u, F1_plan = rd.first_move(x, sol, block.move_offset[i], block.preview.z[i + 1, 3])
         return status, u, F1_plan, F_I_d
+
+    def metrics(self) -> dict[str, float]:
+        """The MPC's run metrics; with ``adaptive`` on, also the ``adaptive_*`` ones (:mod:`.adaptive`)."""
+        out = super().metrics()
+        if self.adaptation is not None:
+            out.update(self.adaptation.metrics())
+        return out
 
     def _planned_v(self, plan: tuple[Array, Array], k: int) -> Array:
         return self.reader.planned_v(*plan, k)
@@ -104,8 +248,9 @@ class MpcController(MpcBase[tuple[Array, Array]]):
         """Solve the QP once at time ``t`` and model state ``x``; raw, nothing applied.
 
         For tests and benchmarks: no projection, no fallback, no run metrics
-        (OSQP's warm-start state does change).  ``t`` must lie on the control
-        grid of the current block or starts a new one.
+        (OSQP's warm-start state does change), and of the adaptive MPC only
+        its current matrices (no per-step force or ``F1`` target).  ``t`` must
+        lie on the control grid of the current block or starts a new one.
         """
         block, i = self.reference.at(t)
         x = np.asarray(x, dtype=float)

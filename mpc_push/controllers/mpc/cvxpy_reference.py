@@ -33,6 +33,7 @@ import numpy as np
 import scipy.linalg
 
 from mpc_push.controllers.base import Array
+from mpc_push.controllers.mpc.adaptive_settings import adaptive_settings
 from mpc_push.controllers.mpc.layout import Scales
 from mpc_push.controllers.mpc.policy import MpcBase
 from mpc_push.controllers.mpc.preview import Preview, reference_preview
@@ -49,6 +50,7 @@ from mpc_push.controllers.mpc.status import (
 from mpc_push.core import model
 from mpc_push.core.model import Params
 from mpc_push.core.task import Task
+from mpc_push.errors import ParameterError
 
 #: Clarabel's tolerances unless told otherwise.  In natural units the QP is badly scaled
 #: (weights from 4e-4 to 1e6): at Clarabel's defaults (1e-8) first moves along a closed
@@ -253,6 +255,10 @@ class MpcCvxpyController(MpcBase[Array]):
         solver: str = "CLARABEL",
     ) -> None:
         s = settings or MpcCvxpySettings()
+        if adaptive_settings(s).enabled:
+            raise ParameterError(
+                "adaptive: the adaptive MPC runs on OSQP only (type: mpc); mpc-cvxpy writes the default QP"
+            )
         super().__init__(params, task, dt, s, solve_time_key="cvxpy_solve_time_us")
         self.qp = ReferenceMpc(params, dt, s)
         self.cvxpy_solver = solver

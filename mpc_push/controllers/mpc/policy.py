@@ -173,13 +173,24 @@ class MpcBase(Controller, Generic[PlanT]):
         self.stats.record_step(step_us, cmd.info.get("pull_demand", math.nan))
         return cmd
 
+    def _prepare(self, t: float, x: Array) -> tuple[Array, float]:
+        """Hook before the solve: the state the step works on and a constant force on the object [N].
+
+        The default MPC: ``(x, 0.0)``.  The adaptive one (:mod:`.adaptive`)
+        updates its QP here and returns ``x_f = [x_o, v_o, tau1, tau2 + f]``,
+        whose ``T* x_f`` carries the force ``f``, and ``f`` itself (for the
+        ``-F2`` rows and the projection).
+        """
+        return x, 0.0
+
     def _compute(self, t: float, x: Array, measurement: Measurement) -> tuple[Array, dict[str, float]]:
+        x, force = self._prepare(t, x)
         status, u, F1_plan, F_I_d = self._solve(t, x)
         if u is None:
             u, F1_plan, kind = self._fall_back(t, x, measurement)
         else:
             kind = _NONE
-        return self._apply(x, u, F1_plan, kind, status, F_I_d)
+        return self._apply(x, u, F1_plan, kind, status, F_I_d, force)
 
     def _on_bad_measurement(self, t: float, measurement: Measurement) -> tuple[Array, dict[str, float]]:
         stats, memory = self.stats, self.memory
@@ -212,9 +223,9 @@ class MpcBase(Controller, Generic[PlanT]):
         return np.asarray(u, dtype=float), float(info["F1_d"]), _PAPER
 
     def _apply(
-        self, x: Array, u: Array, F1_plan: float, kind: int, status: int, F_I_d: float
+        self, x: Array, u: Array, F1_plan: float, kind: int, status: int, F_I_d: float, force: float = 0.0
     ) -> tuple[Array, dict[str, float]]:
-        u, projected, shortfall = self.projection(x, u)
+        u, projected, shortfall = self.projection(x, u, force)
         self.stats.record_move(kind, projected, shortfall)
         memory = self.memory
         memory.last = (x, u)  # predicted lazily, only a bad measurement needs it

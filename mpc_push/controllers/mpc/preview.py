@@ -31,7 +31,6 @@ import numpy as np
 from mpc_push.controllers.base import Array
 from mpc_push.controllers.mpc.layout import Scales
 from mpc_push.core.model import Params
-from mpc_push.core.planner import plan_F1
 from mpc_push.core.task import Task
 
 if TYPE_CHECKING:
@@ -87,12 +86,11 @@ def reference_preview(
     """
     t = t0 + dt * np.arange(n + 1)
     ref = task.reference(t)
-    F_I_d, dF_I_d = task.force_reference(t)
+    F_I_d, _ = task.force_reference(t)
     a = np.asarray(ref.a, dtype=float)
-    j = np.asarray(ref.j, dtype=float)
-    # eq. 21 on the reference acceleration, per grid point
-    cols = zip(a.tolist(), j.tolist(), F_I_d.tolist(), dF_I_d.tolist(), strict=True)
-    F1_d = np.array([plan_F1(ak, jk, Fk, dFk, params.mo).F1_d for ak, jk, Fk, dFk in cols])
+    # eq. 21 on the reference acceleration, per grid point: plan_F1's F1_d, vectorised with the
+    # same operations in the same order (bit for bit, tested)
+    F1_d = 0.5 * params.mo * (a + np.abs(a)) + np.asarray(F_I_d, dtype=float)
     z = np.column_stack([ref.x, ref.v, a, F1_d]).astype(float)
     Bs = Bz / scales.state[:, None]  # rows in state scales
     G = np.linalg.pinv(Bs) / scales.state[None, :]  # v = G (z_next - Az z)
@@ -127,6 +125,11 @@ class BoundBlock:
     upper: Array
     move_offset: list[list[float]]
     push_min: Array
+
+    @property
+    def steps(self) -> int:
+        """Number of control steps the block tabulates."""
+        return len(self.move_offset)
 
 
 class ReferenceTable:
@@ -165,17 +168,32 @@ class ReferenceTable:
         """
         block, dt = self._block, self.problem.dt
         if block is not None:
+            steps = block.steps
             i = self._i + 1
-            if i < self.steps and abs(t - (block.t0 + i * dt)) <= 1e-6 * dt:
+            if i < steps and abs(t - (block.t0 + i * dt)) <= 1e-6 * dt:
                 self._i = i
                 return block, i
             k = round((t - block.t0) / dt)  # a repeated or skipped grid instant
-            if 0 <= k < self.steps and abs(t - (block.t0 + k * dt)) <= 1e-6 * dt:
+            if 0 <= k < steps and abs(t - (block.t0 + k * dt)) <= 1e-6 * dt:
                 self._i = k
                 return block, k
-        block = self._build(t)
+        block = self._build(t, self.steps)
         self._block, self._i = block, 0
         return block, 0
+
+    def refresh_grip(self) -> None:
+        """The current block's grip rows, from the current step on, after the mass cases changed alone."""
+        block = self._block
+        if block is not None:
+            self.problem.refresh_grip(block.preview, block.lower, self._i)
+
+    def rebuild(self, t: float, steps: int) -> None:
+        """A block of ``steps`` control steps at grid time ``t``, now (the QP's model changed).
+
+        Shorter than :attr:`steps` when the rebuild is paid inside a control
+        step (the adaptive MPC's update): the next block is a full one again.
+        """
+        self._block, self._i = self._build(t, max(1, min(steps, self.steps))), 0
 
     def preview_at(self, t: float) -> Preview:
         """The reference preview the QP at grid time ``t`` uses (``N`` steps)."""
@@ -189,8 +207,8 @@ class ReferenceTable:
             F_I_d=pv.F_I_d[i : i + N + 1],
         )
 
-    def _build(self, t: float) -> BoundBlock:
-        qp, steps = self.problem, self.steps
+    def _build(self, t: float, steps: int) -> BoundBlock:
+        qp = self.problem
         pv = reference_preview(self.task, qp.params, qp.dt, t, steps + qp.N, qp.Az, qp.Bz, qp.scales)
         lower, upper, C = qp.bound_table(pv, steps)
         return BoundBlock(float(t), pv, lower, upper, C.tolist(), qp.push_bounds(pv, steps))

@@ -101,6 +101,7 @@ cheapest correction is a 5 N step inside one period, costing
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -135,6 +136,12 @@ def terminal_cost(Az: Array, Bz: Array, scales: Scales) -> Array:
     return 0.5 * (Pf + Pf.T)
 
 
+def _mass_case(params: Params, d: float) -> tuple[float, float]:
+    """``(c1, c2)`` of :func:`mass_cases` for one true mass ``m_o + d`` (``d > -m_o``)."""
+    m = params.m
+    return (params.m1 * d / (m + d), (params.m1 * d - (params.mo + d) * m) / (m + d))
+
+
 def mass_cases(params: Params, D: float) -> tuple[tuple[float, float], ...]:
     """Coefficients ``(c1, c2)`` of ``z3`` in ``F1 = z4 + c1 z3``, ``-F2 = z4 + c2 z3`` per mass case.
 
@@ -149,6 +156,11 @@ def mass_cases(params: Params, D: float) -> tuple[tuple[float, float], ...]:
     remove the MPC's separations up to ``|d| <= D`` at the price of a larger
     squeeze (``F_I`` above ``F_I_d``).
 
+    With a known constant force ``f`` on the object (offset-free tracking,
+    :mod:`.adaptive`) ``z3`` is the acceleration including ``f / m`` and
+    ``-F2 = F1 - (m_o + d) a + f``: the same coefficients, the ``-F2`` rows get
+    ``+ f`` (on their bounds).
+
     Raises
     ------
     ParameterError
@@ -158,13 +170,87 @@ def mass_cases(params: Params, D: float) -> tuple[tuple[float, float], ...]:
         raise ParameterError(
             f"constraints.mass_uncertainty: must be < the model's object mass {params.mo!r} kg, got {D!r}"
         )
-    m = params.m
     return tuple(
         (0.0, -params.mo)  # the model's own case, exactly
         if d == 0.0
-        else (params.m1 * d / (m + d), (params.m1 * d - (params.mo + d) * m) / (m + d))
+        else _mass_case(params, d)
         for d in ((0.0,) if D == 0.0 else (D, -D))
     )
+
+
+def mass_interval_cases(params: Params, d_minus: float, d_plus: float) -> tuple[tuple[float, float], ...]:
+    """:func:`mass_cases` for the interval of true masses ``m_o - d_minus .. m_o + d_plus``: two cases.
+
+    The rows at the two ends hold for every mass in between: both coefficients
+    are monotone in ``d`` (for ``m + d > 0``),
+
+        ``c1(d) = m1 d / (m + d) = m1 - m1 m / (m + d)``            increasing,
+        ``c2(d) = (m1 d - (m_o + d) m) / (m + d) = (m1 - m) + m m2 / (m + d)``   decreasing,
+
+    so at a given ``z3`` each true force ``z4 + c(d) z3`` is monotone in ``d``
+    and is smallest at an end.  The interval may be asymmetric (the adaptive
+    MPC's ``[m_hat - k std, m_hat + k std]`` clipped at a lightest mass, with
+    ``m_hat`` not yet adopted, :mod:`.adaptive`).  An end at ``d = 0`` is the
+    model's case ``(0, -m_o)`` exactly.
+
+    Raises
+    ------
+    ParameterError
+        Unless ``0 <= d_minus < m_o`` and ``d_plus >= 0`` (finite).
+    """
+    if not (0.0 <= d_minus < params.mo and 0.0 <= d_plus < math.inf):
+        raise ParameterError(
+            f"mass interval: expected 0 <= d_minus < m_o = {params.mo!r} kg and a finite d_plus >= 0, "
+            f"got {d_minus!r}, {d_plus!r}"
+        )
+    return tuple((0.0, -params.mo) if d == 0.0 else _mass_case(params, d) for d in (d_plus, -d_minus))
+
+
+#: Object masses, as multiples of the model's, whose sampled model, gains and cost give the
+#: structural sparsity of a fixed pattern (:class:`MpcProblem` with ``fixed_pattern``): an entry
+#: zero at all of them is zero at every mass (the entries are analytic in ``m_o``).
+PATTERN_MASSES = (1.0, 0.3, 3.0)
+
+
+@dataclass(frozen=True)
+class StructuralMasks:
+    """Which entries of the mass-dependent blocks can be non-zero at some object mass.
+
+    Attributes
+    ----------
+    Az, Bz : ndarray of bool, shapes (4, 4), (4, 2)
+        The sampled z-model (the scaled ``A~``, ``B~`` have the same zeros).
+    KTi, beta, Ti : ndarray of bool, shapes (2, 4), (2, 2), (2, 4)
+        The rate rows' ``K T*^-1`` and ``beta``, the force rows' ``T*^-1`` rows 3-4.
+    """
+
+    Az: Array
+    Bz: Array
+    KTi: Array
+    beta: Array
+    Ti: Array
+
+    @classmethod
+    def of(cls, params: Params, dt: float) -> StructuralMasks:
+        """The union of the non-zeros over :data:`PATTERN_MASSES` times ``params.mo``."""
+        masks: list[list[Array]] = []
+        for factor in PATTERN_MASSES:
+            p = params.replace(mo=params.mo * factor)
+            Az, Bz = sampled_z_model(p, dt)
+            K, beta = model.decoupling_gains(p)
+            Ti = model.T_star_inv(p)
+            masks.append([Az != 0.0, Bz != 0.0, (K @ Ti) != 0.0, beta != 0.0, Ti[2:4] != 0.0])
+        union = [np.logical_or.reduce([m[i] for m in masks]) for i in range(5)]
+        return cls(*union)
+
+
+def _csc_index(M: sp.csc_matrix, row: int, col: int) -> int:
+    """Index in ``M.data`` of the stored entry ``(row, col)`` (it must be stored)."""
+    start, stop = int(M.indptr[col]), int(M.indptr[col + 1])
+    hits = np.flatnonzero(M.indices[start:stop] == row)
+    if hits.size != 1:
+        raise RuntimeError(f"MpcProblem: entry ({row}, {col}) is not stored once")  # a check
+    return start + int(hits[0])
 
 
 class MpcProblem:
@@ -174,6 +260,20 @@ class MpcProblem:
     part of ``l``, ``u`` for a block of steps and :attr:`Mx` the
     measured-state part of the ``x0`` rows (``l[x0] += Mx @ x``).
 
+    In-place model update (the adaptive MPC, :mod:`.adaptive`)
+    ----------------------------------------------------------
+    The object mass enters the sampled z-model (``m = m1 + m2 + m_o`` in
+    ``Az``, ``Bz``, hence ``A~``, ``B~`` and ``P_f``), ``T*``, ``T*^-1``, ``K``,
+    ``beta`` (the rate and force rows, ``Mx``), the ``-F2`` rows' ``-m_o`` and
+    the robust mass cases.  With ``fixed_pattern`` the matrices are built with
+    an explicit entry for every coefficient that can be non-zero at *some*
+    mass (:class:`StructuralMasks`; the ``F1`` rows' ``z3`` coefficient, exactly
+    0 in the model's own case, is kept as an explicit 0; ``P_f``'s whole upper
+    triangle), so :meth:`set_model` gives new values on the *same* CSC
+    pattern, which OSQP takes in place (``update(Px=..., Ax=...)``, one KKT
+    refactorisation, :mod:`.solver`).  Without it (the default) the pattern is
+    today's: the non-zeros of the model's own values.
+
     Parameters
     ----------
     params : Params
@@ -182,19 +282,62 @@ class MpcProblem:
         Control period [s].
     settings : MpcSettings
         Horizon, weights and constraints.
+    cases : tuple of (c1, c2), optional
+        The mass cases of the force rows (:func:`mass_cases`,
+        :func:`mass_interval_cases`); default: ``constraints.mass_uncertainty``'s.
+    grip_levels : tuple of float, optional
+        Per case, the fraction ``theta`` of the grip margin its rows keep
+        (default 1 for every case: ``F_I >= F_I_d``).  A case's rows read
+        ``F + theta s >= P + theta (G - P)`` with the step's slack
+        ``0 <= s <= G - P``: at ``theta = 1`` the grip rows above; at
+        ``theta < 1`` the force is kept at ``P + theta (G - P)`` without
+        slack and at ``P`` (push-only, still hard) with the whole slack; at
+        ``theta = 0`` push-only alone.  The adaptive MPC's robust ends use it
+        (:mod:`.adaptive`).
+    fixed_pattern : bool
+        Build the matrices on the structural pattern, for :meth:`set_model`.
     """
 
-    def __init__(self, params: Params, dt: float, settings: MpcSettings) -> None:
-        self.params, self.dt, self.settings = params, float(dt), settings
+    def __init__(
+        self,
+        params: Params,
+        dt: float,
+        settings: MpcSettings,
+        *,
+        cases: tuple[tuple[float, float], ...] | None = None,
+        grip_levels: tuple[float, ...] | None = None,
+        fixed_pattern: bool = False,
+    ) -> None:
+        self.dt, self.settings = float(dt), settings
         N = settings.horizon
         c = settings.constraints
         self.N = N
         self.layout = DecisionLayout(N)
+        if cases is None:
+            cases = mass_cases(params, c.mass_uncertainty)
+        levels = tuple(1.0 for _ in cases) if grip_levels is None else tuple(grip_levels)
+        if len(levels) != len(cases) or not all(0.0 <= v <= 1.0 for v in levels):
+            raise ParameterError(f"grip_levels: one value in [0, 1] per mass case, got {levels!r}")
+        #: per mass case, the fraction of the grip margin its rows keep (see the parameters)
+        self.grip_levels = levels
+        self.rows = RowLayout(N, c.tau_max is not None, c.rate_max is not None, len(cases))
+        self.scales = Scales.from_weights(settings.weights)
+        self.masks = StructuralMasks.of(params, dt) if fixed_pattern else None
+        # with a fixed pattern: where the model-dependent values go (set by the first build)
+        self._A_names: list[str] = []
+        self._A_source: Array | None = None
+        self._Pf_where: Array | None = None
+        self._set(params, cases)
+        self._pattern = (self._csc_pattern(self.P), self._csc_pattern(self.A))
+
+    def _set(self, params: Params, cases: tuple[tuple[float, float], ...]) -> None:
+        """Everything that depends on the model: the z-model, the gains, ``P``, ``q``, ``A``, ``Mx``."""
+        c = self.settings.constraints
+        self.params = params
         #: (coefficient of z3 in F1, coefficient of z3 in -F2) per mass case, natural units
-        self.mass_cases = mass_cases(params, c.mass_uncertainty)
-        self.rows = RowLayout(N, c.tau_max is not None, c.rate_max is not None, len(self.mass_cases))
-        self.scales = sc = Scales.from_weights(settings.weights)
-        self.Az, self.Bz = sampled_z_model(params, dt)
+        self.mass_cases = cases
+        sc = self.scales
+        self.Az, self.Bz = sampled_z_model(params, self.dt)
         Se, Sw = sc.state, sc.input
         self.As = (self.Az * Se[None, :]) / Se[:, None]
         self.Bs = (self.Bz * Sw[None, :]) / Se[:, None]
@@ -213,9 +356,59 @@ class MpcProblem:
             Mx.append(-self.K / c.rate_max)
         self.Mx = np.vstack(Mx)
 
+    @property
+    def fixed_pattern(self) -> bool:
+        """Whether the matrices sit on the structural pattern (:meth:`set_model` possible)."""
+        return self.masks is not None
+
+    def set_model(self, params: Params, cases: tuple[tuple[float, float], ...]) -> tuple[Array | None, Array]:
+        """Rebuild every model-dependent part for ``params`` and ``cases``; same sparsity pattern.
+
+        With ``params`` the model's own (the mass cases alone changed) only
+        the force rows' coefficients are recomputed and ``Px`` is ``None``.
+
+        Returns
+        -------
+        Px, Ax : ndarray
+            The new values of ``P`` (upper triangle; ``None`` if unchanged) and
+            ``A``, in the CSC order of the pattern built at construction
+            (OSQP's ``Px``, ``Ax``).
+
+        Raises
+        ------
+        ParameterError
+            Without ``fixed_pattern``, with another number of mass cases, or
+            if the pattern changed (it cannot, by construction: a check).
+        """
+        if self.masks is None:
+            raise ParameterError("MpcProblem.set_model: the problem was not built with fixed_pattern")
+        if len(cases) != self.rows.n_mass:
+            raise ParameterError(
+                f"MpcProblem.set_model: {len(cases)} mass cases, the rows hold {self.rows.n_mass}"
+            )
+        same_model = params == self.params
+        if same_model:  # the mass cases alone: only the force rows' coefficients move
+            self.mass_cases = cases
+            self.A = self._constraints()
+        else:
+            self._set(params, cases)
+        for name, M, (indptr, indices) in (("P", self.P, self._pattern[0]), ("A", self.A, self._pattern[1])):
+            now_indptr, now_indices = self._csc_pattern(M)
+            if not (np.array_equal(now_indptr, indptr) and np.array_equal(now_indices, indices)):
+                raise ParameterError(f"MpcProblem.set_model: the sparsity pattern of {name} changed")
+        return (None if same_model else self.P.data.copy()), self.A.data.copy()
+
+    @staticmethod
+    def _csc_pattern(M: sp.csc_matrix) -> tuple[Array, Array]:
+        return M.indptr.copy(), M.indices.copy()
+
     # -- matrices -----------------------------------------------------------
     def _cost(self) -> tuple[sp.csc_matrix, Array]:
         N, L, w = self.N, self.layout, self.settings.weights
+        q = np.zeros(L.n)
+        q[L.s] = w.grip_l1 * self.scales.slack
+        if self.masks is not None:
+            return self._cost_fixed_pattern(), q
         blocks = [
             sp.identity(4 * (N - 1)),
             sp.csc_matrix(self.Pf),
@@ -223,58 +416,132 @@ class MpcProblem:
             sp.identity(N) * (w.grip_quadratic * self.scales.slack**2),
         ]
         H = sp.block_diag(blocks, format="csc")
-        q = np.zeros(L.n)
-        q[L.s] = w.grip_l1 * self.scales.slack
         # OSQP minimises 1/2 x'Px + q'x; with P = 2H its objective is J itself.
         return sp.triu(2.0 * H, format="csc"), q
 
-    def _constraints(self) -> sp.csc_matrix:
-        N, L, R = self.N, self.layout, self.rows
+    def _cost_fixed_pattern(self) -> sp.csc_matrix:
+        """``triu(2 H)`` with every entry of ``P_f``'s upper triangle explicit (even a 0).
+
+        The first build records where those entries sit in ``P.data``
+        (``_Pf_where``); later ones write them there.
+        """
+        iu, ju = np.triu_indices(4)
+        if self._Pf_where is not None:
+            P = self.P.copy()
+            P.data[self._Pf_where] = 2.0 * self.Pf[iu, ju]
+            return P
+        N, L, w = self.N, self.layout, self.settings.weights
+        diag = np.ones(L.n)
+        diag[L.s] = w.grip_quadratic * self.scales.slack**2
+        eN = L.e_at(N).start
+        off = np.array([j for j in range(L.n) if not eN <= j < eN + 4 and diag[j] != 0.0])
+        rows = np.concatenate([off, eN + iu])
+        cols = np.concatenate([off, eN + ju])
+        vals = np.concatenate([2.0 * diag[off], 2.0 * self.Pf[iu, ju]])
+        P = sp.csc_matrix((vals, (rows, cols)), shape=(L.n, L.n))
+        P.sort_indices()
+        # CSC order is by column, then row: find each P_f entry's place
+        self._Pf_where = np.array(
+            [_csc_index(P, int(r), int(c)) for r, c in zip(eN + iu, eN + ju, strict=True)]
+        )
+        return P
+
+    def _constraint_blocks(self) -> dict[str, Array]:
+        """The model-dependent blocks of ``A`` by name, in scaled units (and the constant ones)."""
         c = self.settings.constraints
         Se, Sw = self.scales.state, self.scales.input
+        blocks: dict[str, Array] = {
+            "one": np.ones((1, 1)),
+            "eye4": np.eye(4),
+            "-Bs": -self.Bs,
+            "-As": -self.As,
+        }
+        if c.rate_max is not None:  # u_k = K Ti z_k + beta v_k, rows scaled by 1/rate_max
+            blocks["bSw"] = self.beta * Sw[None, :] / c.rate_max
+            blocks["KTiS"] = (self.K @ self.Ti) * Se[None, :] / c.rate_max
+        S3, SF = Se[2], self.scales.slack  # z3 -> scaled force units: c S3 / SF
+        for j, (c1, c2) in enumerate(self.mass_cases):
+            blocks[f"grip1_{j}"] = np.array([[0.0, 0.0, c1 * S3 / SF, 1.0]])
+            blocks[f"grip2_{j}"] = np.array([[0.0, 0.0, c2 * S3 / SF, 1.0]])
+            blocks[f"slack_{j}"] = np.array([[self.grip_levels[j]]])  # 1.0 but for a robust end
+        if c.tau_max is not None:
+            blocks["Ti"] = self.Ti[2:4] * Se[None, :] / c.tau_max
+        return blocks
+
+    def _constraints(self) -> sp.csc_matrix:
+        """``A`` from :meth:`_constraint_blocks`.
+
+        With a fixed pattern the first build also records, for every CSC
+        entry, which block entry it is (``_A_source``): :meth:`set_model` then
+        gathers the new values in one indexing operation.
+        """
+        blocks = self._constraint_blocks()
+        if self.masks is not None and self._A_source is not None:
+            source = np.concatenate([blocks[name].ravel() for name in self._A_names])
+            A = self.A.copy()
+            A.data = source[self._A_source]
+            return A
+        N, L, R = self.N, self.layout, self.rows
+        c = self.settings.constraints
+        masks = self.masks
+        names = list(blocks)
+        offset = dict(zip(names, np.cumsum([0] + [blocks[n].size for n in names[:-1]]).tolist(), strict=True))
         rows: list[int] = []
         cols: list[int] = []
         vals: list[float] = []
+        ids: list[int] = []
 
-        def put(r0: int, c0: int, M: Array) -> None:
-            M = np.atleast_2d(M)
-            ii, jj = np.nonzero(M)
+        def put(r0: int, c0: int, name: str, mask: Array | None = None) -> None:
+            # the entries of a block: its non-zeros, or with a fixed pattern those the mask allows
+            M = blocks[name]
+            ii, jj = np.nonzero(M if mask is None or masks is None else mask)
             rows.extend((r0 + ii).tolist())
             cols.extend((c0 + jj).tolist())
             vals.extend(M[ii, jj].tolist())
+            ids.extend((offset[name] + ii * M.shape[1] + jj).tolist())
 
-        eye4 = np.eye(4)
+        mAz = mBz = mKTi = mbeta = mTi = None
+        if masks is not None:
+            mAz, mBz, mKTi, mbeta, mTi = masks.Az, masks.Bz, masks.KTi, masks.beta, masks.Ti
         # dynamics
         for k in range(N):
             r0 = R.dyn0.start if k == 0 else R.dyn.start + 4 * (k - 1)
-            put(r0, L.e_at(k + 1).start, eye4)
-            put(r0, L.w_at(k).start, -self.Bs)
+            put(r0, L.e_at(k + 1).start, "eye4")
+            put(r0, L.w_at(k).start, "-Bs", mBz)
             if k > 0:
-                put(r0, L.e_at(k).start, -self.As)
-        # rate limits u_k = K Ti z_k + beta v_k, rows scaled by 1/rate_max
+                put(r0, L.e_at(k).start, "-As", mAz)
         if c.rate_max is not None:
-            KTiS = (self.K @ self.Ti) * Se[None, :] / c.rate_max
-            bSw = self.beta * Sw[None, :] / c.rate_max
             for k in range(N):
                 r0 = R.rate0.start if k == 0 else R.rate.start + 2 * (k - 1)
-                put(r0, L.w_at(k).start, bSw)
+                put(r0, L.w_at(k).start, "bSw", mbeta)
                 if k > 0:
-                    put(r0, L.e_at(k).start, KTiS)
-        S3, SF = self.scales.state[2], self.scales.slack  # z3 -> scaled force units: c S3 / SF
+                    put(r0, L.e_at(k).start, "KTiS", mKTi)
+        grip_mask = np.array([[False, False, True, True]])  # z3 and z4, even where c = 0
+        one_mask = np.array([[True]])  # the slack's coefficient, even where theta = 0
         for k in range(1, N + 1):
             e0 = L.e_at(k).start
             s0 = L.s_at(k)  # one slack for all rows of a step: F_I = min(F1, -F2)
-            for j, (c1, c2) in enumerate(self.mass_cases):
+            for j in range(len(self.mass_cases)):
                 r1 = R.grip1.start + j * N + k - 1
                 r2 = R.grip2.start + j * N + k - 1
-                put(r1, e0, np.array([[0.0, 0.0, c1 * S3 / SF, 1.0]]))
-                put(r2, e0, np.array([[0.0, 0.0, c2 * S3 / SF, 1.0]]))
-                put(r1, s0, np.array([[1.0]]))
-                put(r2, s0, np.array([[1.0]]))
-            put(R.slack.start + k - 1, s0, np.array([[1.0]]))
+                put(r1, e0, f"grip1_{j}", grip_mask)
+                put(r2, e0, f"grip2_{j}", grip_mask)
+                put(r1, s0, f"slack_{j}", one_mask)
+                put(r2, s0, f"slack_{j}", one_mask)
+            put(R.slack.start + k - 1, s0, "one")
             if c.tau_max is not None:
-                put(R.tau.start + 2 * (k - 1), e0, self.Ti[2:4] * Se[None, :] / c.tau_max)
-        return sp.csc_matrix((vals, (rows, cols)), shape=(R.m, L.n))
+                put(R.tau.start + 2 * (k - 1), e0, "Ti", mTi)
+        A = sp.csc_matrix((vals, (rows, cols)), shape=(R.m, L.n))
+        if masks is not None:
+            # the same triplets with the source index (+ 1: never an explicit 0) as the value
+            where = sp.csc_matrix((np.asarray(ids, dtype=float) + 1.0, (rows, cols)), shape=(R.m, L.n))
+            A.sort_indices()
+            where.sort_indices()
+            if not (np.array_equal(where.indices, A.indices) and np.array_equal(where.indptr, A.indptr)):
+                raise RuntimeError("MpcProblem: the source map does not match the pattern")  # a check
+            self._A_names = names
+            self._A_source = where.data.astype(np.int64) - 1
+        return A
 
     # -- right-hand sides ---------------------------------------------------
     def bound_table(self, pv: Preview, steps: int) -> tuple[Array, Array, Array]:
@@ -301,7 +568,7 @@ class MpcProblem:
         Lt = np.empty((B, m))
         Ut = np.empty((B, m))
         idx = np.arange(B)[:, None] + np.arange(N)[None, :]  # (B, N): i + k, k = 0..N-1
-        zr, vr, FI = pv.z, pv.v, pv.F_I_d
+        zr, vr = pv.z, pv.v
         ds = pv.d / Se[None, :]  # scaled residuals
         # dynamics: k = 0 gets d~_0 - A~ zr_0/Se (+ A~ Te x per step), k >= 1 gets d~_k
         c0 = ds[:B] - (zr[:B] / Se[None, :]) @ self.As.T
@@ -322,15 +589,8 @@ class MpcProblem:
             Lt[:, R.rate] = -1.0 - rk
             Ut[:, R.rate] = 1.0 - rk
         kk = idx + 1  # predicted steps k = 1..N
-        z3, z4 = zr[kk, 2], zr[kk, 3]
-        # push-only P and grip G on F1 and -F2 of each mass case, natural units (B, N):
-        push = np.full((B, N), c.F_min)
-        push[:, 0] += c.back_off
-        grip = np.maximum(FI[kk], push)
-        # (written as grip - (z4 + c z3): with the model's mass case this is bit for bit the
-        # nominal row, so mass_uncertainty = 0 reproduces the nominal QP exactly)
-        Lt[:, R.grip1] = np.hstack([(grip - (z4 + c1 * z3)) / SF for c1, _ in self.mass_cases])
-        Lt[:, R.grip2] = np.hstack([(grip - (z4 + c2 * z3)) / SF for _, c2 in self.mass_cases])
+        push, grip = self._push_grip(pv, B)
+        Lt[:, R.grip1], Lt[:, R.grip2] = self._grip_lower(pv, B, grip)
         Ut[:, R.grip] = np.inf
         Lt[:, R.slack] = 0.0
         Ut[:, R.slack] = (grip - push) / SF
@@ -341,6 +601,50 @@ class MpcProblem:
             Ut[:, R.tau] = 1.0 - tr
         C = vr[:B] @ self.beta.T
         return Lt, Ut, C
+
+    def _push_grip(self, pv: Preview, steps: int, start: int = 0) -> tuple[Array, Array]:
+        """Push-only ``P`` and grip ``G = max(F_I_d, P)`` at the predicted steps, natural units.
+
+        For the control steps ``start..steps-1`` of ``pv``: arrays ``(steps - start, N)``.
+        """
+        c = self.settings.constraints
+        kk = np.arange(start, steps)[:, None] + np.arange(1, self.N + 1)[None, :]
+        push = np.full((steps - start, self.N), c.F_min)
+        push[:, 0] += c.back_off
+        return push, np.maximum(pv.F_I_d[kk], push)
+
+    def _grip_lower(self, pv: Preview, steps: int, grip: Array, start: int = 0) -> tuple[Array, Array]:
+        """Lower bounds of the ``F1`` and the ``-F2`` rows of every mass case, scaled.
+
+        For the control steps ``start..steps-1``: arrays ``(steps - start, n_mass N)``.
+        """
+        kk = np.arange(start, steps)[:, None] + np.arange(1, self.N + 1)[None, :]
+        z3, z4 = pv.z[kk, 2], pv.z[kk, 3]
+        SF = self.scales.slack
+        levels = self.grip_levels
+        if any(v != 1.0 for v in levels):  # P + theta (G - P) per case (exactly G at theta = 1)
+            push, _ = self._push_grip(pv, steps, start)
+            bound = [grip if v == 1.0 else push + v * (grip - push) for v in levels]
+        else:
+            bound = [grip] * len(levels)
+        # (written as grip - (z4 + c z3): with the model's mass case this is bit for bit the
+        # nominal row, so mass_uncertainty = 0 reproduces the nominal QP exactly)
+        return (
+            np.hstack([(b - (z4 + c1 * z3)) / SF for b, (c1, _) in zip(bound, self.mass_cases, strict=True)]),
+            np.hstack([(b - (z4 + c2 * z3)) / SF for b, (_, c2) in zip(bound, self.mass_cases, strict=True)]),
+        )
+
+    def refresh_grip(self, pv: Preview, lower: Array, start: int = 0) -> None:
+        """Write the grip rows' lower bounds of the current mass cases into a table ``lower``, in place.
+
+        For a change of the mass cases alone (the adaptive MPC's robust
+        interval): the rest of the table does not depend on them.  Rows
+        ``start..`` only (the steps still to come).
+        """
+        R = self.rows
+        steps = lower.shape[0]
+        _, grip = self._push_grip(pv, steps, start)
+        lower[start:, R.grip1], lower[start:, R.grip2] = self._grip_lower(pv, steps, grip, start)
 
     def push_rows_matrix(self) -> Array:
         """Dense ``D`` with ``D e~ = [F1_k, -F2_k]`` deviations (scaled by S_F), ``k = 1..N``."""

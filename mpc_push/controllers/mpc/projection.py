@@ -71,8 +71,13 @@ class PushProjection:
         """Model-predicted ``F1`` one period ahead [N]."""
         return float(self.Fx[0] @ x + self.a11 * u[0] + self.a12 * u[1])
 
-    def __call__(self, x: Array, u: Array) -> tuple[Array, bool, float]:
+    def __call__(self, x: Array, u: Array, force: float = 0.0) -> tuple[Array, bool, float]:
         """Project ``u`` at the model state ``x``.
+
+        ``force`` [N] is a constant force on the object the model state does
+        not carry in its ``-F2`` (offset-free tracking, :mod:`.adaptive`): with
+        ``x`` the state whose ``z = T* x`` includes it, the true
+        ``-F2 = (model -F2 of x) + force``, so line 2's target drops by ``force``.
 
         Returns
         -------
@@ -91,8 +96,9 @@ class PushProjection:
         f2 = F[4] * x1 + F[5] * x2 + F[6] * x3 + F[7] * x4
         u1, u2 = u.tolist()
         a11, a12, a21, a22, lo = self.a11, self.a12, self.a21, self.a22, self.lo
+        lo2 = lo - force  # == lo exactly without a force
         g1 = f1 + a11 * u1 + a12 * u2 - lo
-        g2 = f2 + a21 * u1 + a22 * u2 - lo
+        g2 = f2 + a21 * u1 + a22 * u2 - lo2
         shortfall = PROJECTION_MARGIN - (g1 if g1 < g2 else g2)
         if g1 >= 0.0 and g2 >= 0.0:
             return u, False, shortfall
@@ -100,7 +106,7 @@ class PushProjection:
         if g1 < 0.0:
             s = -g1 / (a11 * a11 + a12 * a12)
             c1, c2 = u1 + s * a11, u2 + s * a12
-            if f2 + a21 * c1 + a22 * c2 - lo >= 0.0:
+            if f2 + a21 * c1 + a22 * c2 - lo2 >= 0.0:
                 return np.array([c1, c2]), True, shortfall
         if g2 < 0.0:
             s = -g2 / (a21 * a21 + a22 * a22)
@@ -108,5 +114,5 @@ class PushProjection:
             if f1 + a11 * c1 + a12 * c2 - lo >= 0.0:
                 return np.array([c1, c2]), True, shortfall
         det = a11 * a22 - a12 * a21
-        r1, r2 = lo - f1, lo - f2
+        r1, r2 = lo - f1, lo2 - f2
         return np.array([(r1 * a22 - a12 * r2) / det, (a11 * r2 - a21 * r1) / det]), True, shortfall

@@ -12,6 +12,7 @@ from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
+from mpc_push.controllers.mpc.adaptive_settings import AdaptiveSettings
 from mpc_push.estimation.settings import EstimatorSettings
 
 PositiveFloat = Annotated[float, Field(gt=0.0, allow_inf_nan=False)]
@@ -136,6 +137,7 @@ class MpcSettings(_Frozen):
               accept_inaccurate: true
             plan_fresh_steps: 5        # [steps]
             delay_compensation: 0      # [control periods] known sensor delay to predict across
+            adaptive: {}               # identified mass, robust interval, offset-free, least squeeze (adaptive_settings.py)
             estimator: null            # Kalman estimate instead of the raw measurement (docs/estimation.md)
     """
 
@@ -160,6 +162,11 @@ class MpcSettings(_Frozen):
         None,
         description="act on a Kalman estimate (state, delay, identified mass) instead of the raw "
         "measurement; null = the raw measurement (docs/estimation.md)",
+    )
+    adaptive: AdaptiveSettings = Field(
+        default_factory=AdaptiveSettings,
+        description="the adaptive MPC: identified mass, robust interval, offset-free, least squeeze "
+        "(mpc_push/controllers/mpc/adaptive.py); the defaults change nothing",
     )
 
     @model_validator(mode="before")
