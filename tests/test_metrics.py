@@ -242,6 +242,28 @@ def test_error_bound_holds_for_any_forces_obeying_newtons_law() -> None:
     assert np.allclose(np.abs(eI[up]), b[up])
 
 
+def test_error_bound_with_an_external_force_needs_its_term_and_holds_with_it() -> None:
+    """Section 3.3 with f_ext: F1 + F2 + f = m a; the paper's bound fails, the one with |f| holds."""
+    rng = np.random.default_rng(4)
+    n, mo, true_mass = 20_000, 1.0, 1.3
+    a_d, a_o = rng.normal(0, 5, n), rng.normal(0, 5, n)
+    F_I_d, F1, f = rng.uniform(0, 10, n), rng.uniform(0, 30, n), rng.normal(0, 3, n)
+    F2 = true_mass * a_o - F1 - f
+    eI = np.abs(F_I_d - np.minimum(F1, -F2))
+    paper = interaction_force_error_bound(a_d, a_o, F1, F_I_d, model_mass=mo, true_mass=true_mass)
+    full = interaction_force_error_bound(a_d, a_o, F1, F_I_d, model_mass=mo, true_mass=true_mass, f_ext=f)
+    assert np.any(eI > paper + 1e-6)  # the external force breaks the paper's form
+    assert np.all(eI <= full + 1e-12)
+
+
+@pytest.mark.slow
+def test_error_bound_holds_on_the_shipped_disturbance_runs(shipped_run) -> None:
+    """On disturbance_step_sine the paper's bound was exceeded by ~2.6 N; with |f_ext| it holds."""
+    for name in ("paper-desired", "paper-actual", "mpc"):
+        r = augment_metrics(shipped_run(CONFIGS / "disturbance_step_sine.yaml", name))
+        assert r["error_bound_excess"] <= 1e-9, name
+
+
 def test_error_bound_excess_is_rounding_level_on_a_run() -> None:
     m = short_runs("grip_slip")
     assert all(abs(r["error_bound_excess"]) < 1e-9 for r in m.values())

@@ -5,15 +5,22 @@ mass (``F1_d = 0.5 m_o (a_d + |a_d|) + F_I_d``, :func:`mpc_push.core.planner.pla
 ``e_1 = F1_d - F1``, ``e_I = F_I_d - F_I`` with ``F_I = min(F1, -F2)`` and the
 object's true mass ``m_o + dm``::
 
-    |e_I| <= |e_1| + m_o |e_x''| + |dm| |x_o''|,    e_x'' = a_d - a_o.
+    |e_I| <= |e_1| + m_o |e_x''| + |dm| |x_o''| + |f_ext|,    e_x'' = a_d - a_o.
 
-It follows from Newton's law for the object alone, ``F1 + F2 = (m_o + dm) a_o``:
-where ``a_o <= 0``, ``F_I = F1`` and ``e_I = e_1 - m_o max(a_d, 0)`` with
-``max(a_d, 0) <= |a_d - a_o|``; where ``a_o >= 0``, ``F_I = -F2`` and
-``e_I = e_1 + m_o (a_o - max(a_d, 0)) + dm a_o`` with
-``|a_o - max(a_d, 0)| <= |a_d - a_o|``.  It holds for any controller and any
-plant whose contact forces obey that law, so on a correct log it can only be
-violated by rounding.
+The paper's bound is the one without ``|f_ext|``: it assumes
+``m_o x_o'' = F1 + F2``.  With an external force on the object, Newton's law
+for the object alone is ``F1 + F2 + f_ext = (m_o + dm) a_o``, so
+``-F2 = F1 + f_ext - m a_o`` (``m = m_o + dm``) and
+``F_I = min(F1, -F2) = F1 - max(0, m a_o - f_ext)``; with
+``F1_d = F_I_d + m_o max(a_d, 0)``,
+
+    e_I = e_1 - max(0, m_o a_d) + max(0, m a_o - f_ext),
+
+and ``max(0, .)`` is 1-Lipschitz, so
+``|e_I| <= |e_1| + |m a_o - f_ext - m_o a_d| <= |e_1| + m_o |a_o - a_d| + |dm| |a_o| + |f_ext|``.
+It holds for any controller and any plant whose contact forces obey that law,
+so on a correct log it can only be violated by rounding (``f_ext = 0``: the
+paper's bound).
 """
 
 from __future__ import annotations
@@ -32,8 +39,9 @@ def interaction_force_error_bound(
     *,
     model_mass: float,
     true_mass: float,
+    f_ext: ArrayLike = 0.0,
 ) -> NDArray[np.float64]:
-    """The bound ``|e_1| + m_o |a_d - a_o| + |dm| |a_o|`` on ``|e_I|``, sample by sample [N].
+    """The bound ``|e_1| + m_o |a_d - a_o| + |dm| |a_o| + |f_ext|`` on ``|e_I|``, sample by sample [N].
 
     Parameters
     ----------
@@ -47,6 +55,8 @@ def interaction_force_error_bound(
         The object mass the controller believes, ``m_o`` [kg].
     true_mass : float
         The object's true mass [kg]; ``dm = true_mass - model_mass``.
+    f_ext : array_like, optional
+        External force on the object along +x [N] (0: the paper's bound).
     """
     a_d = np.asarray(a_d, dtype=float)
     a_o = np.asarray(a_o, dtype=float)
@@ -57,4 +67,5 @@ def interaction_force_error_bound(
     )
     e1 = F1_d - np.asarray(F1, dtype=float)
     dm = true_mass - model_mass
-    return np.abs(e1) + model_mass * np.abs(a_d - a_o) + abs(dm) * np.abs(a_o)
+    bound = np.abs(e1) + model_mass * np.abs(a_d - a_o) + abs(dm) * np.abs(a_o)
+    return bound + np.abs(np.asarray(f_ext, dtype=float))

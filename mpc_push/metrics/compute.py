@@ -106,13 +106,14 @@ def error_bound_excess(log: RunLog, *, model_mass: float, true_mass: float) -> f
 
     The bound is :func:`mpc_push.core.bound.interaction_force_error_bound`;
     ``model_mass`` is the object mass the controller believes, ``true_mass``
-    the plant's.  The metric ``error_bound_excess``: ``<= 0`` up to rounding.
+    the plant's; the logged external force ``f_ext`` enters as its ``|f_ext|``
+    term.  The metric ``error_bound_excess``: ``<= 0`` up to rounding.
     """
     c = log.columns
     if not len(c["t"]):
         return math.nan
     bound = interaction_force_error_bound(
-        c["a_d"], c["a_o"], c["F1"], c["F_I_d"], model_mass=model_mass, true_mass=true_mass
+        c["a_d"], c["a_o"], c["F1"], c["F_I_d"], model_mass=model_mass, true_mass=true_mass, f_ext=c["f_ext"]
     )
     eI = c["F_I_d"] - c["F_I"]
     return float(np.max(np.abs(eI) - bound))

@@ -340,8 +340,9 @@ _RUN_METRICS: tuple[MetricSpec, ...] = (
         "max(|e_I| - bound) (must be <= 0)",
         "N",
         _N,
-        "max over the log of |e_I| - (|e_1| + m_o |e_x''| + |dm| |x_o''|), the section 3.3 bound "
-        "(mpc_push/core/bound.py); <= 0 up to rounding on a correct log",
+        "max over the log of |e_I| - (|e_1| + m_o |e_x''| + |dm| |x_o''| + |f_ext|): the section 3.3 "
+        "bound plus the external-force term the paper's form lacks (mpc_push/core/bound.py); "
+        "<= 0 up to rounding on a correct log",
     ),
     # -- actuation ----------------------------------------------------------------
     MetricSpec(
