@@ -93,3 +93,16 @@ controllers:
     plan_fresh_steps: 5
     delay_compensation: 0
     estimator: null
+    adaptive:
+      mass: false
+      mass_update_fraction: 0.02
+      mass_update_stds: 2.0
+      robust: false
+      robust_stds: 3.0
+      robust_min: 0.02
+      robust_max: 3.0
+      lightest: 0.1
+      robust_grip: 1.0
+      alarm_widening: 2.0
+      disturbance: 'off'
+      force_objective: plan
