@@ -43,6 +43,7 @@ def _red_pixels(rgb: np.ndarray) -> int:
     return int(np.sum(np.abs(rgb[..., :3].astype(int) - target).sum(axis=-1) < 60))
 
 
+@pytest.mark.slow
 def test_animate_gif_frame_count_and_file(out: Path, tmp_path: Path) -> None:
     gif = tmp_path / "a.gif"
     fps, speed, start, end = 10.0, 0.5, 0.05, 0.45

@@ -153,6 +153,7 @@ def _mutations():
     )
 
 
+@pytest.mark.slow
 def test_validate_never_tracebacks_on_mutated_configs(tmp_path: Path) -> None:
     from hypothesis import HealthCheck, given, settings
 

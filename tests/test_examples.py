@@ -71,6 +71,7 @@ def test_run_scenario_prints_every_controller_and_writes_runs(tmp_path: Path) ->
         assert (tmp_path / "paper_initial_error" / name / "metrics.json").is_file()
 
 
+@pytest.mark.slow
 def test_python_m_mpc_push_is_the_cli() -> None:
     assert "validate" in _run("-m", "mpc_push", "--help").stdout
     assert "paper_nominal.yaml: OK" in _run("-m", "mpc_push", "validate", "configs/paper_nominal.yaml").stdout

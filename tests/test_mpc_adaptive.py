@@ -304,6 +304,7 @@ def test_a_refused_update_is_followed_by_a_fresh_setup_and_counted() -> None:
 # ---------------------------------------------------------------------------
 
 
+@pytest.mark.slow
 def test_on_a_2x_mass_the_adaptive_mpc_keeps_contact_and_is_offset_free() -> None:
     sc = _scenario(
         "duration=3.0",
@@ -327,6 +328,7 @@ def test_on_a_2x_mass_the_adaptive_mpc_keeps_contact_and_is_offset_free() -> Non
     assert lo < 2.0 < hi and hi - lo < 0.2  # narrowed to a few std around the truth
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("mode", ["filter", "identified"])
 def test_a_constant_external_force_leaves_no_steady_error(mode: str) -> None:
     sc = _scenario(

@@ -1144,6 +1144,7 @@ def test_mpc_nested_settings_are_strict_too() -> None:
             parse(text, (override,))
 
 
+@pytest.mark.slow
 @settings(derandomize=True, max_examples=100, deadline=None)
 @given(st.text(max_size=40), st.from_regex(r"[A-Za-z0-9_-]{1,12}", fullmatch=True))
 def test_to_yaml_round_trips_any_description_and_name(description: str, name: str) -> None:
@@ -1477,12 +1478,14 @@ def mutated(draw: st.DrawFn) -> str:
     return text
 
 
+@pytest.mark.slow
 @FUZZ
 @given(mutated())
 def test_fuzz_mutated_scenarios(text: str) -> None:
     check_clean(text)
 
 
+@pytest.mark.slow
 @FUZZ
 @given(
     st.lists(

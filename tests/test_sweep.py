@@ -87,6 +87,7 @@ axes:
     assert [r.run_id for r in load_sweep(path).runs] == [r.run_id for r in sweep.runs]  # deterministic
 
 
+@pytest.mark.slow
 def test_random_axes_are_seeded_by_the_sweep_seed_and_independent_of_other_axes(
     tmp_path: Path,
 ) -> None:
