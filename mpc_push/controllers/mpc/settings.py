@@ -137,7 +137,7 @@ class MpcSettings(_Frozen):
               accept_inaccurate: true
             plan_fresh_steps: 5        # [steps]
             delay_compensation: 0      # [control periods] known sensor delay to predict across
-            adaptive: {}               # identified mass, robust interval, offset-free, least squeeze (adaptive_settings.py)
+            adaptive: {}               # all off (mass, robust, disturbance, least squeeze)
             estimator: null            # Kalman estimate instead of the raw measurement (docs/estimation.md)
     """
 
