@@ -140,6 +140,7 @@ def run(file: Path, controllers: Sequence[str], out: Path, overrides: Sequence[s
             click.echo(f"{name}: run failed: {res.log.failure}", err=True)
         click.echo(f"wrote {path}")
     _print_summary(sc.name, results)
+    _exit_if_all_failed(results, sc.name)
 
 
 @main.command()
@@ -202,6 +203,7 @@ def compare(
                 f"(scenario has: {', '.join(sc.controllers)})"
             )
     t_all = time.perf_counter()
+    failed_names: list[str] = []  # scenarios in which no controller finished
     for i, (f, sc) in enumerate(scenarios, 1):
         names = wanted or list(sc.controllers)
         t0 = time.perf_counter()
@@ -238,7 +240,27 @@ def compare(
             f"{sum(r.metrics['duration'] for r in results):.3g} s simulated)"
         )
         _print_comparison(cmp)
+        if results and all(r.log.failure for r in results):
+            failed_names.append(sc.name)
     click.echo(f"total {time.perf_counter() - t_all:.2f} s")
+    if failed_names:
+        click.echo(
+            f"mpc-push: every controller of {', '.join(failed_names)} failed (see the messages above); "
+            "the results written say where each run ended",
+            err=True,
+        )
+        sys.exit(1)
+
+
+def _exit_if_all_failed(results: Sequence[Any], scenario: str) -> None:
+    """Exit 1 when no controller finished its run (a table of n/a is not a success)."""
+    if results and all(r.log.failure for r in results):
+        click.echo(
+            f"mpc-push: every controller of {scenario} failed (see the messages above); "
+            "the results written say where each run ended",
+            err=True,
+        )
+        sys.exit(1)
 
 
 def _print_comparison(cmp: Any) -> None:

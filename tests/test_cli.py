@@ -266,3 +266,14 @@ def test_compare_over_several_files_shows_progress(tmp_path: Path) -> None:
     assert res.exit_code == 0, res.output
     assert "[file 1/2] paper_nominal: running paper-actual (1/1)" in res.output
     assert "[file 2/2] transport_min_jerk: writing report" in res.output
+
+
+@pytest.mark.parametrize("command", ["run", "compare"])
+def test_a_scenario_whose_controllers_all_fail_exits_1(tmp_path: Path, command: str) -> None:
+    """A table of n/a with exit 0 read as success; now exit 1 with one line saying so."""
+    args = [command, str(NOMINAL), "--out", str(tmp_path / "out"), "--set", "duration=0.05"]
+    args += ["--set", "controllers={a: {type: paper, force_pole: -1.0e300}}"]
+    res = CliRunner().invoke(main, args)
+    assert res.exit_code == 1, res.output
+    assert "every controller of paper_nominal failed" in res.output
+    assert "Traceback" not in res.output

@@ -580,3 +580,28 @@ def test_cli_sweep_writes_the_summary_and_bad_input_exits_2(tmp_path: Path) -> N
     assert "Traceback" not in res.output
     res = runner.invoke(main, ["sweep", str(path), "--workers", "1", "--scheduler", "tcp://x:1"])
     assert res.exit_code == 2 and "not both" in res.output
+
+
+def test_worker_count_is_capped_by_the_runs_and_the_cores(monkeypatch) -> None:
+    """`--workers 40` on a 2-run sweep started 40 warm workers (~2.9 GB); now at most one per run and core."""
+    import mpc_push.experiments.executors as ex
+
+    monkeypatch.setattr(ex, "default_workers", lambda: 2)
+    assert ex.capped_workers(None, 100) == (2, None)
+    assert ex.capped_workers(None, 1) == (1, None)
+    n, why = ex.capped_workers(40, 2)
+    assert n == 2 and why == "--workers 40 capped to 2 (2 run(s) to compute, 2 core(s))"
+    n, why = ex.capped_workers(40, 1000)
+    assert n == 2 and "2 core(s)" in why
+    assert ex.capped_workers(1, 1000) == (1, None)
+
+
+def test_cli_says_when_it_caps_the_workers(tmp_path: Path) -> None:
+    path = write_sweep(
+        tmp_path,
+        "controllers: [paper-desired]\noverrides: [duration=0.05]\naxes:\n"
+        "  - key: initial.position_error\n    values: [0.5]\n",
+    )
+    res = CliRunner().invoke(main, ["sweep", str(path), "--out", str(tmp_path / "out"), "--workers", "40"])
+    assert res.exit_code == 0, res.output
+    assert "--workers 40 capped to 1 (1 run(s) to compute" in res.output

@@ -147,6 +147,21 @@ def default_workers() -> int:
         return max(1, os.cpu_count() or 1)
 
 
+def capped_workers(requested: int | None, runs: int) -> tuple[int, str | None]:
+    """Local worker processes for ``runs`` runs: at most one per run and one per core.
+
+    Each worker is a warm interpreter holding the package (hundreds of MB): a
+    ``--workers 40`` on a 2-run sweep started 40 of them.  Returns the count and,
+    when a request was lowered, the one-line reason to show the user.
+    """
+    cores = default_workers()
+    wanted = requested if requested is not None else cores
+    n = max(1, min(wanted, cores, max(runs, 1)))
+    if requested is not None and n < requested:
+        return n, f"--workers {requested} capped to {n} ({runs} run(s) to compute, {cores} core(s))"
+    return n, None
+
+
 def _lost(exc: BaseException) -> dict[str, Any]:
     """An outcome for a run the executor could not complete (not stored: retried next time)."""
     return {

@@ -43,6 +43,7 @@ from mpc_push.experiments.executors import (
     CodeIdentityError,
     Notify,
     SweepError,
+    capped_workers,
     default_workers,
     execute_run,
     local_pool,
@@ -391,7 +392,9 @@ def _stream(
         return run_dask(
             todo, scheduler, code_id=code_id, max_in_flight=max_in_flight, notify=notify
         ), f"dask {scheduler}"
-    n_workers = workers or default_workers()
+    n_workers, capped = capped_workers(workers, len(todo))
+    if capped is not None and notify is not None:
+        notify(capped)
     return run_local(todo, n_workers, code_id=code_id, max_in_flight=max_in_flight), f"local x{n_workers}"
 
 

@@ -126,11 +126,13 @@ MASS_SETTLED_FRACTION = 0.05
 def effort_u2(log: RunLog) -> float:
     """``int (u1^2 + u2^2) dt`` over the log [N^2/s]: ``u`` is held over each period, so the sum is exact.
 
-    Rows without a command (a failed run's last row) are left out.
+    Rows without a command (nan: a failed run's last row) are left out; a
+    command too large to square gives ``inf`` (a diverged run), not a smaller sum.
     """
     c = log.columns
-    u2 = c["u1"] ** 2 + c["u2"] ** 2
-    return float(np.sum(u2[np.isfinite(u2)]) * log.dt)
+    with np.errstate(over="ignore"):
+        u2 = c["u1"] ** 2 + c["u2"] ** 2
+    return float(np.sum(u2[~np.isnan(u2)]) * log.dt)
 
 
 def estimation_metrics(log: RunLog, true_mass: float | None) -> dict[str, float]:
