@@ -312,14 +312,17 @@ class Controller(ABC):
             return self.params
         return self.params.replace(mo=e.mo)
 
-    def mass_to_adopt(self, t: float) -> float | None:
+    def mass_to_adopt(
+        self, t: float, fraction: float = MASS_UPDATE_FRACTION, stds: float = MASS_UPDATE_STDS
+    ) -> float | None:
         """The identified mass [kg] if it is time to adopt it, else ``None``.
 
         It is time when the estimate differs from the mass in use
-        (:attr:`model_in_use`) by more than :data:`MASS_UPDATE_FRACTION` of it
-        and by more than :data:`MASS_UPDATE_STDS` of its standard deviation
-        (so noise is not adopted), at least :data:`MASS_UPDATE_INTERVAL` after
-        the last adoption.
+        (:attr:`model_in_use`) by more than ``fraction`` of it and by more
+        than ``stds`` of its standard deviation (so noise is not adopted), at
+        least :data:`MASS_UPDATE_INTERVAL` after the last :meth:`adopt_mass`.
+        The defaults are the paper controller's rule; the adaptive MPC passes
+        its ``adaptive.mass_update_fraction`` / ``mass_update_stds``.
         """
         est, e = self.estimator, self.estimate
         if est is None or est.identifier is None or e is None or t - self._adopted_at < MASS_UPDATE_INTERVAL:
@@ -327,7 +330,7 @@ class Controller(ABC):
         mo_hat, mo_used = e.mo, self.model_in_use.mo
         if not (math.isfinite(mo_hat) and math.isfinite(e.mo_std)):
             return None
-        if abs(mo_hat - mo_used) > max(MASS_UPDATE_FRACTION * mo_used, MASS_UPDATE_STDS * e.mo_std):
+        if abs(mo_hat - mo_used) > max(fraction * mo_used, stds * e.mo_std):
             return float(mo_hat)
         return None
 

@@ -14,13 +14,13 @@ which already uses it for ``x = [x_o, v_o, tau1, tau2]``.
 ``x0`` rows' ``Mx``, the rate and force rows), the ``-F2 = z4 - m_o z3``
 rows, the robust mass rows and the reference (eq. 21's
 ``F1_d = F_I_d + m_o max(a_d, 0)``, and ``v_ref``, ``d`` of the sampled
-model).  The rule (:meth:`Adaptation.mass_due`): adopt the identified
+model).  The rule (:meth:`~mpc_push.controllers.base.Controller.mass_to_adopt`
+with the adaptive settings' thresholds): adopt the identified
 ``m_hat`` when ``|m_hat - m_used| > max(mass_update_fraction m_used,
 mass_update_stds mo_std)``, at most every 50 ms
 (:data:`~mpc_push.controllers.base.MASS_UPDATE_INTERVAL`); the defaults, 2 %
-and 2 std, are the base class's rule for the paper controller
-(:meth:`~mpc_push.controllers.base.Controller.mass_to_adopt`), so neither
-chases identification noise.  A mass left off by ``delta`` lands in the
+and 2 std, are the paper controller's, so neither chases identification
+noise; both share the base class's rate limit.  A mass left off by ``delta`` lands in the
 filter's disturbance as ``delta a(t)``, which the filter follows with a lag:
 measured, the steady position error grows about linearly with it (2e-5 m at
 ``delta = 0.0035`` kg on the 0.25-4x grid), which is why the shipped preset
@@ -163,7 +163,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from mpc_push.controllers.base import MASS_UPDATE_INTERVAL, Array
+from mpc_push.controllers.base import Array
 from mpc_push.controllers.mpc.adaptive_settings import AdaptiveSettings
 from mpc_push.controllers.mpc.preview import BoundBlock
 from mpc_push.controllers.mpc.problem import MpcProblem, mass_interval_cases
@@ -373,7 +373,6 @@ class Adaptation:
         self.force = 0.0
         self.alarm = False
         self._narrowed_at = -math.inf
-        self._adopted_at = -math.inf
 
     def clear(self) -> None:
         """A new run."""
@@ -382,7 +381,6 @@ class Adaptation:
         self.force = 0.0
         self.alarm = False
         self._narrowed_at = -math.inf
-        self._adopted_at = -math.inf
 
     def cases(self, params: Params, interval: tuple[float, float]) -> tuple[tuple[float, float], ...]:
         """The mass cases of the force rows for ``params`` and ``interval``."""
@@ -393,21 +391,8 @@ class Adaptation:
         self.interval = start_interval(self.settings, params, estimate)
         return self.cases(params, self.interval)
 
-    def mass_due(self, t: float, m_used: float, estimate: Estimate) -> float | None:
-        """The identified mass [kg] if it is to be adopted now (module notes, 1.), else ``None``."""
-        s = self.settings
-        mo_hat, mo_std = estimate.mo, estimate.mo_std
-        if t - self._adopted_at < MASS_UPDATE_INTERVAL or not (
-            math.isfinite(mo_hat) and math.isfinite(mo_std)
-        ):
-            return None
-        if abs(mo_hat - m_used) > max(s.mass_update_fraction * m_used, s.mass_update_stds * mo_std):
-            return float(mo_hat)
-        return None
-
     def adopted(self, t: float) -> None:
-        """A mass was adopted at ``t`` (the rate limit of :meth:`mass_due` counts from here)."""
-        self._adopted_at = float(t)
+        """A mass was adopted at ``t`` (counted; the rate limit is the base class's)."""
         self.stats.adoptions += 1
 
     def see_alarm(self, estimate: Estimate) -> None:

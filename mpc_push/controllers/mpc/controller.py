@@ -146,7 +146,7 @@ class MpcController(MpcBase[tuple[Array, Array]]):
         if e is not None:
             ad.see_alarm(e)
         if e is not None and (s.mass or s.robust):
-            mo = ad.mass_due(t, self.model_in_use.mo, e) if s.mass else None
+            mo = self.mass_to_adopt(t, s.mass_update_fraction, s.mass_update_stds) if s.mass else None
             if mo is not None:
                 self.use_object_mass(t, mo)
             elif ad.interval_due(t, self.model_in_use.mo, e, False):
