@@ -471,8 +471,8 @@ def _provenance(sweep: Sweep, runs: Sequence[SweepRun], commits: Sequence[str]) 
         "- Runs computed at git commit(s): " + (", ".join(code(c) for c in commits) or "unknown") + "; "
         f"report written at {code(now or 'unknown (not a git checkout)')}.",
         "- Versions: " + escape(", ".join(f"{k} {val}" for k, val in v.items())) + ".",
-        "- Every run: `runs.csv` (one row per run) and `runs/<hash>.json` (metrics and the resolved "
-        "scenario). Per grid point: `summary.csv`.",
+        "- Every run: `runs.csv` (one row per run) and `runs.sqlite` (metrics, status, code identity "
+        "and the resolved scenario of each run; docs/sweeps.md). Per grid point: `summary.csv`.",
     ]
     return lines
 
