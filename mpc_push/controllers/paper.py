@@ -6,11 +6,34 @@
 * motion: ``v1 = x_d''' + k2 (x_d'' - z3) + k1 (x_d' - z2) + k0 (x_d - z1)``
   with ``s^3 + k2 s^2 + k1 s + k0 = (s - p1)(s - p2)(s - p3)``;
 * force: ``v2 = [F1_d'] + k_f (F1_d - z4)`` with ``k_f = -p_f``; the
-  bracketed planner feedforward is optional.
+  bracketed planner feedforward (``feedforward``, on by default) is our
+  addition: the paper only places the pole of ``z4' = v2`` (eqs. 18-19),
+  ``v2 = k_f (F1_d - z4)`` (``docs/paper_fidelity.md``).
 
 It runs sampled: ``u`` is computed at the sample instant and held over the
 period.  ``z3`` (the acceleration) and ``z4 = F1`` come from the model and the
 controller's own ``tau``; nothing of the plant's internals is used.
+
+The ``actual`` planner (eq. 21 on "the actual motion") reads the acceleration
+one of two ways (``acceleration``; both legitimate readings of the paper,
+``docs/paper_fidelity.md``):
+
+* ``model`` (default): ``a = z3``, the acceleration the in-contact model
+  implies for the state and the controller's own ``tau``, with rate ``v1``
+  (the jerk the motion loop commands).  Exact when the model is.
+* ``measured``: what a robot gets from its velocity sensor,
+  :class:`SampledAcceleration`: the backward difference of the sensed
+  velocity over one control period, ``a[k] = (v[k] - v[k-1]) / dt`` (the
+  mean acceleration over the last period, so it lags ``z3`` by about half a
+  period), optionally low-passed (``acceleration_filter``, a first-order
+  time constant), with rate the backward difference of that signal,
+  ``(a[k] - a[k-1]) / dt``, so the sampled secant of
+  :func:`~mpc_push.core.planner.plan_F1` extrapolates the very signal the
+  planner uses.  Until the samples exist (the first step has no difference,
+  the second no rate) the model's ``z3`` / ``v1`` stand in.  "Sensed
+  velocity" is the velocity the law acts on: the raw measurement, the
+  delay-compensated prediction with ``delay_compensation``, the estimate's
+  with an estimator.
 
 With an estimator (``estimator:`` in the settings; ``docs/estimation.md``)
 two things change, both through the base class
@@ -40,7 +63,7 @@ import math
 from typing import Annotated, Literal
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from mpc_push.controllers.base import Array, Controller, Measurement
 from mpc_push.core.model import Params
@@ -59,13 +82,31 @@ class PaperSettings(BaseModel):
     type: Literal["paper"] = "paper"
     planner: Literal["desired", "actual"] = Field(
         "desired",
-        description="eq. 21 with the reference ('desired') or the model-state ('actual') acceleration",
+        description="eq. 21 with the reference ('desired') or the actual acceleration ('actual', "
+        "read as set by 'acceleration')",
+    )
+    acceleration: Literal["model", "measured"] = Field(
+        "model",
+        description="the 'actual' planner's acceleration: 'model' = z3, implied by the model state; "
+        "'measured' = the backward difference of the sensed velocity over one control period "
+        "(docs/paper_fidelity.md); only with planner: actual",
+    )
+    acceleration_filter: float = Field(
+        0.0,
+        ge=0.0,
+        le=1.0,
+        allow_inf_nan=False,
+        description="time constant [s] of a first-order low-pass on the measured acceleration; "
+        "0 = none; only with acceleration: measured",
     )
     motion_poles: tuple[NegativeFloat, NegativeFloat, NegativeFloat] = Field(
         (-20.0, -20.0, -20.0), description="closed-loop poles of the motion loop [1/s], real, < 0"
     )
     force_pole: NegativeFloat = Field(-50.0, description="closed-loop pole of the force loop [1/s], < 0")
-    feedforward: bool = Field(True, description="feed the planner's dF1_d/dt forward in the force loop")
+    feedforward: bool = Field(
+        True,
+        description="feed the planner's dF1_d/dt forward in the force loop (our addition; the paper: false)",
+    )
     delay_compensation: int = Field(
         0,
         ge=0,
@@ -83,6 +124,60 @@ class PaperSettings(BaseModel):
         description="act on a Kalman estimate (state, delay, identified mass) instead of the raw "
         "measurement; null = the raw measurement (docs/estimation.md)",
     )
+
+    @model_validator(mode="after")
+    def _acceleration_for_the_actual_planner(self) -> PaperSettings:
+        # The desired planner reads the reference's acceleration: a source for the actual one
+        # there would be silently ignored, so it is refused.
+        if self.acceleration == "measured" and self.planner != "actual":
+            raise ValueError("acceleration: measured applies to planner: actual only (got planner: desired)")
+        if self.acceleration_filter > 0.0 and self.acceleration != "measured":
+            raise ValueError(
+                f"acceleration_filter ({self.acceleration_filter}) applies to acceleration: measured only"
+            )
+        return self
+
+
+class SampledAcceleration:
+    """The acceleration a robot gets from its sampled velocity, and that signal's rate.
+
+    ``a[k] = (v[k] - v[k-1]) / dt`` (the mean acceleration over the last
+    period), low-passed when ``time_constant > 0``:
+    ``a_f[k] = a_f[k-1] + alpha (a[k] - a_f[k-1])`` with
+    ``alpha = 1 - exp(-dt / time_constant)`` (exact for an input held over the
+    period), started at the first difference.  The rate is the backward
+    difference of the returned signal, ``(a_f[k] - a_f[k-1]) / dt``.  What is
+    not yet available is ``nan``: the acceleration at the first sample, the
+    rate at the first two.
+
+    Parameters
+    ----------
+    dt : float
+        Sample period [s].
+    time_constant : float
+        Low-pass time constant [s]; 0 = none.
+    """
+
+    def __init__(self, dt: float, time_constant: float = 0.0) -> None:
+        self.dt = float(dt)
+        self.alpha = 1.0 - math.exp(-self.dt / time_constant) if time_constant > 0.0 else 1.0
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget every sample."""
+        self._v_prev = math.nan
+        self._a_prev = math.nan
+
+    def update(self, v: float) -> tuple[float, float]:
+        """Take the velocity sample ``v`` [m/s]; return ``(a [m/s^2], rate [m/s^3])`` (``nan``: not yet)."""
+        v_prev, a_prev = self._v_prev, self._a_prev
+        self._v_prev = v
+        if math.isnan(v_prev):
+            return math.nan, math.nan
+        a_raw = (v - v_prev) / self.dt
+        a = a_raw if math.isnan(a_prev) else a_prev + self.alpha * (a_raw - a_prev)
+        self._a_prev = a
+        return a, (a - a_prev) / self.dt
 
 
 def motion_gains(poles: tuple[float, float, float]) -> tuple[float, float, float]:
@@ -102,13 +197,23 @@ class PaperController(Controller):
         self._k0, self._k1, self._k2 = motion_gains(self.settings.motion_poles)
         self._kf = -self.settings.force_pole
         self.set_delay_compensation(self.settings.delay_compensation)
+        #: the measured acceleration (``acceleration: measured``; None with the model's)
+        self.sampled_acceleration: SampledAcceleration | None = None
+        if self.settings.acceleration == "measured":
+            self.sampled_acceleration = SampledAcceleration(self.dt, self.settings.acceleration_filter)
 
-    def law(self, t: float, x: Array, measurement: Measurement) -> tuple[Array, dict[str, float]]:
+    def law(
+        self,
+        t: float,
+        x: Array,
+        measurement: Measurement,
+        acceleration: tuple[float, float] = (math.nan, math.nan),
+    ) -> tuple[Array, dict[str, float]]:
         """Evaluate the control law (eq. 15-21) at time ``t`` for the model state ``x``.
 
         It reads only the controller's constants (model in use, gains, task,
-        settings) and changes nothing; ``tau`` is taken from ``x``.  So another controller
-        may evaluate it for any state, e.g. one it predicted (the MPC's
+        settings) and its arguments, and changes nothing; ``tau`` is taken from ``x``.  So another
+        controller may evaluate it for any state, e.g. one it predicted (the MPC's
         fallback does).  :meth:`step` applies it to the measured state.
 
         Parameters
@@ -119,6 +224,11 @@ class PaperController(Controller):
             Model state ``[x_o, v_o, tau1, tau2]``.
         measurement : Measurement
             Only its ``F1`` is used, with ``force_feedback: measured`` (when finite).
+        acceleration : (float, float)
+            The ``actual`` planner's acceleration [m/s^2] and its rate [m/s^3]
+            (``acceleration: measured``: what :class:`SampledAcceleration`
+            returned); each ``nan`` is replaced by the model's, ``z3`` and
+            ``v1``.  Ignored by the ``desired`` planner.
 
         Returns
         -------
@@ -137,8 +247,10 @@ class PaperController(Controller):
         v1 = jd + self._k2 * (ad - z3) + self._k1 * (vd - z2) + self._k0 * (xd - z1)
         if s.planner == "desired":
             plan = plan_F1(ad, jd, FId, dFId, mo, self.dt)
-        else:  # the acceleration the model state implies, and its commanded rate v1
-            plan = plan_F1(z3, v1, FId, dFId, mo, self.dt)
+        else:  # the measured acceleration where given, else the model state's z3 and its commanded rate v1
+            a, rate = acceleration
+            a = z3 if math.isnan(a) else a
+            plan = plan_F1(a, v1 if math.isnan(rate) else rate, FId, dFId, mo, self.dt)
         F1 = z4
         if s.force_feedback == "measured" and math.isfinite(measurement.F1):
             F1 = measurement.F1
@@ -150,4 +262,11 @@ class PaperController(Controller):
         mo = self.mass_to_adopt(t)  # None without an estimator that identifies the mass
         if mo is not None:
             self.adopt_mass(t, mo)
-        return self.law(t, x, measurement)
+        sampled = self.sampled_acceleration
+        if sampled is None:
+            return self.law(t, x, measurement)
+        return self.law(t, x, measurement, sampled.update(float(x[1])))
+
+    def _reset(self, t0: float, measurement: Measurement) -> None:
+        if self.sampled_acceleration is not None:
+            self.sampled_acceleration.reset()

@@ -4,8 +4,14 @@
 pushes hard, the other keeps ``F_I_d``.  With ``F1 = F1_d`` exactly,
 ``F2 = m_o a - F1_d = -F_I_d - m_o max(-a, 0)``.
 
-``desired`` uses the reference acceleration ``a = x_d''``; ``actual`` uses the
-acceleration implied by the measured state (section 4).
+``desired`` uses the reference acceleration ``a = x_d''``; ``actual`` uses "the
+actual motion" (section 4), which the paper does not pin down.  The paper
+controller reads it either as the acceleration the model implies for the
+measured state (``z3``) or as a measured acceleration, the backward
+difference of the sensed velocity (``acceleration: model | measured`` in
+:mod:`mpc_push.controllers.paper`; the argument and the numbers of both in
+``docs/paper_fidelity.md``).  Either way :func:`plan_F1` takes the
+acceleration and its rate; the rate goes only into ``dF1_d/dt``.
 """
 
 from __future__ import annotations
