@@ -14,7 +14,7 @@ imported when first asked for.  The modules, one concept each:
 ``preview``            the reference preview and the bound table of a block of steps
 ``solver``             the OSQP session: update, solve, warm start
 ``status``             status codes, acceptance, solution validity, fallback kinds
-``projection``         the first-move projection onto the push-only half-planes
+``projection``         the first-move projection onto the push-only half-planes and the limits
 ``stats``              per-step statistics and the run metrics
 ``policy``             the step around the QP shared by both controllers: fallback chain
 ``adaptive``           the adaptive MPC: identified mass, robust interval, offset-free, least squeeze

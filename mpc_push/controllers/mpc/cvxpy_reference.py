@@ -128,7 +128,10 @@ class ReferenceMpc:
         self._z, self._v, self._s = z, v, slack
 
         push_min = np.full(N, c.F_min)
-        push_min[0] += c.back_off
+        if c.terminal == "rest":  # the back-off at every step (problem.py, terminal set)
+            push_min += c.back_off
+        else:
+            push_min[0] += c.back_off
         cons = [z[0] == self.z0]
         for k in range(N):
             cons.append(z[k + 1] == Az @ z[k] + Bz @ v[k])
@@ -157,6 +160,8 @@ class ReferenceMpc:
         if c.rate_max is not None:
             u = z[:-1] @ (K @ Ti).T + v @ beta.T
             cons.append(cp.abs(u) <= c.rate_max)
+        if c.terminal == "rest":  # the object at rest at step N: x_o' = x_o'' = 0
+            cons.append(z[N, 1:3] == 0.0)
 
         ez = z - self.z_ref
         ev = v - self.v_ref

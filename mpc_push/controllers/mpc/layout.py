@@ -106,12 +106,15 @@ class RowLayout:
         Whether the actuator force and rate limit rows exist.
     n_mass : int
         Mass cases the force rows are written for: 1 (the model's) or 2 (``m_o +- D``).
+    has_terminal : bool
+        Whether the terminal rows (``constraints.terminal: rest``) exist.
     """
 
     N: int
     has_tau: bool
     has_rate: bool
     n_mass: int = 1
+    has_terminal: bool = False
 
     @property
     def _r(self) -> int:
@@ -176,6 +179,12 @@ class RowLayout:
         return slice(a, a + (2 * self.N if self.has_tau else 0))
 
     @property
+    def terminal(self) -> slice:
+        """``x_o' = 0``, ``x_o'' = 0`` at ``k = N``: ``e~2_N``, ``e~3_N`` (empty without a terminal set)."""
+        a = self.tau.stop
+        return slice(a, a + (2 if self.has_terminal else 0))
+
+    @property
     def m(self) -> int:
         """Number of rows."""
-        return self.tau.stop
+        return self.terminal.stop

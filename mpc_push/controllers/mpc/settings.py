@@ -78,6 +78,11 @@ class MpcConstraints(_Frozen):
         description="the true object mass may differ from the model's by up to +- this [kg], "
         "< m_o; > 0 writes the push-only and grip rows for both extremes (robust); 0 = trust the model",
     )
+    terminal: Literal["none", "rest"] = Field(
+        "none",
+        description="terminal set: none, or rest (object at rest at step N, back_off at every step): "
+        "recursive feasibility with tau_max/rate_max, at a small feasible set (docs/mpc_guarantees.md)",
+    )
 
 
 class MpcSolverSettings(_Frozen):
@@ -124,6 +129,7 @@ class MpcSettings(_Frozen):
               tau_max: null            # [N] |tau_i| limit, null = none
               rate_max: null           # [N/s] |u_i| limit, null = none
               mass_uncertainty: 0.0    # [kg] robust rows for m_o +- this; 0 = trust the model
+              terminal: none           # none | rest (docs/mpc_guarantees.md)
             solver:
               eps_abs: 1.0e-3          # scaled units
               eps_rel: 1.0e-3
