@@ -13,8 +13,17 @@ paper's initial-error task (0.1 m behind, 0.5 m/s slow, F_I_d = 5 N, sine of
 * a cvxpy re-solve of the same QP (``mpc_push/controllers/mpc/cvxpy_reference.py``,
   ``ReferenceMpc``, DPP, built once; what ``type: mpc-cvxpy`` solves each step) with
   Clarabel on the N = 20 loop's states, and with OSQP on a subset;
-* at N = 20: where the time goes (OSQP C / osqp-python wrapper / our code /
-  base class) and what the settings and alternatives tried cost.
+* at N = 20, in the same interleaved repetitions: the session through
+  osqp-python's public ``update``/``solve`` (the path before issue 15; the
+  product drives the extension object, ``mpc_push/controllers/mpc/solver.py``)
+  and the MPC acting on the Kalman estimate (``estimator:``, its
+  ``Estimator.update`` timed apart);
+* at N = 20: where the time goes (OSQP's own time / the session around it /
+  the MPC's policy code / the base class) and what the settings and
+  alternatives tried cost.
+
+Every MPC row also gives its median over OSQP's own median ``info.run_time``
+in the same run, and the paper-step ratio.
 
 The plant is the in-contact x-model (``discrete_x_model``): the MPC predicts it
 exactly, and a controller's work does not depend on who integrates the plant.
@@ -36,7 +45,6 @@ import subprocess
 import sys
 import time
 from pathlib import Path
-from types import SimpleNamespace
 
 import numpy as np
 
@@ -59,6 +67,23 @@ DT = 1e-3
 TASK = Task(SineTrajectory(amplitude=1.0, frequency=0.5), 5.0)
 DX, DV = -0.1, -0.5  # the shipped initial-error scenario
 TARGET_MEDIAN_US, TARGET_P99_US, TARGET_CVXPY_RATIO = 50.0, 300.0, 20.0
+#: issue 15's goals at N = 20: median, p99, with the estimator on; the paper step
+GOAL_MEDIAN_US, GOAL_P99_US, GOAL_EST_MEDIAN_US, GOAL_PAPER_US = 25.0, 80.0, 30.0, 4.0
+#: the estimator's noise levels in the estimator row (sensor_noise.yaml's sensors; the
+#: loop itself feeds exact measurements: what is timed is the estimator's work)
+NOISE = {"position": 5e-3, "velocity": 5e-2, "force": None}
+
+
+def timed_call(fn, out: list[float]):
+    """``fn`` with each call's wall time appended to ``out`` [us]."""
+
+    def wrapped(*args, **kwargs):
+        t0 = time.perf_counter()
+        r = fn(*args, **kwargs)
+        out.append((time.perf_counter() - t0) * 1e6)
+        return r
+
+    return wrapped
 
 
 def pct(a, q: float) -> float:
@@ -126,30 +151,37 @@ def mpc(**kw) -> MpcController:
     return MpcController(P, TASK, DT, MpcSettings.model_validate(kw))
 
 
-class _RawBinding:
-    """osqp-python's extension object driven directly (private ``_solver``): what the
-    public wrapper's ``update``/``solve`` cost.  Measured, not used by the product."""
+class _PublicApi:
+    """An ``osqp.OSQP`` seen through its public methods only: the session then calls
+    ``update``/``solve`` (osqp-python's wrappers) instead of the extension object,
+    the path of the MPC before issue 15.  Measured, not used by the product."""
 
     def __init__(self, prob) -> None:
         self._prob = prob
-        self._s = prob._solver
 
-    def setup(self, *args, **kwargs):  # a reset re-creates the solver
-        self._prob.setup(*args, **kwargs)
-        self._s = self._prob._solver
+    def __getattr__(self, name):
+        return getattr(self._prob, name)
 
-    def update(self, l, u):  # noqa: E741 - OSQP's names
-        np.minimum(u, 1e30, out=u)  # the wrapper's clamp, in place
-        np.maximum(l, -1e30, out=l)
-        self._s.update_data_vec(q=None, l=l, u=u)
 
-    def solve(self, raise_error):
-        self._s.solve()
-        sol = self._s.solution
-        return SimpleNamespace(x=sol.x, y=sol.y, info=self._s.info)
+def public_api(c: MpcController) -> MpcController:
+    c.solver.prob = _PublicApi(c.solver.prob)
+    return c
 
-    def warm_start(self, x, y):
-        self._s.warm_start(x, y)
+
+class _TimedSession:
+    """The controller's OSQP session with its ``solve`` timed (everything else delegated)."""
+
+    def __init__(self, session, out: list[float]) -> None:
+        self._s, self._out = session, out
+
+    def solve(self, *args, **kwargs):
+        t0 = time.perf_counter()
+        r = self._s.solve(*args, **kwargs)
+        self._out.append((time.perf_counter() - t0) * 1e6)
+        return r
+
+    def __getattr__(self, name):
+        return getattr(self._s, name)
 
 
 def accuracy(run: dict, shadow: MpcController, stride: int = 10) -> dict[str, float]:
@@ -181,11 +213,19 @@ def main(argv: list[str] | None = None) -> int:
 
     # -- 1. the step at N = 10, 20, 50 and the paper controller, interleaved reps
     ctrls = {f"mpc_N{N}": mpc(horizon=N) for N in (10, 20, 50)}
+    ctrls["mpc_N20_public"] = public_api(mpc(horizon=20))
+    ctrls["mpc_N20_est"] = mpc(horizon=20, estimator={"noise": NOISE})
     ctrls["paper"] = PaperController(P, TASK, DT)
+    est_ctrl = ctrls["mpc_N20_est"]
+    est_ctrl.reset(0.0, Measurement(0.0, 0.0), [0.0, 0.0])  # builds its estimator
+    est_update = est_ctrl.estimator.update
     reps: dict[str, list[dict]] = {k: [] for k in ctrls}
     runs: dict[str, dict] = {}
     for _ in range(args.reps):
         for name, c in ctrls.items():
+            est_us: list[float] = []
+            if c is est_ctrl:  # the estimator's update timed apart
+                c.estimator.update = timed_call(est_update, est_us)
             run = closed_loop(c, args.steps)
             m = c.metrics()
             rec = {
@@ -193,6 +233,8 @@ def main(argv: list[str] | None = None) -> int:
                 "step_cpu": summary(run["step_cpu_us"]),
                 "compute": summary(run["compute_us"]),
             }
+            if est_us:
+                rec["estimator_update"] = summary(est_us)
             if name != "paper":
                 rec["osqp"] = {q: m[f"osqp_run_time_us_{q}"] for q in ("p50", "p90", "p99", "max")}
                 rec["iterations"] = {"p50": m["iterations_p50"], "max": m["iterations_max"]}
@@ -213,6 +255,12 @@ def main(argv: list[str] | None = None) -> int:
         err = np.abs(np.array(runs[name]["err"]))
         out["max_abs_position_error_after_0.5s_m"] = float(err[int(0.5 / DT) :].max())
         table[name] = out
+    # the two OSQP paths give the same closed loop: the same moves, bit for bit
+    u_direct, u_public = np.array(runs["mpc_N20"]["u"]), np.array(runs["mpc_N20_public"]["u"])
+    same_path = {
+        "max_abs_du_direct_vs_public": float(np.max(np.abs(u_direct - u_public))),
+        "steps": len(u_direct),
+    }
 
     phase("step timing done", clock)
 
@@ -249,34 +297,19 @@ def main(argv: list[str] | None = None) -> int:
 
     phase("cvxpy re-solves done", clock)
 
-    # -- 3. where the time goes at N = 20 (wrapper timed by wrapping its two calls)
+    # -- 3. where the time goes at N = 20 (the session's solve timed from outside)
     c = mpc()
-    upd, sol, rt = [], [], []
-    prob = c.solver.prob
-    pu, ps = prob.update, prob.solve
-
-    def t_update(**kw):
-        t0 = time.perf_counter()
-        pu(**kw)
-        upd.append((time.perf_counter() - t0) * 1e6)
-
-    def t_solve(raise_error):
-        t0 = time.perf_counter()
-        r = ps(raise_error=raise_error)
-        sol.append((time.perf_counter() - t0) * 1e6)
-        rt.append(r.info.run_time * 1e6)
-        return r
-
-    prob.update, prob.solve = t_update, t_solve
+    session_us: list[float] = []
+    c.solver = _TimedSession(c.solver, session_us)
     run = closed_loop(c, args.steps)
+    m = c.metrics()
     step50, comp50 = pct(run["step_us"], 50), pct(run["compute_us"], 50)
-    upd50, sol50, rt50 = pct(upd, 50), pct(sol, 50), pct(rt, 50)
+    sess50, rt50 = pct(session_us, 50), m["osqp_run_time_us_p50"]
     breakdown = {
         "step_p50_us": step50,
         "osqp_run_time_p50_us": rt50,
-        "wrapper_solve_minus_run_time_p50_us": sol50 - rt50,
-        "wrapper_update_p50_us": upd50,
-        "our_code_p50_us": comp50 - sol50 - upd50,
+        "session_beyond_run_time_p50_us": sess50 - rt50,
+        "policy_p50_us": comp50 - sess50,
         "base_class_p50_us": step50 - comp50,
     }
 
@@ -292,15 +325,15 @@ def main(argv: list[str] | None = None) -> int:
         "no warm start": {"solver": {"warm_start": False}},
         "fixed rho 0.1 (adaptive_rho off)": {"solver": {"adaptive_rho": False}},
         "rho 1.0": {"solver": {"rho": 1.0}},
-        "bypass osqp-python wrapper (private _solver)": {"_raw": True},
+        "osqp-python public update/solve (the path before issue 15)": {"_public": True},
     }
     tried = {}
     for label, kw in variants.items():
         kw = dict(kw)
-        raw = kw.pop("_raw", False)
+        public = kw.pop("_public", False)
         c = mpc(**kw)
-        if raw:
-            c.solver.prob = _RawBinding(c.solver.prob)
+        if public:
+            public_api(c)
         run = closed_loop(c, args.steps)
         m = c.metrics()
         acc = accuracy(run, shadow)
@@ -328,20 +361,27 @@ def main(argv: list[str] | None = None) -> int:
         "cvxpy_clarabel_over_mpc_N20_step": cvx["cvxpy_clarabel"]["p50"] / n20["step"]["p50"],
         "cvxpy_osqp_over_mpc_N20_step": cvx["cvxpy_osqp"]["p50"] / n20["step"]["p50"],
     }
-    for name in ("mpc_N10", "mpc_N50"):
+    for name in ("mpc_N10", "mpc_N50", "mpc_N20_public", "mpc_N20_est"):
         ratios[f"{name}_step_over_paper_step"] = table[name]["step"]["p50"] / base
+    for name in ("mpc_N10", "mpc_N20", "mpc_N50", "mpc_N20_public", "mpc_N20_est"):
+        ratios[f"{name}_step_over_osqp_run_time"] = table[name]["step"]["p50"] / table[name]["osqp"]["p50"]
     targets = {
         "median_le_50us_at_N20": n20["step"]["p50"] <= TARGET_MEDIAN_US,
         "p99_le_300us_at_N20": n20["step"]["p99"] <= TARGET_P99_US,
         "cpu_median_le_50us_at_N20": n20["step_cpu"]["p50"] <= TARGET_MEDIAN_US,
         "cpu_p99_le_300us_at_N20": n20["step_cpu"]["p99"] <= TARGET_P99_US,
         "ge_20x_faster_than_cvxpy": ratios["cvxpy_clarabel_over_mpc_N20_step"] >= TARGET_CVXPY_RATIO,
+        "issue15_median_le_25us_at_N20": n20["step"]["p50"] <= GOAL_MEDIAN_US,
+        "issue15_p99_le_80us_at_N20": n20["step"]["p99"] <= GOAL_P99_US,
+        "issue15_estimator_median_le_30us_at_N20": table["mpc_N20_est"]["step"]["p50"] <= GOAL_EST_MEDIAN_US,
+        "issue15_paper_step_le_4us": base <= GOAL_PAPER_US,
     }
     env = environment(load_before, time.perf_counter() - started, args)
     doc = {
         "table_us": table,
         "cvxpy_us": cvx,
         "ratios": ratios,
+        "same_moves_direct_vs_public_N20": same_path,
         "targets_met": targets,
         "breakdown_N20": breakdown,
         "tried_N20": tried,
@@ -404,25 +444,34 @@ def markdown(doc: dict) -> str:
         "machine adds; the medians of both agree when the machine is quiet).",
         "",
         "| what | median µs | p90 µs | p99 µs | max µs | best rep median µs | best rep p99 µs "
-        "| median / paper step |",
-        "|---|---:|---:|---:|---:|---:|---:|---:|",
+        "| median / paper step | median / OSQP run_time |",
+        "|---|---:|---:|---:|---:|---:|---:|---:|---:|",
     ]
 
-    def row(label, s):
+    def row(label, s, osqp=None):
+        over = f"{s['p50'] / osqp['p50']:.2f}" if osqp else ""
         lines.append(
             f"| {label} | {s['p50']:.1f} | {s['p90']:.1f} | {s['p99']:.1f} | {s['max']:.0f} "
             f"| {s.get('best_p50', math.nan):.1f} | {s.get('best_p99', math.nan):.1f} "
-            f"| {s['p50'] / base:.2f} |"
+            f"| {s['p50'] / base:.2f} | {over} |"
         )
 
     row("paper controller, step", t["paper"]["step"])
     row("paper controller, step, CPU time", t["paper"]["step_cpu"])
-    for N in (10, 20, 50):
-        k = f"mpc_N{N}"
-        row(f"MPC N={N}, step (whole Controller.step)", t[k]["step"])
-        row(f"MPC N={N}, step, CPU time (no preemption)", t[k]["step_cpu"])
-        row(f"MPC N={N}, compute (update+solve+map to u)", t[k]["compute"])
-        row(f"MPC N={N}, OSQP info.run_time", t[k]["osqp"])
+    for k, what in (
+        ("mpc_N10", "MPC N=10"),
+        ("mpc_N20", "MPC N=20"),
+        ("mpc_N50", "MPC N=50"),
+        ("mpc_N20_public", "MPC N=20 via osqp-python's public update/solve (before issue 15)"),
+        ("mpc_N20_est", "MPC N=20 on the Kalman estimate (estimator: on)"),
+    ):
+        o = t[k]["osqp"]
+        row(f"{what}, step (whole Controller.step)", t[k]["step"], o)
+        row(f"{what}, step, CPU time (no preemption)", t[k]["step_cpu"], o)
+        row(f"{what}, compute (update+solve+map to u)", t[k]["compute"], o)
+        row(f"{what}, OSQP info.run_time", o, o)
+        if "estimator_update" in t[k]:
+            row(f"{what}, of it Estimator.update", t[k]["estimator_update"], o)
     row(
         f"cvxpy re-solve, Clarabel ({cvx['cvxpy_clarabel']['solves']} states)",
         cvx["cvxpy_clarabel"],
@@ -440,6 +489,11 @@ def markdown(doc: dict) -> str:
         f"Ratios: MPC N=20 step / paper step = {r['mpc_N20_step_over_paper_step']:.1f}; "
         f"cvxpy (Clarabel) / MPC N=20 step = {r['cvxpy_clarabel_over_mpc_N20_step']:.0f}x; "
         f"cvxpy (OSQP) / MPC N=20 step = {r['cvxpy_osqp_over_mpc_N20_step']:.0f}x.",
+        "",
+        "The direct and the public OSQP path at N = 20: largest |u| difference over the "
+        f"{doc['same_moves_direct_vs_public_N20']['steps']} steps of the loop "
+        f"{doc['same_moves_direct_vs_public_N20']['max_abs_du_direct_vs_public']:.1e} N/s "
+        "(the same data reach OSQP).",
         "",
         "Targets at N = 20: "
         + ", ".join(f"{k}: {'yes' if v else 'NO'}" for k, v in doc["targets_met"].items()),
@@ -463,10 +517,12 @@ def markdown(doc: dict) -> str:
     b = doc["breakdown_N20"]
     for k, label in (
         ("osqp_run_time_p50_us", "OSQP itself (info.run_time)"),
-        ("wrapper_solve_minus_run_time_p50_us", "osqp-python solve() wrapper beyond run_time"),
-        ("wrapper_update_p50_us", "osqp-python update(l, u)"),
-        ("our_code_p50_us", "MPC code (bounds, checks, metrics, map to u, projection)"),
-        ("base_class_p50_us", "Controller.step bookkeeping (base class)"),
+        (
+            "session_beyond_run_time_p50_us",
+            "OSQP session beyond it (bounds, validation, the extension calls, classification)",
+        ),
+        ("policy_p50_us", "MPC policy (reader, plan statistics, projection, info)"),
+        ("base_class_p50_us", "Controller.step bookkeeping (base class, step timer)"),
         ("step_p50_us", "whole step (medians do not add exactly)"),
     ):
         lines.append(f"| {label} | {b[k]:.1f} |")

@@ -155,6 +155,10 @@ class Controller(ABC):
         self._T = model.T_star(params)
         #: the model-predicted contact forces one period ahead (logged as ``pull_demand``)
         self.next_forces = NextForces.of(params, self.dt)
+        # the same map as 12 floats (Fx row-major, then Fu) for the scalar arithmetic of step()
+        self._next_forces_flat = tuple(
+            self.next_forces.Fx.ravel().tolist() + self.next_forces.Fu.ravel().tolist()
+        )
 
     def set_delay_compensation(self, steps: int) -> None:
         """Compensate a known measurement delay of ``steps`` control periods.
@@ -283,18 +287,21 @@ class Controller(ABC):
             x = np.array((math.nan, math.nan, tau1, tau2))
             u, info = self._on_bad_measurement(t, measurement)
         u = np.asarray(u, dtype=float)
-        if u.shape != (2,) or not (math.isfinite(u[0]) and math.isfinite(u[1])):
+        u1, u2 = u.tolist() if u.shape == (2,) else (math.nan, math.nan)
+        if not (math.isfinite(u1) and math.isfinite(u2)):
             raise SimulationError(
                 f"{self.type} controller produced a non-finite command {u!r} at step {self._k}, t = {t:.6g} s"
             )
-        if finite:  # model-predicted contact forces one period ahead
-            nf = self.next_forces
-            F1n, F2n = (nf.Fx @ x + nf.Fu @ u).tolist()
+        if finite:  # model-predicted contact forces one period ahead: NextForces in scalars
+            f = self._next_forces_flat
+            F1n = f[0] * xo + f[1] * vo + f[2] * tau1 + f[3] * tau2 + f[8] * u1 + f[9] * u2
+            F2n = f[4] * xo + f[5] * vo + f[6] * tau1 + f[7] * tau2 + f[10] * u1 + f[11] * u2
             info["pull_demand"] = model.pull_demand(F1n, F2n)
         else:
             info["pull_demand"] = math.nan
         tau = self._tau
-        self._tau = tau + u * self.dt
+        dt = self.dt
+        self._tau = np.array((tau1 + u1 * dt, tau2 + u2 * dt))
         self._u_prev = u
         self._k += 1
         if self._delay:

@@ -25,10 +25,11 @@ Runtime path
 ------------
 ``P``, ``A`` and ``q`` are set up once.  Each step looks its grid time up in
 the bound table, writes ``l = L[i] + Mx x`` (and ``u``) on the ``x0`` rows,
-updates and solves, checks the status and the values, maps ``w~_0`` back to
-``u`` and projects it.  Where the time of a step goes (OSQP, the osqp-python
-wrapper, this package, the base class) is measured by
-``benchmarks/bench_mpc.py``.
+updates and solves (osqp-python's extension object, :mod:`.solver`), checks
+the status and the values, maps ``w~_0`` back to ``u`` and projects it; the
+accepted plans' statistics are read in blocks (:class:`~.stats.PlanBuffer`).
+Where the time of a step goes (OSQP, the session around it, the policy, the
+base class) is measured by ``benchmarks/bench_mpc.py``.
 """
 
 from __future__ import annotations
@@ -53,7 +54,7 @@ from mpc_push.controllers.mpc.problem import MpcProblem, QpSolution, SolutionRea
 from mpc_push.controllers.mpc.projection import PushProjection
 from mpc_push.controllers.mpc.settings import MpcSettings
 from mpc_push.controllers.mpc.solver import OsqpSession
-from mpc_push.controllers.mpc.stats import GRIP_SLACK_REPORT
+from mpc_push.controllers.mpc.stats import GRIP_SLACK_REPORT, PlanBuffer
 from mpc_push.controllers.mpc.status import STATUS_NAMES
 from mpc_push.controllers.paper import PaperController, PaperSettings
 from mpc_push.core.model import Params
@@ -117,9 +118,12 @@ class MpcController(MpcBase[tuple[Array, Array]]):
         self.reference = ReferenceTable(self.problem, task, steps=max(1000, 10 * s.horizon))
         self.solver = OsqpSession(self.problem)
         self.reader = SolutionReader.of(self.problem, GRIP_SLACK_REPORT)
+        #: accepted plans not yet read into the statistics (read in blocks)
+        self.plans = PlanBuffer(self.problem.layout.n, self.problem.rows.m, 2 * self.problem.N)
 
     def _reset(self, t0: float, measurement: Measurement) -> None:
         super()._reset(t0, measurement)
+        self.plans.clear()
         ad = self.adaptation
         if ad is not None:
             check_estimator(ad.settings, self.estimator, self.type)
@@ -133,8 +137,9 @@ class MpcController(MpcBase[tuple[Array, Array]]):
 
     def _rebuild_model_parts(self) -> None:
         """After the model moved: reader, projection and paper fallback on :attr:`model_in_use`."""
+        self.plans.flush(self.reader, self.stats)  # the plans so far, read on the model they had
         self.reader = SolutionReader.of(self.problem, GRIP_SLACK_REPORT)
-        self.projection = PushProjection.of(self.next_forces, self.settings.constraints.F_min)
+        self.projection = PushProjection.for_constraints(self.next_forces, self.settings.constraints, self.dt)
         self.paper = PaperController(self.model_in_use, self.task, self.dt, PaperSettings(planner="actual"))
 
     def _prepare(self, t: float, x: Array) -> tuple[Array, float]:
@@ -200,6 +205,7 @@ class MpcController(MpcBase[tuple[Array, Array]]):
             self._rebuild_model_parts()
         else:  # the mass cases alone: their rows' bounds
             self.reference.refresh_grip()
+        self.solver.forget_checked()  # the session's validated copy of the bounds is stale
         ad.record_update(t_start, code)
 
     def _solve(self, t: float, x: Array) -> tuple[int, Array | None, float, float]:
@@ -224,12 +230,14 @@ class MpcController(MpcBase[tuple[Array, Array]]):
             return status, None, 0.0, F_I_d
         rd = self.reader
         self.memory.accept((sol, block.preview.v[i : i + self.problem.N]))  # a view: survives a rebuild
-        self.stats.record_plan(*rd.quality(sol, y, push_min))
+        if self.plans.add(sol, y, push_min):
+            self.plans.flush(rd, self.stats)
         u, F1_plan = rd.first_move(x, sol, block.move_offset[i], block.preview.z[i + 1, 3])
         return status, u, F1_plan, F_I_d
 
     def metrics(self) -> dict[str, float]:
         """The MPC's run metrics; with ``adaptive`` on, also the ``adaptive_*`` ones (:mod:`.adaptive`)."""
+        self.plans.flush(self.reader, self.stats)
         out = super().metrics()
         if self.adaptation is not None:
             out.update(self.adaptation.metrics())

@@ -24,7 +24,10 @@ A non-finite measurement uses the same chain on the model-predicted state
 (the controller knows its own ``tau`` and propagates ``x_o``, ``v_o`` with the
 last applied move).  Every applied command except ``hold`` goes through the
 first-move projection (:mod:`.projection`).  Every status and every fallback
-is counted in :meth:`MpcBase.metrics` (:mod:`.stats`).
+is counted in :meth:`MpcBase.metrics` (:mod:`.stats`).  Each step's info also
+carries ``pull_demand_unprojected``: the pull the model predicts for the move
+before the projection (logged beside ``pull_demand``, which is that of the
+applied move), so a projection that does the work shows.
 """
 
 from __future__ import annotations
@@ -42,7 +45,7 @@ from mpc_push.controllers.mpc.settings import MpcSettings
 from mpc_push.controllers.mpc.stats import RunStats
 from mpc_push.controllers.mpc.status import STATUS_NOT_SOLVED, Fallback
 from mpc_push.controllers.paper import PaperController, PaperSettings
-from mpc_push.core.model import Params
+from mpc_push.core.model import Params, pull_demand
 from mpc_push.core.task import Task
 
 # the kinds as plain ints on the per-step path (an IntEnum's arithmetic is slow)
@@ -128,17 +131,18 @@ class MpcBase(Controller, Generic[PlanT]):
         super().__init__(params, task, dt)
         self.settings = settings
         self.set_delay_compensation(settings.delay_compensation)
-        self.projection = PushProjection.of(self.next_forces, settings.constraints.F_min)
+        self.projection = PushProjection.for_constraints(self.next_forces, settings.constraints, dt)
         self.paper = PaperController(params, task, dt, PaperSettings(planner="actual"))
         self.memory: Memory[PlanT] = Memory(settings.fresh_steps)
         self.stats = RunStats(settings.weights.grip_l1, solve_time_key)
+        self._same_move = False  # this step applied the move it computed (see _compute, step)
 
     # -- for subclasses -------------------------------------------------------
     @abstractmethod
     def _solve(self, t: float, x: Array) -> tuple[int, Array | None, float, float]:
         """Solve the QP at grid time ``t`` and model state ``x``.
 
-        Records an accepted plan (``memory.accept``, ``stats.record_plan``)
+        Records an accepted plan (``memory.accept``; its statistics, ``stats.record_plan`` or in blocks)
         and counts the solve in ``stats``.
 
         Returns
@@ -168,9 +172,14 @@ class MpcBase(Controller, Generic[PlanT]):
 
     def step(self, t: float, measurement: Measurement) -> Command:
         t_start = time.perf_counter()
+        self._same_move = False
         cmd = super().step(t, measurement)
         step_us = (time.perf_counter() - t_start) * 1e6
-        self.stats.record_step(step_us, cmd.info.get("pull_demand", math.nan))
+        info = cmd.info
+        pull = info["pull_demand"]
+        if self._same_move:  # not projected: the unprojected move's pull is the applied one's
+            info["pull_demand_unprojected"] = pull
+        self.stats.record_step(step_us, pull)
         return cmd
 
     def _prepare(self, t: float, x: Array) -> tuple[Array, float]:
@@ -184,13 +193,22 @@ class MpcBase(Controller, Generic[PlanT]):
         return x, 0.0
 
     def _compute(self, t: float, x: Array, measurement: Measurement) -> tuple[Array, dict[str, float]]:
+        x_step = x  # the state the base class predicts the logged pull_demand from
         x, force = self._prepare(t, x)
         status, u, F1_plan, F_I_d = self._solve(t, x)
         if u is None:
             u, F1_plan, kind = self._fall_back(t, x, measurement)
         else:
             kind = _NONE
-        return self._apply(x, u, F1_plan, kind, status, F_I_d, force)
+        applied, info = self._apply(x, u, F1_plan, kind, status, F_I_d, force)
+        # the same prediction for the move before the first-move projection; not projected, it is
+        # the base class's pull_demand of the applied move, which step() copies (one prediction)
+        self._same_move = applied is u
+        if not self._same_move:
+            nf = self.next_forces
+            F1n, F2n = (nf.Fx.dot(x_step) + nf.Fu.dot(u)).tolist()
+            info["pull_demand_unprojected"] = pull_demand(F1n, F2n)
+        return applied, info
 
     def _on_bad_measurement(self, t: float, measurement: Measurement) -> tuple[Array, dict[str, float]]:
         stats, memory = self.stats, self.memory
@@ -243,4 +261,5 @@ class MpcBase(Controller, Generic[PlanT]):
             "fallback_kind": float(kind),
             "projected": float(projected),
             "plan_age": float(self.memory.age),
+            "pull_demand_unprojected": math.nan,  # set by _compute; n/a on a bad measurement
         }

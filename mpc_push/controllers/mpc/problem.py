@@ -29,7 +29,33 @@ Every constrained quantity is linear in ``(z, v)``:
   see :func:`mass_cases`: the push-only and grip rows are written for
   ``d = +D`` and ``d = -D`` (two rows each per step, the same slack);
 * optional actuator limits: ``tau = rows 3-4 of T*^-1 z`` (``k = 1..N``) and
-  ``u = K T*^-1 z + Phi^-1 v`` (``k = 0..N-1``), both ``|.| <= limit``.
+  ``u = K T*^-1 z + Phi^-1 v`` (``k = 0..N-1``), both ``|.| <= limit``;
+* optional terminal set (``constraints.terminal: rest``): ``z2_N = z3_N = 0``,
+  the object at rest at step ``N``, and the ``back_off`` on every step's push
+  rows instead of the first only.
+
+Guarantees (derived in docs/mpc_guarantees.md, checked in
+tests/test_mpc_guarantees.py)
+--------------------------------------------------------------------
+Every hard row is time-invariant in absolute ``(z, v)``; only the cost and the
+soft grip targets follow the reference.
+
+* Without ``tau_max``/``rate_max`` the QP is feasible from *every* state, for
+  every ``N``, ``F_min``, ``back_off`` and set of mass cases: rows 3-4 of
+  ``Bz`` are invertible (``det ~ dt^2``), so one step of ``v`` sets ``z3 = 0``
+  and ``z4`` above every bound.  Recursive feasibility is then trivial; the
+  terminal cost ``P_f`` is for performance, not feasibility.
+* With limits and ``terminal: none`` (the default) there is no
+  recursive-feasibility guarantee; an infeasible QP falls back
+  (:mod:`.policy`).
+* With ``terminal: rest`` the terminal set is control invariant under
+  ``u = 0`` (a rest state of the in-contact model stays put with the actuator
+  forces held, which meets any rate limit), so the shifted plan plus a held
+  step is feasible at the next state: recursive feasibility on the nominal
+  model, for the exact QP solution, with fixed rows (no adaptive updates).
+  The back-off on every step is what lets the old step 2 serve as the new
+  step 1.  The price is a small feasible set (the object must stop within the
+  horizon) and tracking given up: measured in docs/mpc_guarantees.md.
 
 The variables and rows are laid out in :mod:`.layout`, scaled as described
 there; the right-hand sides come from the reference preview (:mod:`.preview`).
@@ -320,7 +346,9 @@ class MpcProblem:
             raise ParameterError(f"grip_levels: one value in [0, 1] per mass case, got {levels!r}")
         #: per mass case, the fraction of the grip margin its rows keep (see the parameters)
         self.grip_levels = levels
-        self.rows = RowLayout(N, c.tau_max is not None, c.rate_max is not None, len(cases))
+        self.rows = RowLayout(
+            N, c.tau_max is not None, c.rate_max is not None, len(cases), c.terminal == "rest"
+        )
         self.scales = Scales.from_weights(settings.weights)
         self.masks = StructuralMasks.of(params, dt) if fixed_pattern else None
         # with a fixed pattern: where the model-dependent values go (set by the first build)
@@ -466,6 +494,8 @@ class MpcProblem:
             blocks[f"slack_{j}"] = np.array([[self.grip_levels[j]]])  # 1.0 but for a robust end
         if c.tau_max is not None:
             blocks["Ti"] = self.Ti[2:4] * Se[None, :] / c.tau_max
+        if c.terminal == "rest":  # e~2_N, e~3_N
+            blocks["rest"] = np.array([[0.0, 1.0, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0]])
         return blocks
 
     def _constraints(self) -> sp.csc_matrix:
@@ -531,6 +561,8 @@ class MpcProblem:
             put(R.slack.start + k - 1, s0, "one")
             if c.tau_max is not None:
                 put(R.tau.start + 2 * (k - 1), e0, "Ti", mTi)
+        if c.terminal == "rest":
+            put(R.terminal.start, L.e_at(N).start, "rest")
         A = sp.csc_matrix((vals, (rows, cols)), shape=(R.m, L.n))
         if masks is not None:
             # the same triplets with the source index (+ 1: never an explicit 0) as the value
@@ -599,6 +631,10 @@ class MpcProblem:
             tr = (zr[kk] @ self.Ti[2:4].T).reshape(B, -1) / tm
             Lt[:, R.tau] = -1.0 - tr
             Ut[:, R.tau] = 1.0 - tr
+        if c.terminal == "rest":  # z2_N = z3_N = 0: e~_N = -zr_N / Se there
+            rest = -zr[np.arange(B) + N, 1:3] / Se[None, 1:3]
+            Lt[:, R.terminal] = rest
+            Ut[:, R.terminal] = rest
         C = vr[:B] @ self.beta.T
         return Lt, Ut, C
 
@@ -610,7 +646,10 @@ class MpcProblem:
         c = self.settings.constraints
         kk = np.arange(start, steps)[:, None] + np.arange(1, self.N + 1)[None, :]
         push = np.full((steps - start, self.N), c.F_min)
-        push[:, 0] += c.back_off
+        if c.terminal == "rest":  # the back-off at every step: the shifted plan meets step 1's row
+            push += c.back_off
+        else:
+            push[:, 0] += c.back_off
         return push, np.maximum(pv.F_I_d[kk], push)
 
     def _grip_lower(self, pv: Preview, steps: int, grip: Array, start: int = 0) -> tuple[Array, Array]:
@@ -779,12 +818,20 @@ class SolutionReader:
         slack_used : bool
             Whether the first grip slack exceeds the report threshold.
         """
-        r = self.scratch
-        np.dot(self.D, sol[self.e], out=r)
-        np.subtract(push_min, r, out=r)
-        g = -float(y[self.grip].min())
-        S_F, price = self.S_F, self.l1_price
-        return float(r.max()) * S_F, (g if g < price else price) / S_F, bool(sol[self.s1] > self.slack_tol)
+        v, g, s = self.qualities(sol[None, :], y[None, :], push_min[None, :])
+        return float(v[0]), float(g[0]), bool(s[0])
+
+    def qualities(self, sol: Array, y: Array, push_min: Array) -> tuple[Array, Array, np.ndarray]:
+        """:meth:`quality` of ``k`` accepted plans at once: rows of ``sol``, ``y``, ``push_min``.
+
+        The MPC collects its plans and reads them in blocks (one matrix
+        product instead of ``k`` small ones, :class:`~.stats.PlanBuffer`).
+        Returns the three results of :meth:`quality` as arrays of length ``k``.
+        """
+        r = push_min - sol[:, self.e] @ self.D.T
+        g = -y[:, self.grip].min(axis=1)
+        S_F = self.S_F
+        return r.max(axis=1) * S_F, np.minimum(g, self.l1_price) / S_F, sol[:, self.s1] > self.slack_tol
 
     def decode(self, x: Array, sol: Array, preview: Preview) -> tuple[Array, Array, Array, Array]:
         """The whole plan: ``(u0, v, z, slack)`` as in :class:`QpSolution`."""

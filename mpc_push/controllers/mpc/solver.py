@@ -2,15 +2,43 @@
 
 ``P``, ``A`` and ``q`` (:class:`~.problem.MpcProblem`) are set up once; a step
 writes ``l = L[i] + Mx x`` (and ``u`` alike) on the ``x0`` rows of the
-tabulated bounds (:class:`~.preview.ReferenceTable`), calls
-``prob.update(l=..., u=...)`` and ``prob.solve(raise_error=False)``, and
-classifies the result (:mod:`.status`).
+tabulated bounds (:class:`~.preview.ReferenceTable`), hands them to OSQP in
+one update, solves and classifies the result (:mod:`.status`).
+
+The per-step path drives osqp-python's extension object (``OSQP._solver``,
+the ``OSQPSolver`` of ``osqp.ext_builtin``) directly: ``update_data_vec``,
+``solve``, ``info``, ``solution`` are what the public ``OSQP.update`` /
+``OSQP.solve`` wrap, without the wrappers' per-call work (``OSQP.update``
+clamps both vectors at ``+-OSQP_INFTY`` in new arrays and looks the constant
+up through ``importlib``; ``OSQP.solve`` copies every field of ``info`` into
+a namespace).  The session clamps in its own buffers instead, so OSQP sees
+the same numbers and gives the same solution, bit for bit
+(``tests/test_mpc_speed_paths.py``).  A ``prob`` that is not a plain
+``osqp.OSQP``, or whose ``update``/``solve`` were replaced on the instance
+(a test's instrumented solver), is driven through its public methods.
+
+Return codes and messages (issue 13)
+------------------------------------
+Every call that reports a code is checked: a non-zero code of the vector
+update or of the solve is a solver failure (:data:`~.status.STATUS_SOLVER_ERROR`,
+the fallback chain of :mod:`.policy`), never a "solved" step on stale data.
+OSQP's extension prints its errors through Python's ``sys.stdout``; every
+call into it runs with ``sys.stdout`` swapped for a sink (:class:`OsqpMessages`,
+the recent messages kept for diagnosis), so no solver text reaches stdout.
+The swap is process-wide for the call's duration: another thread printing
+in that window writes into the sink too.
+Before OSQP sees them, the bounds are validated: each bound-table block
+once (no NaN, every finite entry below :data:`MAX_BOUND` in magnitude, ``l <= u``),
+and per step the state part ``Mx x`` (finite and below :data:`MAX_BOUND`);
+data that fails is a solver failure without a call.  A setup that OSQP
+refuses (e.g. an object mass of 1e308: the KKT factorisation fails) raises
+:class:`~mpc_push.errors.ParameterError` with OSQP's message in one line.
 
 Matrices in place (the adaptive MPC, :mod:`.adaptive`): :meth:`OsqpSession.update_matrices`
 hands OSQP new values of ``P`` and ``A`` on the pattern of the setup
-(``update(Px=..., Ax=...)``); OSQP then rescales the data and refactorises
-its KKT matrix, once, in place: no new setup, the warm start is kept.  The
-public ``OSQP.update`` of osqp-python 1.x drops the C call's exit code, so the
+(``update_data_mat``); OSQP then rescales the data and refactorises its KKT
+matrix, once, in place: no new setup, the warm start is kept.  The public
+``OSQP.update`` of osqp-python 1.x drops the C call's exit code, so the
 session calls the wrapped solver's ``update_data_mat`` itself and checks the
 code; the values are checked first (length of the pattern, finite), because
 OSQP accepts a wrong count with explicit indices.  What an update costs is
@@ -27,6 +55,7 @@ solves converge within 5 iterations and the default makes every solve pay for
 
 from __future__ import annotations
 
+import sys
 from typing import Any
 
 import numpy as np
@@ -44,6 +73,13 @@ from mpc_push.controllers.mpc.status import (
     valid_solution,
 )
 from mpc_push.errors import ParameterError
+
+#: OSQP's infinity (``OSQP_INFTY``): bounds beyond it are clamped to it, as ``OSQP.update`` does.
+OSQP_INFTY = float(osqp.constant("OSQP_INFTY"))
+#: The largest finite bound (and ``Mx x`` entry) handed to OSQP [scaled units]; beyond it the
+#: data is garbage (a reference of 1e300 m), refused before OSQP sees it.
+MAX_BOUND = 1e20
+_MAX_BOUND_SQ = MAX_BOUND * MAX_BOUND
 
 
 def osqp_settings(s: MpcSolverSettings) -> dict[str, object]:
@@ -65,6 +101,70 @@ def osqp_settings(s: MpcSolverSettings) -> dict[str, object]:
     return out
 
 
+class OsqpMessages:
+    """Where OSQP's printed messages go instead of stdout (a file-like sink).
+
+    Attributes
+    ----------
+    count : int
+        Messages received.
+    recent : list of str
+        The messages since :meth:`mark` (at most 5, stripped, each at most 200 characters).
+    """
+
+    __slots__ = ("count", "recent")
+
+    def __init__(self) -> None:
+        self.count = 0
+        self.recent: list[str] = []
+
+    def write(self, text: str) -> int:
+        text = str(text)
+        line = " ".join(text.split())
+        if line:
+            self.count += 1
+            if len(self.recent) < 5:
+                self.recent.append(line[:200])
+        return len(text)
+
+    def flush(self) -> None:
+        """Nothing buffered."""
+
+    def mark(self) -> None:
+        """Forget the recent messages (before a call whose messages matter)."""
+        self.recent.clear()
+
+    @property
+    def last(self) -> str:
+        """The messages since :meth:`mark`, in one line ("" if none)."""
+        return " / ".join(self.recent)
+
+
+def bounds_valid(lower: Array, upper: Array) -> bool:
+    """Whether a bound table (or one row) is data OSQP may see.
+
+    No NaN, every finite entry below :data:`MAX_BOUND` in magnitude
+    (``+-inf`` means no bound), and ``lower <= upper``.
+    """
+    for a in (lower, upper):
+        if np.isnan(a).any():
+            return False
+        finite = a[np.isfinite(a)]
+        if finite.size and float(np.abs(finite).max()) >= MAX_BOUND:
+            return False
+    return bool(np.all(lower <= upper))
+
+
+def _direct(prob: Any) -> Any:
+    """The extension object behind ``prob`` when the session may drive it directly, else None."""
+    if type(prob) is not osqp.OSQP:
+        return None
+    d = prob.__dict__
+    if "solve" in d or "update" in d or "warm_start" in d:  # instrumented on the instance
+        return None
+    return d.get("_solver")
+
+
 class OsqpSession:
     """One ``osqp.OSQP`` problem for the QP, and what a step does with it.
 
@@ -80,17 +180,22 @@ class OsqpSession:
         it is looked up on every call).
     warm : bool
         Whether the last solve left a usable warm start.
+    messages : OsqpMessages
+        What OSQP printed (kept off stdout).
     """
 
     __slots__ = (
         "_accepted",
+        "_checked",
         "_hi",
         "_lo",
+        "_lu",
+        "_lu_x0",
         "_shift",
         "_warm_start",
-        "_x0",
         "_zero_x",
         "_zero_y",
+        "messages",
         "prob",
         "problem",
         "warm",
@@ -102,43 +207,105 @@ class OsqpSession:
         self._warm_start = s.warm_start
         self._accepted = accepted_statuses(s.accept_inaccurate)
         rows = problem.rows
-        self._x0 = rows.x0
         self._zero_x = np.zeros(problem.layout.n)
         self._zero_y = np.zeros(rows.m)
-        self._lo = np.zeros(rows.m)
-        self._hi = np.zeros(rows.m)
+        # l and u in one buffer, so a step copies one table row; the x0 rows of both as one view
+        self._lu = np.zeros(2 * rows.m)
+        self._lo, self._hi = self._lu[: rows.m], self._lu[rows.m :]
+        self._lu_x0 = self._lu.reshape(2, rows.m)[:, rows.x0]
         self._shift = np.zeros(problem.Mx.shape[0])
+        self._checked: tuple[BoundBlock | None, Array | None] = (None, None)
+        self.messages = OsqpMessages()
         self.prob = osqp.OSQP()
         self.setup()
 
     def setup(self) -> None:
-        """Set the problem up afresh (a new run): no warm start."""
+        """Set the problem up afresh (a new run): no warm start.
+
+        Raises
+        ------
+        ParameterError
+            If the QP's data are not finite or OSQP refuses the setup (its
+            message quoted); nothing of OSQP's reaches stdout.
+        """
         qp, rows = self.problem, self.problem.rows
         lo = np.full(rows.m, -np.inf)
         hi = np.full(rows.m, np.inf)
         lo[rows.dyn0] = hi[rows.dyn0] = 0.0
         lo[rows.dyn] = hi[rows.dyn] = 0.0
-        self.prob.setup(qp.P, qp.q, qp.A, lo, hi, **osqp_settings(qp.settings.solver))
+        for name, vals in (("P", qp.P.data), ("A", qp.A.data), ("q", qp.q)):
+            big = float(np.abs(vals).max()) if vals.size else 0.0
+            if not big < MAX_BOUND:  # NaN compares False
+                raise ParameterError(
+                    f"mpc: the QP's {name} has non-finite or huge entries (max |.| {big:.3g}) "
+                    f"on the model {_model_text(qp)}: check the model parameters"
+                )
+        self._checked = (None, None)
+        self.messages.mark()
+        saved, sys.stdout = sys.stdout, self.messages
+        try:
+            self.prob.setup(qp.P, qp.q, qp.A, lo, hi, **osqp_settings(qp.settings.solver))
+        except (osqp.OSQPException, ValueError, RuntimeError) as exc:
+            said = self.messages.last or repr(exc)
+            raise ParameterError(
+                f"mpc: OSQP could not set up the QP on the model {_model_text(qp)} "
+                f"(OSQP: {said}): check the model parameters"
+            ) from None
+        finally:
+            sys.stdout = saved
         self.warm = False
+
+    def forget_checked(self) -> None:
+        """The current bound block changed in place (the adaptive MPC): validate it again."""
+        self._checked = (None, None)
+
+    def _table(self, block: BoundBlock) -> Array | None:
+        """``block``'s bounds clamped at ``+-OSQP_INFTY``, as rows ``[l | u]`` (None: invalid data).
+
+        Built and validated once per block (:func:`bounds_valid`), so a step
+        copies one row into the buffer OSQP reads.
+        """
+        checked, table = self._checked
+        if checked is not block:
+            table = None
+            if bounds_valid(block.lower, block.upper):
+                table = np.hstack([block.lower, block.upper])
+                np.clip(table, -OSQP_INFTY, OSQP_INFTY, out=table)
+            self._checked = (block, table)
+        return table
 
     def bounds(self, block: BoundBlock, i: int, x: Array, force: float = 0.0) -> tuple[Array, Array]:
         """``(l, u)`` of step ``i`` of ``block`` at the model state ``x`` (reused buffers).
 
+        Clamped at ``+-OSQP_INFTY`` (what OSQP's own ``update`` does).
         ``force`` [N] is a constant force on the object the prediction holds
         (offset-free tracking, :mod:`.adaptive`): ``-F2 = z4 + c2 z3 + f``, so
-        the ``-F2`` rows' lower bounds drop by ``f / S_F``.
+        the ``-F2`` rows' lower bounds drop by ``f / S_F``.  Data that fails the
+        validation leaves ``(l, u)`` as they are (:meth:`solve` does not use them).
         """
-        lo, hi, r, shift = self._lo, self._hi, self._x0, self._shift
-        np.copyto(lo, block.lower[i])
-        np.copyto(hi, block.upper[i])
+        lo, hi, shift = self._lo, self._hi, self._shift
         np.dot(self.problem.Mx, x, out=shift)
-        lo_r, hi_r = lo[r], hi[r]
-        np.add(lo_r, shift, out=lo_r)
-        np.add(hi_r, shift, out=hi_r)
+        table = self._table(block)
+        if table is None:
+            return lo, hi
+        np.copyto(self._lu, table[i])
+        x0 = self._lu_x0
+        np.add(x0, shift, out=x0)
         if force != 0.0:
             g2 = lo[self.problem.rows.grip2]
             np.subtract(g2, force / self.problem.scales.slack, out=g2)
         return lo, hi
+
+    def _data_ok(self, block: BoundBlock, force: float, q: Array | None) -> bool:
+        """The validation before a solve: the block (:meth:`_table`), ``Mx x``, ``force``, ``q``."""
+        if self._checked[1] is None:
+            return False
+        s = self._shift
+        if not s.dot(s) < _MAX_BOUND_SQ:  # NaN compares False
+            return False
+        if force != 0.0 and not abs(force) < MAX_BOUND:
+            return False
+        return q is None or bool(q.dot(q) < _MAX_BOUND_SQ)
 
     def update_matrices(self, Px: Array | None, Ax: Array) -> int:
         """New values of ``P`` (upper triangle; ``None``: unchanged) and ``A`` on the setup's pattern.
@@ -158,6 +325,7 @@ class OsqpSession:
                 )
         solver = getattr(self.prob, "_solver", None)
         update = getattr(solver, "update_data_mat", None)
+        saved, sys.stdout = sys.stdout, self.messages
         try:
             if update is None:  # another wrapper: its public update (which reports no code)
                 if Px is None:
@@ -168,6 +336,8 @@ class OsqpSession:
             return int(update(P_x=Px, P_i=None, A_x=Ax, A_i=None))
         except (osqp.OSQPException, ValueError, RuntimeError):
             return -1
+        finally:
+            sys.stdout = saved
 
     def solve(
         self,
@@ -182,7 +352,9 @@ class OsqpSession:
 
         Counts the solve in ``stats``.  ``force`` is as in :meth:`bounds`;
         ``q``, if given, is the linear cost of this solve (the adaptive
-        force targets, :mod:`.adaptive`).
+        force targets, :mod:`.adaptive`).  Data that fails the validation, a
+        non-zero code from OSQP's update or solve and an exception are
+        :data:`~.status.STATUS_SOLVER_ERROR`.
 
         Returns
         -------
@@ -192,23 +364,35 @@ class OsqpSession:
             The scaled primal and dual solution; ``None`` unless accepted.
         """
         lo, hi = self.bounds(block, i, x, force)
+        if not self._data_ok(block, force, q):
+            return self._failed(stats)
         prob = self.prob
+        ext = _direct(prob)
+        saved, sys.stdout = sys.stdout, self.messages
         try:
-            if self._warm_start and not self.warm:
-                # after a failure OSQP's iterate is not a start: the reference (zero error) is
-                prob.warm_start(x=self._zero_x, y=self._zero_y)
-            if q is None:
-                prob.update(l=lo, u=hi)
+            if ext is not None:
+                if self._warm_start and not self.warm:
+                    # after a failure OSQP's iterate is not a start: the reference (zero error) is
+                    ext.warm_start(self._zero_x, self._zero_y)
+                if ext.update_data_vec(q, lo, hi) or ext.solve():
+                    return self._failed(stats)
+                info = ext.info
+                out = ext.solution
             else:
-                prob.update(q=q, l=lo, u=hi)
-            res = prob.solve(raise_error=False)
-        except (osqp.OSQPException, ValueError):
-            stats.count_status(STATUS_SOLVER_ERROR)
-            self.warm = False
-            return STATUS_SOLVER_ERROR, None, None
-        info = res.info
+                if self._warm_start and not self.warm:
+                    prob.warm_start(x=self._zero_x, y=self._zero_y)
+                if q is None:
+                    prob.update(l=lo, u=hi)
+                else:
+                    prob.update(q=q, l=lo, u=hi)
+                out = prob.solve(raise_error=False)
+                info = out.info
+            sol, y = out.x, out.y
+        except (osqp.OSQPException, ValueError, RuntimeError):
+            return self._failed(stats)
+        finally:
+            sys.stdout = saved
         status = int(info.status_val)
-        sol, y = res.x, res.y
         ok = status in self._accepted
         if ok and not valid_solution(sol, y):
             status, ok = STATUS_INVALID_SOLUTION, False
@@ -216,13 +400,33 @@ class OsqpSession:
         self.warm = ok
         return (status, sol, y) if ok else (status, None, None)
 
+    def _failed(self, stats: RunStats) -> tuple[int, None, None]:
+        stats.count_status(STATUS_SOLVER_ERROR)
+        self.warm = False
+        return STATUS_SOLVER_ERROR, None, None
+
     def solve_raw(
         self, block: BoundBlock, i: int, x: Array, force: float = 0.0, q: Array | None = None
     ) -> Any:
-        """Solve step ``i`` of ``block`` at ``x`` once; OSQP's result as it is (nothing counted)."""
+        """Solve step ``i`` of ``block`` at ``x`` once; OSQP's result as it is (nothing counted).
+
+        Through osqp-python's public ``update``/``solve`` (the reference path
+        the direct one is checked against); OSQP's messages are kept off stdout.
+        """
         lo, hi = self.bounds(block, i, x, force)
-        if q is None:
-            self.prob.update(l=lo, u=hi)
-        else:
-            self.prob.update(q=q, l=lo, u=hi)
-        return self.prob.solve(raise_error=False)
+        saved, sys.stdout = sys.stdout, self.messages
+        try:
+            if q is None:
+                self.prob.update(l=lo, u=hi)
+            else:
+                self.prob.update(q=q, l=lo, u=hi)
+            return self.prob.solve(raise_error=False)
+        finally:
+            sys.stdout = saved
+
+
+def _model_text(qp: MpcProblem) -> str:
+    """The model a QP was built on, short: ``m1=1, m2=1, mo=1e+308, ...``."""
+    p = qp.params
+    names = ("m1", "m2", "mo", "b1", "b2", "c1", "c2")
+    return ", ".join(f"{n}={getattr(p, n):.4g}" for n in names if hasattr(p, n))

@@ -14,6 +14,7 @@ from __future__ import annotations
 import math
 from array import array
 from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 
@@ -25,6 +26,8 @@ GRIP_SLACK_REPORT = 0.01
 #: Names of the fallback kinds, by value (``fallback_<name>`` in the metrics).
 FALLBACK_NAMES = tuple(kind.name.lower() for kind in Fallback)
 _NONE = int(Fallback.NONE)
+#: Accepted plans a :class:`PlanBuffer` holds before they are read in one block.
+PLAN_BLOCK = 32
 
 
 def _percentile(values: Sequence[float] | np.ndarray, q: float) -> float:
@@ -114,6 +117,15 @@ class RunStats:
         if slack_used:
             self.grip_slack_steps += 1
 
+    def record_plans(self, violations: np.ndarray, grip_duals: np.ndarray, slack_used: np.ndarray) -> None:
+        """Accepted plans in a block: :meth:`record_plan` of each (arrays of equal length)."""
+        if violations.size:
+            v = float(violations.max())
+            if v > self.violation_plan:
+                self.violation_plan = v
+            self.grip_dual.extend(grip_duals.tolist())
+            self.grip_slack_steps += int(np.count_nonzero(slack_used))
+
     def record_move(self, fallback: int, projected: bool, shortfall: float) -> None:
         """An applied move: its :class:`~.status.Fallback` kind, the projection's verdict on it [N]."""
         if fallback == _NONE and shortfall > self.violation_first:  # the solver's own first move
@@ -155,3 +167,47 @@ class RunStats:
         out["grip_l1"] = self.grip_l1
         out["grip_slack_steps"] = float(self.grip_slack_steps)
         return out
+
+
+class PlanBuffer:
+    """Accepted plans waiting to be read for the statistics, in blocks (:meth:`RunStats.record_plans`).
+
+    Reading one plan (:meth:`~.problem.SolutionReader.quality`) is a few
+    small numpy calls each step; a block of :data:`PLAN_BLOCK` is one matrix
+    product (:meth:`~.problem.SolutionReader.qualities`).  The rows are copies.
+    Whoever owns the buffer flushes it before the statistics are read and
+    before the reader changes (a new model), and clears it on a new run.
+
+    Parameters
+    ----------
+    n, m, p : int
+        Lengths of the primal and dual solution and of the push-bound row.
+    """
+
+    __slots__ = ("_k", "push_min", "sol", "y")
+
+    def __init__(self, n: int, m: int, p: int) -> None:
+        self.sol = np.empty((PLAN_BLOCK, n))
+        self.y = np.empty((PLAN_BLOCK, m))
+        self.push_min = np.empty((PLAN_BLOCK, p))
+        self._k = 0
+
+    def add(self, sol: np.ndarray, y: np.ndarray, push_min: np.ndarray) -> bool:
+        """Keep one plan; True when the buffer is full (flush it)."""
+        k = self._k
+        self.sol[k] = sol
+        self.y[k] = y
+        self.push_min[k] = push_min
+        self._k = k + 1
+        return self._k == PLAN_BLOCK
+
+    def flush(self, reader: Any, stats: RunStats) -> None:
+        """Read the kept plans with ``reader`` into ``stats``; the buffer is empty after."""
+        k = self._k
+        if k:
+            stats.record_plans(*reader.qualities(self.sol[:k], self.y[:k], self.push_min[:k]))
+            self._k = 0
+
+    def clear(self) -> None:
+        """Drop the kept plans (a new run)."""
+        self._k = 0

@@ -71,6 +71,7 @@ OSQP_NAN_PLACEHOLDER = 2143289344.0
 #: Any scaled solution entry this large is rejected (placeholder or garbage):
 #: it would be 1e9 "acceptable errors" of some quantity.
 MAX_SCALED_VALUE = 1e9
+_MAX_SQ = MAX_SCALED_VALUE**2
 
 
 def accepted_statuses(accept_inaccurate: bool) -> frozenset[int]:
@@ -89,7 +90,8 @@ def valid_solution(x: Array, y: Array) -> bool:
     x, y : ndarray
         The scaled primal and the dual solution.
     """
-    return float(x @ x) < MAX_SCALED_VALUE**2 and math.isfinite(float(y @ y))
+    # ndarray.dot, not @: for 1-D arrays it skips the matmul ufunc's dispatch
+    return bool(x.dot(x) < _MAX_SQ) and math.isfinite(y.dot(y))
 
 
 class Fallback(IntEnum):
