@@ -47,3 +47,32 @@ def shipped_run() -> ShippedRun:
         return dataclasses.replace(result, log=log, metrics=dict(result.metrics))
 
     return run
+
+
+INFEASIBLE_MPC = """\
+name: infeasible_mpc
+description: an MPC whose limits make every QP infeasible (F_min 2 N with |tau| <= 1 N)
+duration: 0.2
+seed: 0
+plant:
+  type: rigid
+  timestep: 1.0e-4
+  params: {m1: 1.0, m2: 1.0, mo: 1.0, b1: 1.0, b2: 1.0, c1: 1.0, c2: 1.0}
+task: {trajectory: {type: sine, amplitude: 1.0, frequency: 0.5}, interaction_force: 5.0}
+initial: {position_error: 0.0, velocity_error: 0.0}
+control: {timestep: 1.0e-3}
+sensors: {position_noise: 0.0, velocity_noise: 0.0}
+metrics: {transient: 0.1}
+controllers:
+  paper-actual: {type: paper, planner: actual, motion_poles: [-20, -20, -20], force_pole: -50}
+  mpc: {type: mpc, constraints: {F_min: 2.0, tau_max: 1.0}}
+"""
+
+
+@pytest.fixture
+def infeasible_mpc(tmp_path: Path) -> Path:
+    """A scenario file (0.2 s) whose MPC's limits make every QP infeasible: it runs the paper fallback
+    in all 200 steps (a degraded run); its other controller, paper-actual, has no fallback."""
+    path = tmp_path / "infeasible_mpc.yaml"
+    path.write_text(INFEASIBLE_MPC, encoding="utf-8")
+    return path

@@ -16,8 +16,16 @@ from mpc_push.core.planner import plan_F1
 from mpc_push.experiments.runner import run_controller
 from mpc_push.experiments.sweep import SUCCESS_ZERO_METRICS
 from mpc_push.experiments.sweep import TIMING_METRIC as SWEEP_TIMING_METRIC
-from mpc_push.metrics.compute import role_swaps, settling_time, slip_metrics
+from mpc_push.metrics.compute import (
+    degradation,
+    fallback_metrics,
+    role_swaps,
+    separation_magnitudes,
+    settling_time,
+    slip_metrics,
+)
 from mpc_push.metrics.registry import (
+    DEGRADED_FALLBACK_SHARE,
     METRICS,
     REPORT_TABLE,
     RUN_SUMMARY,
@@ -33,6 +41,7 @@ from mpc_push.metrics.registry import (
 )
 from mpc_push.reporting.compare import TABLE, augment_metrics, best_marks
 from mpc_push.reporting.sweep import DEFAULT_METRICS
+from mpc_push.sim.log import RunLog
 
 
 def test_no_slip_when_the_squeeze_carries_the_weight() -> None:
@@ -279,3 +288,120 @@ def test_cli_summary_shows_registry_labels_with_units(tmp_path: Path) -> None:
     assert res.exit_code == 0, res.output
     for _, title in SUMMARY_KEYS:
         assert title in res.output  # the unit survives the terminal table (no rich markup)
+
+
+# ---------------------------------------------------------------------------
+# Separation magnitudes, the unprojected pull demand, degraded runs, steady RMS
+# ---------------------------------------------------------------------------
+
+
+def _gap_log(gaps_per_period: list[float], separated: list[float], dt: float = 1e-3) -> RunLog:
+    """A log with only what separation_magnitudes reads: per period its largest gap and separated time."""
+    n = len(gaps_per_period)
+    zeros = np.zeros(n)
+    cols = {
+        "max_gap_step": np.array(gaps_per_period),
+        "separated_time": np.array(separated),
+        "gap1": zeros,
+        "gap2": zeros,
+    }
+    return RunLog(cols, dt)
+
+
+def test_separation_magnitudes_count_episodes_and_time_per_threshold() -> None:
+    dt = 1e-3
+    # episode 1: three periods, gap up to 5e-5 m; episode 2: four periods, up to 2e-3 m; a NaN row (failed)
+    gaps = [0, 3e-6, 5e-5, 2e-6, 0, 0, 5e-6, 2e-4, 2e-3, 3e-4, 0, math.nan]
+    sep = [0, 6e-4, dt, 5e-4, 0, 0, 4e-4, dt, dt, dt, 0, math.nan]
+    m = separation_magnitudes(_gap_log(gaps, sep, dt))
+    assert m["separation_count_1um"] == 2 and m["separation_time_1um"] == pytest.approx(np.nansum(sep))
+    assert m["separation_count_100um"] == 1 and m["separation_time_100um"] == pytest.approx(3 * dt)
+    assert m["separation_count_1mm"] == 1 and m["separation_time_1mm"] == pytest.approx(dt)
+    # two excursions above 1 mm with a dip between them are two episodes
+    m2 = separation_magnitudes(_gap_log([2e-3, 5e-4, 2e-3], [dt, dt, dt], dt))
+    assert m2["separation_count_1mm"] == 2 and m2["separation_count_1um"] == 1
+    assert m2["separation_time_1mm"] == pytest.approx(2 * dt)
+
+
+def test_separation_magnitudes_on_a_separating_run() -> None:
+    sc = load_scenario(CONFIGS / "paper_initial_error.yaml", ["duration=0.6"])
+    m = run_controller(sc, "paper-desired").metrics  # the desired planner pulls and separates early
+    assert m["separation_time"] > 0.1
+    assert m["separation_time_1um"] == pytest.approx(m["separation_time"], rel=1e-12)
+    assert m["separation_time_1um"] >= m["separation_time_100um"] >= m["separation_time_1mm"] > 0
+    assert m["separation_count_1um"] >= 1 and m["max_gap"] > 1e-3
+    assert all(spec(f"separation_{w}_{s}") for w in ("time", "count") for s in ("1um", "100um", "1mm"))
+
+
+def test_the_unprojected_pull_demand_shows_the_projection_at_work() -> None:
+    """measurement_delay: the MPC's projection keeps the applied pull at 0 while its QP asks for pull."""
+    sc = load_scenario(CONFIGS / "measurement_delay.yaml", ["duration=1.3"])
+    mpc = run_controller(sc, "mpc")
+    c, m = mpc.log.columns, mpc.metrics
+    assert m["max_pull_demand"] == 0.0 and m["controller.projections"] > 0
+    # N: what the projection removed (0.08 N by 1.3 s, 15.5 N over the shipped 4 s), far above round-off
+    assert m["max_pull_demand_unprojected"] > 1e-3
+    assert np.all(c["pull_demand_unprojected"] >= c["pull_demand"])
+    paper = run_controller(sc, "paper-desired").log.columns  # no projection: the same column
+    assert np.array_equal(paper["pull_demand_unprojected"], paper["pull_demand"], equal_nan=True)
+
+
+def test_unprojected_equals_applied_pull_demand_when_nothing_is_projected() -> None:
+    sc = load_scenario(CONFIGS / "paper_initial_error.yaml", ["duration=0.3"])
+    r = run_controller(sc, "mpc")
+    assert r.metrics["controller.projections"] == 0
+    c = r.log.columns
+    assert np.array_equal(c["pull_demand_unprojected"], c["pull_demand"], equal_nan=True)
+
+
+def test_fallback_share_and_degraded_follow_the_documented_share() -> None:
+    assert DEGRADED_FALLBACK_SHARE == 0.05
+    assert fallback_metrics({}, 100) == {"degraded": 0.0}  # no fallback counts: never degraded
+    assert fallback_metrics({"fallback_total": 5.0}, 100) == {"fallback_share": 0.05, "degraded": 0.0}
+    assert fallback_metrics({"fallback_total": 6.0}, 100) == {"fallback_share": 0.06, "degraded": 1.0}
+    m = {
+        "steps": 100.0,
+        "degraded": 1.0,
+        "controller.fallback_none": 40.0,
+        "controller.fallback_paper": 50.0,
+        "controller.fallback_shifted_plan": 10.0,
+        "controller.fallback_hold": 0.0,
+        "controller.fallback_total": 60.0,
+    }
+    why = degradation(m)
+    assert why is not None and why.fallbacks == (("paper", 50), ("shifted_plan", 10))
+    assert why.text().startswith("ran the paper fallback in 50 and the shifted plan fallback in 10 of 100")
+    assert degradation({**m, "degraded": 0.0}) is None
+
+
+def test_an_mpc_on_its_fallback_every_step_is_marked_degraded(tmp_path: Path, infeasible_mpc: Path) -> None:
+    import json
+
+    from click.testing import CliRunner
+    from mpc_push_cli.main import main
+
+    res = CliRunner().invoke(main, ["run", str(infeasible_mpc), "--out", str(tmp_path / "out")])
+    assert res.exit_code == 0, res.output
+    doc = json.loads((tmp_path / "out" / "infeasible_mpc" / "mpc" / "metrics.json").read_text())
+    m = doc["metrics"]
+    assert m["controller.fallback_paper"] == m["steps"] == 200
+    assert m["controller.status_primal_infeasible"] == 200
+    assert m["degraded"] == 1.0 and m["fallback_share"] == 1.0
+    assert doc["degraded"]["fallbacks"] == {"paper": 200} and doc["degraded"]["steps"] == 200
+    paper = json.loads((tmp_path / "out" / "infeasible_mpc" / "paper-actual" / "metrics.json").read_text())
+    assert paper["degraded"] is None and paper["metrics"]["degraded"] == 0.0
+    # the terminal says so before the table
+    out = " ".join(res.output.split())  # rich wraps lines at the terminal width
+    assert out.index("DEGRADED mpc: ran the paper fallback in 200 of 200 control steps") < out.index(
+        "metric [unit]"
+    )
+
+
+def test_rms_position_error_steady_is_the_rms_after_the_transient() -> None:
+    sc = load_scenario(CONFIGS / "paper_initial_error.yaml", ["duration=0.8"])
+    r = run_controller(sc, "paper-actual")
+    c = r.log.columns
+    ex = (c["x_d"] - c["x_o"])[c["t"] >= sc.metrics.transient]
+    assert r.metrics["rms_position_error_steady"] == pytest.approx(float(np.sqrt(np.mean(ex**2))), rel=1e-12)
+    assert r.metrics["rms_position_error_steady"] < r.metrics["rms_position_error"]  # the start is excluded
+    assert spec("rms_position_error_steady").steady

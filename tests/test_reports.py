@@ -9,7 +9,7 @@ import pytest
 
 from mpc_push.config.scenario import load_scenario
 from mpc_push.experiments.runner import run_controller
-from mpc_push.metrics.registry import Better
+from mpc_push.metrics.registry import Better, spec
 from mpc_push.reporting.compare import best_marks, provenance_lines, write_comparison
 from mpc_push.reporting.figures import key_label
 from mpc_push.reporting.markdown import escape, metric_text, render_html, table
@@ -81,3 +81,32 @@ def test_compare_report_reads_top_down(report: Path) -> None:
         assert png.with_suffix(".svg").read_text().lstrip().startswith("<?xml")
     html = (report / "report.html").read_text()
     assert "`" not in html.split("<pre>")[0]  # no raw Markdown before the YAML block
+
+
+def test_a_degraded_run_is_said_first_in_the_report_and_the_terminal(
+    tmp_path: Path, infeasible_mpc: Path
+) -> None:
+    """An MPC whose limits make every QP infeasible runs the paper fallback throughout: said first."""
+    from click.testing import CliRunner
+    from mpc_push_cli.main import main
+
+    res = CliRunner().invoke(main, ["compare", str(infeasible_mpc), "--out", str(tmp_path / "out")])
+    assert res.exit_code == 0, res.output
+    said = "mpc: ran the paper fallback in 200 of 200 control steps (100 %; degraded above 5 %)"
+    out = " ".join(res.output.split())  # rich wraps lines at the terminal width
+    assert "DEGRADED " + said in out
+    assert out.index("DEGRADED mpc") < out.index("metric [unit]")
+    md = (tmp_path / "out" / "infeasible_mpc" / "report.md").read_text()
+    head = md.split("## What this shows")[0]
+    assert "**Degraded:** `mpc` ran the paper fallback in 200 of 200 control steps" in head
+    summary = md.split("## What this shows")[1].split("##")[0].strip()
+    assert summary.startswith("**`mpc` is degraded:**")
+    assert "`mpc` (degraded: on its fallback) kept both palms" in summary
+    assert "Degraded" not in head.replace("**Degraded:** `mpc`", "")  # paper-actual is not
+
+
+def test_a_report_without_fallbacks_has_no_degraded_line(report: Path) -> None:
+    md = (report / "report.md").read_text()
+    assert "Degraded" not in md and "is degraded" not in md
+    for key in ("separation_count_100um", "separation_time_1mm", "max_pull_demand_unprojected"):
+        assert f"| {escape(spec(key).title)} |" in md  # the magnitudes are rows of the table

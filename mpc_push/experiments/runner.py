@@ -26,7 +26,7 @@ from mpc_push.experiments.outputs import (
     manifest,
     write_text_atomic,
 )
-from mpc_push.metrics.compute import compute_metrics
+from mpc_push.metrics.compute import compute_metrics, degradation
 from mpc_push.plants.base import Plant
 from mpc_push.sim import RunLog, simulate
 
@@ -163,6 +163,8 @@ def write_run(result: RunResult, out_root: Path, extra_manifest: dict[str, Any] 
             "scenario": result.scenario.name,
             "controller": result.controller,
             "failure": result.log.failure,
+            # null, or which fallback ran how many steps (mpc_push/metrics/compute.py, degradation)
+            "degraded": None if (why := degradation(result.metrics)) is None else why.as_json(),
             "metrics": metrics,
         }
         write_text_atomic(tmp / "metrics.json", dumps_json(doc))

@@ -11,13 +11,15 @@ which holds registered metrics only.
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
+from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
 
 from mpc_push.core.bound import interaction_force_error_bound
 from mpc_push.estimation.estimator import time_within
-from mpc_push.metrics.registry import RunMetrics
+from mpc_push.metrics.registry import DEGRADED_FALLBACK_SHARE, SEPARATION_THRESHOLDS, RunMetrics
 from mpc_push.plants.base import GAP_TOLERANCE
 from mpc_push.sim.log import RunLog
 
@@ -32,7 +34,11 @@ def _max_abs(a: NDArray[np.float64]) -> float:
 
 
 def _rms(a: NDArray[np.float64]) -> float:
-    return float(np.sqrt(np.mean(a * a))) if a.size else math.nan
+    """Root mean square; ``inf`` (no warning) when the squares overflow, as on a diverged run."""
+    if not a.size:
+        return math.nan
+    with np.errstate(over="ignore"):
+        return float(np.sqrt(np.mean(a * a)))
 
 
 def role_swaps(
@@ -117,6 +123,113 @@ def error_bound_excess(log: RunLog, *, model_mass: float, true_mass: float) -> f
     )
     eI = c["F_I_d"] - c["F_I"]
     return float(np.max(np.abs(eI) - bound))
+
+
+def separation_magnitudes(log: RunLog) -> dict[str, float]:
+    """Separation time and episode count above each gap of :data:`SEPARATION_THRESHOLDS`.
+
+    The log carries, per control period, the plant's separated time (either
+    gap above ``GAP_TOLERANCE``, at plant-step resolution) and the largest gap
+    over the period's plant steps.  A period is *above* a threshold when that
+    largest gap (or a logged sample gap) exceeds it.
+
+    - ``separation_time_<suffix>`` [s]: the separated time of the periods above
+      the threshold.  At 1 um (``GAP_TOLERANCE``) this is exactly
+      ``separation_time`` on a completed run (a failed run's NaN row makes
+      ``separation_time`` NaN; this one counts what was simulated).  Above it,
+      the periods in which the gap crosses the threshold also count their
+      time between ``GAP_TOLERANCE`` and the threshold, so the value is an
+      upper bound on the time above it, high by at most one control period
+      per crossing.
+    - ``separation_count_<suffix>``: separation episodes, maximal runs of
+      consecutive periods above the threshold (two episodes inside one
+      period count as one).
+
+    Rows without a plant step (a failed run's last row: NaN) count as not above.
+    """
+    c = log.columns
+    sep = np.nan_to_num(c["separated_time"], nan=0.0)
+    # np.maximum, not fmax: a row whose plant step is missing (NaN) stays NaN, hence not above
+    gap = np.maximum(c["max_gap_step"], np.maximum(c["gap1"], c["gap2"]))
+    out: dict[str, float] = {}
+    for suffix, threshold, _ in SEPARATION_THRESHOLDS:
+        above = gap > threshold  # NaN compares False
+        starts = np.count_nonzero(above[1:] & ~above[:-1]) + int(above[:1].any())
+        out[f"separation_time_{suffix}"] = float(np.sum(np.where(above, sep, 0.0)))
+        out[f"separation_count_{suffix}"] = float(starts)
+    return out
+
+
+def fallback_metrics(controller_metrics: Mapping[str, float], steps: int) -> dict[str, float]:
+    """``fallback_share`` and ``degraded`` from a controller's fallback counts (``{"degraded": 0}`` without).
+
+    ``controller_metrics`` are a controller's own ``metrics()`` (the MPC's
+    ``fallback_total``, ``fallback_<kind>``: :mod:`mpc_push.controllers.mpc.stats`);
+    ``steps`` the logged control steps.  ``fallback_share`` is
+    ``fallback_total / steps``; ``degraded`` is 1 when it exceeds
+    :data:`DEGRADED_FALLBACK_SHARE`.  A controller without fallback counts
+    (the paper's law) is never degraded.
+    """
+    total = controller_metrics.get("fallback_total")
+    if total is None or steps <= 0:
+        return {"degraded": 0.0}
+    share = float(total) / steps
+    return {"fallback_share": share, "degraded": 1.0 if share > DEGRADED_FALLBACK_SHARE else 0.0}
+
+
+@dataclass(frozen=True)
+class Degradation:
+    """Why a run is ``degraded``: the fallbacks its controller ran and for how many steps.
+
+    Attributes
+    ----------
+    fallbacks : tuple of (name, steps)
+        Each fallback kind used (``paper``, ``shifted_plan``, ``hold``), most steps first.
+    fallback_steps, steps : int
+        Steps on any fallback, and all control steps.
+    """
+
+    fallbacks: tuple[tuple[str, int], ...]
+    fallback_steps: int
+    steps: int
+
+    @property
+    def share(self) -> float:
+        """``fallback_steps / steps``."""
+        return self.fallback_steps / self.steps
+
+    def text(self) -> str:
+        """E.g. ``ran the paper fallback in 4000 of 4000 control steps (100 %; degraded above 5 %)``."""
+        kinds = " and ".join(f"the {name.replace('_', ' ')} fallback in {n}" for name, n in self.fallbacks)
+        return (
+            f"ran {kinds} of {self.steps} control steps ({100 * self.share:.3g} %; "
+            f"degraded above {100 * DEGRADED_FALLBACK_SHARE:g} %)"
+        )
+
+    def as_json(self) -> dict[str, object]:
+        """What ``metrics.json`` records under ``degraded``."""
+        return {
+            "fallbacks": dict(self.fallbacks),
+            "fallback_steps": self.fallback_steps,
+            "steps": self.steps,
+            "share": self.share,
+            "threshold": DEGRADED_FALLBACK_SHARE,
+            "text": self.text(),
+        }
+
+
+def degradation(metrics: Mapping[str, float]) -> Degradation | None:
+    """The :class:`Degradation` of a run's metrics, or ``None`` when it is not ``degraded``."""
+    if metrics.get("degraded", 0.0) != 1.0:
+        return None
+    prefix = "controller.fallback_"
+    kinds = [
+        (key.removeprefix(prefix), int(v))
+        for key, v in metrics.items()
+        if key.startswith(prefix) and key not in (prefix + "none", prefix + "total") and v > 0
+    ]
+    kinds.sort(key=lambda kv: (-kv[1], kv[0]))
+    return Degradation(tuple(kinds), int(metrics.get(prefix + "total", 0)), int(metrics["steps"]))
 
 
 #: The identified mass counts as settled within this fraction of the true mass (``est_mass_settling_time``).
@@ -212,6 +325,7 @@ def compute_metrics(
         "drop_time": math.nan if log.drop_time is None else float(log.drop_time),
         "max_abs_position_error": _max_abs(ex),
         "rms_position_error": _rms(ex),
+        "rms_position_error_steady": _rms(ex[steady]),
         "max_abs_velocity_error": _max_abs(ev),
         "rms_velocity_error": _rms(ev),
         "max_abs_interaction_force_error": _max_abs(eI),
@@ -237,6 +351,9 @@ def compute_metrics(
         "max_pull_demand": float(np.nanmax(c["pull_demand"]))
         if np.isfinite(c["pull_demand"]).any()
         else math.nan,
+        "max_pull_demand_unprojected": float(np.nanmax(c["pull_demand_unprojected"]))
+        if np.isfinite(c["pull_demand_unprojected"]).any()
+        else math.nan,
         "role_swaps": float(role_swaps(c["F1"], c["F2"])),
         "peak_squeeze": _max_abs(c["F1"] - c["F2"]),
         "max_abs_tau": _max_abs(np.concatenate([c["tau1"], c["tau2"]])),
@@ -258,6 +375,8 @@ def compute_metrics(
         # measured vertical fall, for plants that simulate it (MuJoCo 'held'; 0 elsewhere)
         z = c["z_o"]
         out["measured_drop_height"] = float(max(0.0, -np.min(z))) if z.size else math.nan
+    out.update(separation_magnitudes(log))
+    out.update(fallback_metrics(log.controller_metrics, len(t)))
     out.update(estimation_metrics(log, true_mass))
     for key, value in log.controller_metrics.items():
         out[f"controller.{key}"] = float(value)

@@ -38,12 +38,16 @@ from dataclasses import dataclass, field, replace
 from enum import Enum
 from functools import lru_cache
 
+from mpc_push.plants.base import GAP_TOLERANCE
+
 __all__ = [
     "CONTROLLER_METRICS",
     "DEFAULT_TOLERANCE",
+    "DEGRADED_FALLBACK_SHARE",
     "METRICS",
     "REPORT_TABLE",
     "RUN_SUMMARY",
+    "SEPARATION_THRESHOLDS",
     "SWEEP_DEFAULT",
     "Better",
     "MetricPattern",
@@ -179,6 +183,19 @@ class MetricPattern:
 
 _L, _H, _Z, _N = Better.LOWER, Better.HIGHER, Better.ZERO, Better.NONE
 
+#: Gap thresholds of the separation magnitudes: key suffix, gap [m], as shown.  Metrics
+#: ``separation_time_<suffix>`` and ``separation_count_<suffix>``; the smallest is
+#: ``GAP_TOLERANCE`` (mpc_push/plants/base.py), the gap of ``separation_time``.
+SEPARATION_THRESHOLDS: tuple[tuple[str, float, str], ...] = (
+    ("1um", GAP_TOLERANCE, "1 um"),
+    ("100um", 1e-4, "0.1 mm"),
+    ("1mm", 1e-3, "1 mm"),
+)
+
+#: A run whose controller spends more than this share of its control steps on a fallback is
+#: ``degraded`` (its numbers are mostly the fallback's).
+DEGRADED_FALLBACK_SHARE = 0.05
+
 _RUN_METRICS: tuple[MetricSpec, ...] = (
     # -- the run ----------------------------------------------------------------
     MetricSpec("steps", "control steps", "count", _N, "number of control steps in the log"),
@@ -202,6 +219,23 @@ _RUN_METRICS: tuple[MetricSpec, ...] = (
     ),
     MetricSpec(
         "drop_time", "drop time", "s", _N, "when the plant reported the object dropped; n/a if it did not"
+    ),
+    MetricSpec(
+        "fallback_share",
+        "share of steps on a fallback",
+        "-",
+        _L,
+        "controller.fallback_total / steps: the control steps that did not apply a fresh QP solution; "
+        "only for controllers that count fallbacks (the MPCs)",
+    ),
+    MetricSpec(
+        "degraded",
+        "degraded (on a fallback)",
+        "0/1",
+        _L,
+        f"1 if fallback_share exceeds {100 * DEGRADED_FALLBACK_SHARE:g} % (DEGRADED_FALLBACK_SHARE): the "
+        "run's numbers are mostly its fallback's; metrics.json's 'degraded' says which fallback and how "
+        "many steps",
     ),
     MetricSpec(
         "wall_time",
@@ -229,6 +263,29 @@ _RUN_METRICS: tuple[MetricSpec, ...] = (
         _L,
         "largest gap between a palm and the object, over plant steps and logged samples",
     ),
+    *(
+        entry
+        for suffix, _, shown in SEPARATION_THRESHOLDS
+        for entry in (
+            MetricSpec(
+                f"separation_time_{suffix}",
+                f"separation time, gap > {shown}",
+                "s",
+                _L,
+                f"separated time (plant-step resolution) of the control periods whose largest gap exceeded "
+                f"{shown}: at 1 um exactly separation_time; above it an upper bound on the time above "
+                f"{shown}, high by at most one control period per crossing (mpc_push/metrics/compute.py)",
+            ),
+            MetricSpec(
+                f"separation_count_{suffix}",
+                f"separation episodes, gap > {shown}",
+                "count",
+                _L,
+                f"runs of consecutive control periods whose largest gap exceeded {shown} "
+                "(two episodes inside one period count as one)",
+            ),
+        )
+    ),
     MetricSpec(
         "impacts", "impacts", "count", _L, "inelastic impacts: a separated palm hitting the object again"
     ),
@@ -246,6 +303,14 @@ _RUN_METRICS: tuple[MetricSpec, ...] = (
         _L,
         "largest pull the controller's own model predicts one period ahead for the command it applied, "
         "max(F2, -F1, 0); n/a where never predicted",
+    ),
+    MetricSpec(
+        "max_pull_demand_unprojected",
+        "max model pull demand, unprojected",
+        "N",
+        _L,
+        "as max_pull_demand, for the command before the MPC's first-move projection (mpc_push/controllers/"
+        "mpc/projection.py): above max_pull_demand where the projection did the work; equal without one",
     ),
     MetricSpec(
         "min_F1",
@@ -273,6 +338,14 @@ _RUN_METRICS: tuple[MetricSpec, ...] = (
     # -- tracking -----------------------------------------------------------------
     MetricSpec("max_abs_position_error", "max |e_x|", "m", _L, "max |x_d - x_o| over the log"),
     MetricSpec("rms_position_error", "rms e_x", "m", _L, "root mean square of x_d - x_o over the log"),
+    MetricSpec(
+        "rms_position_error_steady",
+        "rms e_x after transient",
+        "m",
+        _L,
+        "root mean square of x_d - x_o after the transient",
+        steady=True,
+    ),
     MetricSpec(
         "max_abs_position_error_steady",
         "max |e_x| after transient",
@@ -676,14 +749,21 @@ def timing_pattern() -> re.Pattern[str]:
 
 REPORT_TABLE: tuple[str, ...] = (
     "separation_time",
+    "separation_count_1um",
+    "separation_time_100um",
+    "separation_count_100um",
+    "separation_time_1mm",
+    "separation_count_1mm",
     "max_gap",
     "impacts",
     "max_pull_demand",
+    "max_pull_demand_unprojected",
     "min_F1",
     "max_F2",
     "max_abs_position_error",
     "max_abs_position_error_steady",
     "rms_position_error",
+    "rms_position_error_steady",
     "max_abs_velocity_error",
     "max_abs_velocity_error_steady",
     "position_settling_time",
@@ -699,6 +779,8 @@ REPORT_TABLE: tuple[str, ...] = (
     "est_mass_error_final",
     "est_alarms",
     "est_residual_ratio_max",
+    "degraded",
+    "fallback_share",
     "controller.step_time_us_p50",
     "controller.step_time_us_p99",
     "wall_time",
@@ -710,8 +792,11 @@ RUN_SUMMARY: tuple[str, ...] = (
     "max_abs_velocity_error_steady",
     "max_abs_interaction_force_error_steady",
     "separation_time",
+    "separation_time_100um",
     "max_gap",
     "max_pull_demand",
+    "max_pull_demand_unprojected",
+    "fallback_share",
     "wall_time",
 )
 """Rows of ``mpc-push run``'s summary table."""
@@ -721,6 +806,7 @@ SWEEP_DEFAULT: tuple[str, ...] = (
     "max_gap",
     "slip_time",
     "max_abs_position_error_steady",
+    "rms_position_error_steady",
     "max_abs_interaction_force_error_steady",
     "max_abs_tau",
 )

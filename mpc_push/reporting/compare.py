@@ -20,7 +20,7 @@ from __future__ import annotations
 import math
 import multiprocessing as mp
 import os
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from concurrent.futures import Future, ProcessPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
@@ -39,8 +39,15 @@ from mpc_push.experiments.outputs import (
 )
 from mpc_push.experiments.processes import worker_initializer
 from mpc_push.experiments.runner import RunResult, transient_of
-from mpc_push.metrics.compute import error_bound_excess
-from mpc_push.metrics.registry import REPORT_TABLE, Better, RunMetrics, is_registered, spec
+from mpc_push.metrics.compute import degradation, error_bound_excess
+from mpc_push.metrics.registry import (
+    REPORT_TABLE,
+    SEPARATION_THRESHOLDS,
+    Better,
+    RunMetrics,
+    is_registered,
+    spec,
+)
 from mpc_push.reporting.figures import (
     COLUMN_WIDTH_IN,
     clip_off_scale,
@@ -61,6 +68,7 @@ __all__ = [
     "augment_metrics",
     "best_marks",
     "controller_rows",
+    "degraded_sentences",
     "fmt",
     "markdown",
     "metric_text",
@@ -228,21 +236,49 @@ def short_run_note(sc: Any) -> str | None:
     )
 
 
-def summary_paragraph(cmp: Comparison) -> str:
-    """'What this shows': Markdown sentences generated from the numbers."""
+def degraded_sentences(metrics: Mapping[str, Mapping[str, float]]) -> list[tuple[str, str]]:
+    """``(controller, sentence)`` for each degraded run (:func:`mpc_push.metrics.compute.degradation`).
+
+    The sentence is plain text, e.g. ``ran the paper fallback in 4000 of 4000
+    control steps (100 %; degraded above 5 %): its numbers are the fallback's,
+    not its own``; the report, ``compare``'s and ``run``'s terminal output
+    show it first.
+    """
     out = []
+    for name, m in metrics.items():
+        why = degradation(m)
+        if why is not None:
+            out.append((name, f"{why.text()}: its numbers are the fallback's, not its own"))
+    return out
+
+
+def summary_paragraph(cmp: Comparison) -> str:
+    """'What this shows': Markdown sentences generated from the numbers (degraded runs first)."""
+    out = [f"**{code(k)} is degraded:** it {escape(why)}." for k, why in degraded_sentences(cmp.metrics)]
+    degraded = {k for k, m in cmp.metrics.items() if m.get("degraded") == 1.0}
     sep = {k: m["separation_time"] for k, m in cmp.metrics.items()}
     separated = [k for k, v in sep.items() if v > 0]
     intact = [k for k, v in sep.items() if v == 0]
     for k in separated:
         m = cmp.metrics[k]
         out.append(
-            f"{code(k)} lost contact: a palm was off the object for {m['separation_time']:.3g} s "
-            f"(largest gap {fmt(m['max_gap'], 3)} m, {int(m['impacts'])} re-impacts); "
-            + _pull_text(m.get("max_pull_demand"))
+            f"{code(k)}{_on_fallback(k in degraded)} lost contact: a palm was off the object for "
+            f"{m['separation_time']:.3g} s in {_count(m.get('separation_count_1um', 0), 'episode')} "
+            f"({_above_text(m)}largest gap {fmt(m['max_gap'], 3)} m, {_count(m['impacts'], 're-impact')}); "
+            + _pull_text(m.get("max_pull_demand"), _projected_away(m))
         )
     if intact:
-        out.append(f"{', '.join(code(k) for k in intact)} kept both palms on the object throughout.")
+        out.append(
+            f"{', '.join(code(k) + _on_fallback(k in degraded) for k in intact)} kept both palms on the "
+            "object throughout."
+        )
+    for k in intact:
+        raw = _projected_away(cmp.metrics[k])
+        if raw is not None:
+            out.append(
+                f"{code(k)}'s first-move projection did work: before it, its model predicted up to "
+                f"{fmt(raw)} N of pull for the command."
+            )
     for key, what, unit in (
         ("max_abs_position_error_steady", "the smallest position error is", "m"),
         ("max_abs_interaction_force_error_steady", "the interaction force is held best by", "N"),
@@ -276,13 +312,46 @@ def summary_paragraph(cmp: Comparison) -> str:
     return " ".join(out)
 
 
-def _pull_text(pull: float | None) -> str:
+def _on_fallback(degraded: bool) -> str:
+    return " (degraded: on its fallback)" if degraded else ""
+
+
+def _above_text(m: Mapping[str, float]) -> str:
+    """E.g. ``0.255 s above 0.1 mm, 0.084 s above 1 mm; `` (the upper bounds of the registry's entries)."""
+    parts = [
+        f"at most {m[f'separation_time_{suffix}']:.3g} s above {shown}"
+        for suffix, _, shown in SEPARATION_THRESHOLDS[1:]
+        if m.get(f"separation_time_{suffix}", 0.0) > 0
+    ]
+    return "; ".join(parts) + "; " if parts else ""
+
+
+def _count(n: float, what: str) -> str:
+    return f"{int(n)} {what}" + ("" if int(n) == 1 else "s")
+
+
+def _projected_away(m: Mapping[str, float]) -> float | None:
+    """The unprojected pull demand [N] when it is above the applied one (the projection did work)."""
+    applied = round_off("max_pull_demand", m.get("max_pull_demand"))
+    raw = round_off("max_pull_demand_unprojected", m.get("max_pull_demand_unprojected"))
+    if raw is None or applied is None or not (math.isfinite(raw) and math.isfinite(applied)):
+        return None
+    return raw if raw > applied else None
+
+
+def _pull_text(pull: float | None, unprojected: float | None = None) -> str:
     shown = round_off("max_pull_demand", pull)
+    before = (
+        ""
+        if unprojected is None
+        else f" for the command it applied, up to {fmt(unprojected)} N for the command before its "
+        "first-move projection (the projection did the work)"
+    )
     if shown is None or not math.isfinite(shown):
         return "its model's pull demand is not measured."
     if shown == 0:
-        return "its own model asked for no pull."
-    return f"its own model asked for up to {fmt(shown)} N of pull."
+        return f"its own model asked for no pull{before}."
+    return f"its own model asked for up to {fmt(shown)} N of pull{before}."
 
 
 def _settings_text(settings: Any) -> str:
@@ -421,7 +490,10 @@ def markdown(cmp: Comparison, figures: Sequence[str], commit: str | None = None)
     overlay = [f for f in figures if f.startswith("overlay")]
     others = [f for f in figures if f not in overlay]
     rows = _table_rows(cmp)
-    lines = [f"# Comparison: {escape(cmp.scenario_name)}", "", escape(sc.description.strip()), ""]
+    lines = [f"# Comparison: {escape(cmp.scenario_name)}", ""]
+    for name, why in degraded_sentences(cmp.metrics):  # first: the numbers below are not the MPC's
+        lines += [f"**Degraded:** {code(name)} {escape(why)}.", ""]
+    lines += [escape(sc.description.strip()), ""]
     lines += ["## What this shows", "", summary_paragraph(cmp), ""]
     note = short_run_note(sc)
     if note:
