@@ -1,81 +1,131 @@
-"""Long run: 60 s at 1 kHz with the MPC (60,000 solves); resident-memory growth.
+"""Peak resident memory of a closed-loop run against its duration.
 
-Not a test (it takes about a minute). Run::
+Not a test (it simulates a few hundred seconds).  Run::
 
-    python benchmarks/long_run_memory.py [--duration 60] [--out results/bench/long_run_memory.json]
+    python benchmarks/long_run_memory.py [--durations 10 50 100 200] [--controller paper-actual]
+        [--out results/bench/long_run_memory.json]
 
-The simulator preallocates its log for the whole run before the loop starts,
-so growth measured from the first control steps to the end is what the loop
-itself accumulates: per-step statistics the controller keeps (solve times,
-iterations: a few numbers per step, by design) and anything leaking.  RSS is
-read from /proc/self/status by a sampling thread while the run goes on.
+Each duration runs in a fresh process on ``configs/paper_nominal.yaml`` (1 kHz,
+the rigid plant).  The peak RSS (``VmHWM``, reset through
+``/proc/self/clear_refs`` once the plant and controller are built) is read
+after :func:`mpc_push.sim.simulate` (the loop and its log, which streams to
+an unnamed temporary file, :mod:`mpc_push.sim.log`), after the metrics and
+after the whole run (``run``'s four files, written to a temporary folder).
+Growth is peak minus the RSS just before the loop.  The loop's growth should
+not depend on the duration; the whole run's grows with it: the metrics and
+the ``trajectory.csv`` writer read every row.  What a controller keeps per
+step (the MPC's solve statistics: a few numbers per step, by design) grows
+with the duration too.  Linux only (``/proc``).
 """
 
 from __future__ import annotations
 
 import argparse
-import threading
+import json
+import subprocess
+import sys
+import tempfile
 import time
 from pathlib import Path
 
-from mpc_push.config.scenario import load_scenario
-from mpc_push.experiments.outputs import dumps_json, manifest, write_text_atomic
-from mpc_push.experiments.runner import run_controller
-
 ROOT = Path(__file__).resolve().parents[1]
+CONFIG = ROOT / "configs" / "paper_nominal.yaml"
 
 
-def rss_mb() -> float:
+def _status(key: str) -> int:
+    """A ``/proc/self/status`` field in bytes."""
     for line in Path("/proc/self/status").read_text().splitlines():
-        if line.startswith("VmRSS:"):
-            return int(line.split()[1]) / 1024.0
-    return float("nan")
+        if line.startswith(key + ":"):
+            return int(line.split()[1]) * 1024
+    raise KeyError(key)
+
+
+def child(duration: float, controller: str) -> dict[str, float]:
+    """One run in this (fresh) process: peak RSS growth of the loop and of the whole run."""
+    import numpy as np
+
+    from mpc_push.config.scenario import load_scenario
+    from mpc_push.experiments import runner
+    from mpc_push.sim import simulate
+
+    sc = load_scenario(CONFIG, [f"duration={duration!r}"])
+    plant, ctrl = runner.build_plant(sc), runner.build_controller(sc, controller)
+    x0, v0, tau0 = runner.initial_state(sc)
+    Path("/proc/self/clear_refs").write_text("5")  # VmHWM := VmRSS
+    before = _status("VmRSS")
+    t0 = time.perf_counter()
+    log = simulate(
+        plant,
+        ctrl,
+        sc.task_object(),
+        duration=sc.duration,
+        dt=sc.control.timestep,
+        x0=x0,
+        v0=v0,
+        tau0=tau0,
+        noise=sc.sensors,
+        rng=np.random.default_rng(sc.seed),
+        disturbances=sc.disturbances,
+        delay_steps=sc.sensors.delay_steps,
+        actuator_limit=sc.plant.actuator_limit,
+    )
+    loop_s = time.perf_counter() - t0
+    loop_peak = _status("VmHWM")
+    metrics = runner.compute_metrics(
+        log,
+        scale=sc.task_object().scale,
+        transient=runner.transient_of(sc),
+        grip=runner.grip_of(sc),
+        true_mass=sc.plant_params().mo,
+    )
+    metrics_peak = _status("VmHWM")
+    with tempfile.TemporaryDirectory() as out:
+        runner.write_run(runner.RunResult(sc, controller, log, metrics), Path(out))
+        csv_bytes = (Path(out) / sc.name / controller / "trajectory.csv").stat().st_size
+    whole_peak = _status("VmHWM")
+    return {
+        "duration_s": duration,
+        "steps": len(log),
+        "columns": len(log.columns),
+        "loop_wall_s": loop_s,
+        "rss_before_loop_mb": before / 1e6,
+        "loop_peak_growth_mb": (loop_peak - before) / 1e6,
+        "metrics_peak_growth_mb": (metrics_peak - before) / 1e6,
+        "run_peak_growth_mb": (whole_peak - before) / 1e6,
+        "whole_log_in_memory_mb": len(log) * len(log.columns) * 8 / 1e6,
+        "trajectory_csv_mb": csv_bytes / 1e6,
+    }
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--duration", type=float, default=60.0)
+    ap.add_argument("--durations", type=float, nargs="+", default=[10.0, 50.0, 100.0, 200.0])
+    ap.add_argument("--controller", default="paper-actual")
     ap.add_argument("--out", type=Path, default=ROOT / "results" / "bench" / "long_run_memory.json")
+    ap.add_argument("--child", type=float, help=argparse.SUPPRESS)
     args = ap.parse_args()
-    sc = load_scenario(ROOT / "configs" / "paper_nominal.yaml", [f"duration={args.duration!r}"])
-    samples: list[tuple[float, float]] = []
-    done = threading.Event()
+    if args.child is not None:
+        print(json.dumps(child(args.child, args.controller)))
+        return
 
-    def sample() -> None:
-        t0 = time.perf_counter()
-        while not done.is_set():
-            samples.append((time.perf_counter() - t0, rss_mb()))
-            time.sleep(0.25)
+    from mpc_push.experiments.outputs import dumps_json, manifest, write_text_atomic
 
-    before = rss_mb()
-    th = threading.Thread(target=sample, daemon=True)
-    th.start()
-    t0 = time.perf_counter()
-    res = run_controller(sc, "mpc")
-    wall = time.perf_counter() - t0
-    done.set()
-    th.join()
-    after = rss_mb()
-    # the loop starts after the log is allocated: take the first sample 0.3 s into the run as the base
-    base = next((r for t, r in samples if t >= 0.3), samples[0][1])
-    peak = max(r for _, r in samples)
-    out = {
-        "duration_s": args.duration,
-        "solves": int(res.metrics["steps"]),
-        "wall_s": wall,
-        "rss_before_run_mb": before,
-        "rss_at_0.3s_mb": base,
-        "rss_peak_mb": peak,
-        "rss_after_mb": after,
-        "growth_during_loop_mb": peak - base,
-        "separation_time": res.metrics["separation_time"],
-        "fallbacks": res.metrics.get("controller.fallback_total"),
-        "manifest": manifest(sc.seed),
-    }
+    rows = []
     print(
-        f"{out['solves']} MPC steps in {wall:.1f} s; RSS {before:.1f} MB before, {base:.1f} MB at 0.3 s, "
-        f"peak {peak:.1f} MB: growth during the loop {out['growth_during_loop_mb']:.2f} MB"
+        "duration [s]  steps    peak RSS growth [MB]: loop  +metrics  whole run  log as arrays [MB]  csv [MB]"
     )
+    for d in args.durations:
+        cmd = [sys.executable, __file__, "--child", repr(d), "--controller", args.controller]
+        row = json.loads(subprocess.run(cmd, capture_output=True, text=True, check=True).stdout)
+        rows.append(row)
+        print(
+            f"{d:12.0f}  {row['steps']:7d}  {row['loop_peak_growth_mb']:26.1f}  "
+            f"{row['metrics_peak_growth_mb']:8.1f}  {row['run_peak_growth_mb']:9.1f}  "
+            f"{row['whole_log_in_memory_mb']:18.1f}  "
+            f"{row['trajectory_csv_mb']:8.1f}"
+        )
+    out = {"config": str(CONFIG.relative_to(ROOT)), "controller": args.controller, "runs": rows}
+    out["manifest"] = manifest(0)
     write_text_atomic(args.out, dumps_json(out))
 
 

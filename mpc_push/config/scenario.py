@@ -40,6 +40,7 @@ from typing import Annotated, Any, Literal, Union
 from pydantic import BaseModel, ConfigDict, Field, create_model, model_validator
 
 from mpc_push.config.diagnostics import require_mapping, validate_document
+from mpc_push.config.limits import check_limits
 from mpc_push.config.names import Name
 from mpc_push.config.overrides import override_document
 from mpc_push.config.safe_yaml import Document, dump_yaml, load_yaml, read_yaml_file
@@ -238,6 +239,7 @@ class Scenario(_Config):
                     "'measured' needs force sensors: set sensors.force_noise (0.0 for noise-free ones)",
                 )
             self._check_estimator(name, settings)
+        check_limits(self)  # what the run would cost, before anything is built (config/limits.py)
         return self
 
     def _check_estimator(self, name: str, settings: BaseModel) -> None:

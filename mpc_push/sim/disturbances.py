@@ -33,10 +33,10 @@ class Impulse(Validated):
     )
     impulse: Finite = Field(description="impulse on the object along +x [N s]")
 
-    def period_means(self, n: int, dt: float) -> NDArray[np.float64]:
+    def period_means(self, n: int, dt: float, start: int = 0) -> NDArray[np.float64]:
         out = np.zeros(n)
-        k = math.floor(periods(self.time, dt))
-        if k < n:
+        k = math.floor(periods(self.time, dt)) - start
+        if 0 <= k < n:
             out[k] = self.impulse / dt
         return out
 
@@ -50,9 +50,9 @@ class StepForce(Validated):
         description="force on the object along +x [N]"
     )
 
-    def period_means(self, n: int, dt: float) -> NDArray[np.float64]:
+    def period_means(self, n: int, dt: float, start: int = 0) -> NDArray[np.float64]:
         # the share of period k = [k dt, (k+1) dt] after the onset, exactly
-        share = np.clip(np.arange(1, n + 1) - periods(self.time, dt), 0.0, 1.0)
+        share = np.clip(np.arange(start + 1, start + n + 1) - periods(self.time, dt), 0.0, 1.0)
         return self.force * share
 
 
@@ -68,12 +68,12 @@ class SineForce(Validated):
     )
     phase: Annotated[Finite, Wording(label="sine phase")] = Field(0.0, description="phase [rad]")
 
-    def period_means(self, n: int, dt: float) -> NDArray[np.float64]:
+    def period_means(self, n: int, dt: float, start: int = 0) -> NDArray[np.float64]:
         # (1/dt) int_{t_k}^{t_k+dt} A sin(w t + phi) dt
         #   = A sin(w (t_k + dt/2) + phi) sin(w dt/2) / (w dt/2)   (no cancellation)
         w = 2.0 * math.pi * self.frequency
         half = 0.5 * w * dt
-        mid = (np.arange(n) + 0.5) * dt
+        mid = (np.arange(start, start + n) + 0.5) * dt
         return self.amplitude * (math.sin(half) / half) * np.sin(w * mid + self.phase)
 
 
@@ -81,8 +81,12 @@ Disturbance = Annotated[Union[Impulse, StepForce, SineForce], Field(discriminato
 """An external force on the object, chosen by ``type`` (impulse | step | sine); several are summed."""
 
 
-def mean_external_force(disturbances: Sequence[Disturbance], n: int, dt: float) -> NDArray[np.float64]:
-    """Mean external force on the object over each control period ``[k dt, (k+1) dt]`` [N].
+def mean_external_force(
+    disturbances: Sequence[Disturbance], n: int, dt: float, start: int = 0
+) -> NDArray[np.float64]:
+    """Mean external force on the object over each control period ``[k dt, (k+1) dt]`` [N],
+    ``k = start .. start + n - 1`` (the same numbers for a period whatever the ``start``, so a
+    run can take them a chunk at a time).
 
     Exact for steps whose onset lies inside a period and for sines (through
     their integral); an impulse ``J`` goes whole to its period as ``J / dt``.
@@ -93,5 +97,5 @@ def mean_external_force(disturbances: Sequence[Disturbance], n: int, dt: float) 
     for d in disturbances:
         if not isinstance(d, (Impulse, StepForce, SineForce)):
             raise ParameterError(f"disturbances: expected Impulse, StepForce or SineForce, got {d!r}")
-        total += d.period_means(n, dt)
+        total += d.period_means(n, dt, start)
     return total

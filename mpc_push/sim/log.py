@@ -1,7 +1,21 @@
-"""The log of a closed-loop run: one row per control step, SI units."""
+"""The log of a closed-loop run: one row per control step, SI units.
+
+The loop does not hold the run in memory: it fills a buffer of
+:data:`CHUNK_STEPS` rows and :class:`LogFile` writes each full buffer to an
+unnamed temporary file (``tempfile.TemporaryFile``: no name on disk, so
+nothing is left behind even after ``kill -9``), one contiguous block per
+column.  The finished :class:`RunLog`'s columns are read-only memory maps of
+that file: the operating system pages them in when metrics, figures or the
+CSV writer read them, and may drop them again, so the loop's resident memory
+does not grow with the run's duration.  The file is removed when the last
+column is released.
+"""
 
 from __future__ import annotations
 
+import os
+import tempfile
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -12,7 +26,10 @@ from numpy.typing import NDArray
 #: ``tau1_applied``/``tau2_applied`` what the plant's actuators exert (after
 #: saturation), ``f_ext`` the mean external force on the object over the
 #: period that starts at ``t``; ``x_meas``/``v_meas`` what the controller was
-#: handed at ``t`` (delayed, if the sensors are).  A controller with an
+#: handed at ``t`` (delayed, if the sensors are); ``pull_demand`` the pull
+#: the controller's model predicts for the applied command,
+#: ``pull_demand_unprojected`` for its command before a first-move projection
+#: (the MPC's; equal to ``pull_demand`` without one).  A controller with an
 #: estimator adds, after these, the estimate it acted on at ``t``:
 #: ``mpc_push.estimation.estimator.ESTIMATE_COLUMNS`` (``est_x_o``, ...,
 #: ``est_mo``, ``est_alarm``, ...; booleans and counts as floats); a log without
@@ -41,6 +58,7 @@ COLUMNS: tuple[str, ...] = (
     "gap1",
     "gap2",
     "pull_demand",
+    "pull_demand_unprojected",
     "separated_time",
     "max_gap_step",
     "min_F1_step",
@@ -55,7 +73,11 @@ COLUMNS: tuple[str, ...] = (
 
 @dataclass
 class RunLog:
-    """A logged closed-loop run: one row per control step."""
+    """A logged closed-loop run: one row per control step.
+
+    From :func:`~mpc_push.sim.simulate` the columns are read-only memory maps
+    (:class:`LogFile`); copy one (``np.array(column)``) to change it.
+    """
 
     columns: dict[str, NDArray[np.float64]]
     dt: float
@@ -77,3 +99,62 @@ class RunLog:
     def as_matrix(self) -> NDArray[np.float64]:
         """The :data:`COLUMNS` as a matrix, one row per step (the ``est_*`` columns left out)."""
         return np.column_stack([self.columns[c] for c in COLUMNS])
+
+
+#: Rows the closed loop buffers before writing them to its :class:`LogFile`.
+CHUNK_STEPS = 4096
+
+
+class LogFile:
+    """Columns of ``steps`` float64 rows, written a chunk at a time, read back as memory maps.
+
+    The file holds one contiguous block of ``steps`` values per column
+    (column ``i`` at byte ``8 i steps``); it is sparse until written, so a run
+    that ends early costs only the rows it logged.  A system error (a full or
+    read-only ``TMPDIR``) is an ``OSError`` whose ``filename`` names the
+    temporary folder.
+    """
+
+    def __init__(self, names: Sequence[str], steps: int) -> None:
+        self.names = tuple(names)
+        self.steps = int(steps)
+        try:
+            self._file = tempfile.TemporaryFile(prefix="mpc-push-log-")
+        except OSError as exc:
+            raise _located(exc) from None
+        try:
+            os.ftruncate(self._file.fileno(), max(1, len(self.names) * self.steps) * 8)
+        except OSError as exc:
+            self._file.close()
+            raise _located(exc) from None
+
+    def write(self, start: int, block: NDArray[np.float64]) -> None:
+        """Write ``block`` (one row per column, C-contiguous rows) as steps ``start ..``."""
+        fd = self._file.fileno()
+        for i, row in enumerate(block):
+            data = np.ascontiguousarray(row, dtype=np.float64).data.cast("B")
+            offset = (i * self.steps + start) * 8
+            while data:
+                try:
+                    done = os.pwrite(fd, data, offset)
+                except OSError as exc:
+                    raise _located(exc) from None
+                data, offset = data[done:], offset + done
+
+    def columns(self, rows: int) -> dict[str, NDArray[np.float64]]:
+        """The first ``rows`` steps of every column, read-only, and close the file."""
+        try:
+            if rows == 0 or not self.names:
+                return {name: np.empty(0) for name in self.names}
+            mm = np.memmap(self._file, dtype=np.float64, mode="r", shape=(len(self.names), self.steps))
+            return {name: mm[i, :rows] for i, name in enumerate(self.names)}
+        finally:
+            self._file.close()  # the map keeps the (unnamed) file until the columns are released
+
+    def close(self) -> None:
+        self._file.close()
+
+
+def _located(exc: OSError) -> OSError:
+    """``exc`` naming the temporary folder the log is written to."""
+    return OSError(exc.errno, exc.strerror, f"{tempfile.gettempdir()} (the run's temporary log)")

@@ -6,8 +6,9 @@ One log row per control step ``t_k = k dt``.  At each step the simulator
    actuators at their applied force and the external force of the period,
 2. turns it into a :class:`~mpc_push.controllers.base.Measurement` (object
    position and velocity, plus contact forces if the robot has force sensors,
-   each with seeded Gaussian noise drawn up front, so every controller of a
-   scenario sees the same noise sequence); with a measurement delay of ``d``
+   each with seeded Gaussian noise drawn in step order, four numbers per
+   step whatever the controller does, so every controller of a scenario sees
+   the same noise sequence); with a measurement delay of ``d``
    control periods the controller is handed the measurement of step
    ``k - d`` (the initial one before that),
 3. asks the controller for a command and integrates the plant over the
@@ -47,7 +48,7 @@ from mpc_push.errors import ParameterError, SimulationError
 from mpc_push.plants.base import Plant, accepts_external_force
 from mpc_push.sim.actuators import clip_pair, ramp
 from mpc_push.sim.disturbances import Disturbance, mean_external_force
-from mpc_push.sim.log import COLUMNS, RunLog
+from mpc_push.sim.log import CHUNK_STEPS, COLUMNS, LogFile, RunLog
 from mpc_push.sim.sensors import NO_NOISE, SensorNoise, measure
 
 
@@ -81,9 +82,9 @@ def simulate(
         Initial actuator forces [N].
     noise, rng
         Measurement noise and the generator it is drawn from (seeded by the
-        caller; ``None`` means a generator seeded with 0).  All draws are made
-        up front, one row per step, so the sequence does not depend on the
-        controller.
+        caller; ``None`` means a generator seeded with 0).  Four draws per
+        step, made a chunk of steps ahead of the loop, so the sequence does not
+        depend on the controller (and equals one draw of every row up front).
     disturbances : sequence of Impulse, StepForce, SineForce
         External forces on the object, summed.  Each control period the plant
         gets their mean over the period, constant (see
@@ -107,7 +108,8 @@ def simulate(
         If a non-finite value appears (or the plant or controller raises a
         :class:`~mpc_push.errors.SimulationError`), the run ends at that step
         with ``failure`` naming the step and time; the rows logged so far
-        remain.
+        remain.  Its columns are read-only memory maps of the log file the
+        loop wrote a chunk at a time (:class:`~mpc_push.sim.log.LogFile`).
     """
     steps = whole_steps(duration, dt)
     if steps is None:
@@ -121,134 +123,166 @@ def simulate(
         if limit <= 0.0:
             raise ParameterError(f"actuator_limit: must be > 0 N, got {actuator_limit!r}")
     disturbances = tuple(disturbances)
-    f_mean = mean_external_force(disturbances, n, dt)
+    mean_external_force(disturbances, 1, dt)  # checks each disturbance before any work
     external = bool(disturbances)
     if external and not accepts_external_force(plant):
         raise ParameterError(
             f"the {getattr(plant, 'type', type(plant).__name__)} plant does not take external "
             "forces (f_ext): it cannot run a scenario with disturbances"
         )
+    nan = math.nan
     rng = rng if rng is not None else np.random.default_rng(0)
-    # Drawn up front: the same sequence whatever the controller does.
-    draws = rng.standard_normal((n, 4))
-    sigma_F = noise.force if noise.force is not None else 0.0
-    draws *= np.array([noise.position, noise.velocity, sigma_F, sigma_F])
+    # Drawn a chunk at a time in step order: the same sequence whatever the controller does
+    # (and the same numbers as one draw of every row up front).
+    scale = np.array([noise.position, noise.velocity, noise.force or 0.0, noise.force or 0.0])
     has_force = noise.force is not None
 
-    t_grid = np.arange(n) * dt
-    ref = task.reference(t_grid)
-    F_I_d, _ = task.force_reference(t_grid)
-    cols = {c: np.full(n, np.nan) for c in COLUMNS}
-    cols["t"][:] = t_grid
-    cols["x_d"][:], cols["v_d"][:], cols["a_d"][:] = ref.x, ref.v, ref.a
-    cols["F_I_d"][:] = F_I_d
-    cols["f_ext"][:] = f_mean
+    # The estimate the controller acted on (only for a controller with an estimator).
+    est_names: tuple[str, ...] = ()
+    if getattr(controller, "estimator", None) is not None:
+        from mpc_push.estimation.estimator import ESTIMATE_COLUMNS  # scipy: only when estimating
+
+        est_names = ESTIMATE_COLUMNS
+        est_of = operator.attrgetter(*(c.removeprefix("est_") for c in est_names))
+    names = COLUMNS + est_names
+    index = {c: i for i, c in enumerate(names)}
+    chunk = min(n, CHUNK_STEPS)
+    buf = np.full((len(names), chunk), nan)  # one row per column, one column per step of the chunk
+    est_block = slice(len(COLUMNS), len(names))
+    log_file = LogFile(names, n)
+
+    def fill(k0: int) -> int:
+        """Start the chunk at step ``k0``: NaN rows, then what is known before the loop runs."""
+        m = min(chunk, n - k0)
+        buf.fill(nan)
+        t_grid = np.arange(k0, k0 + m) * dt
+        ref = task.reference(t_grid)
+        buf[index["t"], :m] = t_grid
+        buf[index["x_d"], :m], buf[index["v_d"], :m], buf[index["a_d"], :m] = ref.x, ref.v, ref.a
+        buf[index["F_I_d"], :m] = task.force_reference(t_grid)[0]
+        buf[index["f_ext"], :m] = mean_external_force(disturbances, m, dt, k0)
+        draws = rng.standard_normal((m, 4))
+        draws *= scale
+        chunk_noise[:] = draws.tolist()
+        return m
+
+    def flush(k0: int, m: int) -> None:
+        """Write the chunk's first ``m`` rows, with the columns derived from the others."""
+        if limit is None:
+            buf[index["tau1_applied"], :m] = buf[index["tau1"], :m]
+            buf[index["tau2_applied"], :m] = buf[index["tau2"], :m]
+        buf[index["F_I"], :m] = model.interaction_force(buf[index["F1"], :m], buf[index["F2"], :m])
+        log_file.write(k0, buf[:, :m])
+
+    chunk_noise: list[list[float]] = []
+    m = fill(0)
+    c_t, c_f = buf[index["t"]], buf[index["f_ext"]]
 
     tau = np.asarray(tau0, dtype=float).reshape(2).copy()  # the controller's, for the log
     applied = clip_pair(tau[0], tau[1], limit) if limit is not None else tau
     obs = plant.reset(0.0, x0, v0, applied)
     if external:
-        obs = plant.observe(applied, f_ext=float(f_mean[0]))
-    first = measure(obs, draws[0], has_force)
+        obs = plant.observe(applied, f_ext=float(c_f[0]))
+    first = measure(obs, chunk_noise[0], has_force)
     controller.reset(0.0, first, tau)
-    # The estimate the controller acted on, one row per step (only for a controller with an estimator).
-    est_names: tuple[str, ...] = ()
-    est_rows = np.empty((0, 0))
-    if getattr(controller, "estimator", None) is not None:
-        from mpc_push.estimation.estimator import ESTIMATE_COLUMNS  # scipy: only when estimating
-
-        est_names = ESTIMATE_COLUMNS
-        est_rows = np.full((n, len(est_names)), np.nan)
-        est_of = operator.attrgetter(*(c.removeprefix("est_") for c in est_names))
 
     # Delay line: slot k % (d + 1) holds the measurement of step k; the slot
     # read at step k, (k + 1) % (d + 1), holds step k - d (or ``first``).
     size = delay_steps + 1
     delayed = [first] * size
 
-    # The loop writes into preallocated columns through local names.
-    c_xo, c_vo, c_ao = cols["x_o"], cols["v_o"], cols["a_o"]
-    c_xm, c_vm = cols["x_meas"], cols["v_meas"]
-    c_F1, c_F2, c_F1d, c_pull = cols["F1"], cols["F2"], cols["F1_d"], cols["pull_demand"]
-    c_tau1, c_tau2, c_u1, c_u2 = cols["tau1"], cols["tau2"], cols["u1"], cols["u2"]
-    c_ta1, c_ta2 = cols["tau1_applied"], cols["tau2_applied"]
-    c_x1, c_x2, c_g1, c_g2 = cols["x1"], cols["x2"], cols["gap1"], cols["gap2"]
+    # The loop writes into the chunk's rows through local names.
+    c_xo, c_vo, c_ao = buf[index["x_o"]], buf[index["v_o"]], buf[index["a_o"]]
+    c_xm, c_vm = buf[index["x_meas"]], buf[index["v_meas"]]
+    c_F1, c_F2 = buf[index["F1"]], buf[index["F2"]]
+    c_F1d, c_pull = buf[index["F1_d"]], buf[index["pull_demand"]]
+    c_pull_raw = buf[index["pull_demand_unprojected"]]
+    c_tau1, c_tau2, c_u1, c_u2 = buf[index["tau1"]], buf[index["tau2"]], buf[index["u1"]], buf[index["u2"]]
+    c_ta1, c_ta2 = buf[index["tau1_applied"]], buf[index["tau2_applied"]]
+    c_x1, c_x2, c_g1, c_g2 = buf[index["x1"]], buf[index["x2"]], buf[index["gap1"]], buf[index["gap2"]]
     c_sep, c_gap, c_mF1, c_mF2 = (
-        cols["separated_time"],
-        cols["max_gap_step"],
-        cols["min_F1_step"],
-        cols["max_F2_step"],
+        buf[index["separated_time"]],
+        buf[index["max_gap_step"]],
+        buf[index["min_F1_step"]],
+        buf[index["max_F2_step"]],
     )
-    c_imp, c_zo = cols["impacts"], cols["z_o"]
-    times = t_grid.tolist()
-    noise_rows = draws.tolist()
-    forces = f_mean.tolist()
+    c_imp, c_zo = buf[index["impacts"]], buf[index["z_o"]]
     observe, advance, step = plant.observe, plant.advance, controller.step
-    isfinite, nan = math.isfinite, math.nan
+    isfinite = math.isfinite
 
     failure: str | None = None
     drop_time: float | None = None
     start = time.perf_counter()
     rows = 0
     k = 0
+    k0 = 0
     try:
-        for k in range(n):
-            t = times[k]
-            f = forces[k]
-            obs = observe(applied, f_ext=f) if external else observe(applied)
-            if not isfinite(obs.x_o + obs.v_o + obs.a_o + obs.F1 + obs.F2 + obs.x1 + obs.x2):
-                raise SimulationError(f"non-finite plant observation {obs}")
-            if k:
-                delayed[k % size] = measure(obs, noise_rows[k], has_force)
-            meas = delayed[(k + 1) % size]
-            c_xo[k], c_vo[k], c_ao[k] = obs.x_o, obs.v_o, obs.a_o
-            c_xm[k], c_vm[k] = meas.x_o, meas.v_o
-            c_F1[k], c_F2[k] = obs.F1, obs.F2
-            c_x1[k], c_x2[k], c_g1[k], c_g2[k] = obs.x1, obs.x2, obs.gap1, obs.gap2
-            c_zo[k] = obs.z_o
-            c_tau1[k], c_tau2[k] = tau[0], tau[1]
-            if limit is not None:
-                c_ta1[k], c_ta2[k] = applied
-            rows = k + 1
+        while k0 < n:
+            if k0:
+                m = fill(k0)
+            times = c_t[:m].tolist()
+            forces = c_f[:m].tolist()
+            for j in range(m):
+                k = k0 + j
+                t = times[j]
+                f = forces[j]
+                obs = observe(applied, f_ext=f) if external else observe(applied)
+                if not isfinite(obs.x_o + obs.v_o + obs.a_o + obs.F1 + obs.F2 + obs.x1 + obs.x2):
+                    raise SimulationError(f"non-finite plant observation {obs}")
+                if k:
+                    delayed[k % size] = measure(obs, chunk_noise[j], has_force)
+                meas = delayed[(k + 1) % size]
+                c_xo[j], c_vo[j], c_ao[j] = obs.x_o, obs.v_o, obs.a_o
+                c_xm[j], c_vm[j] = meas.x_o, meas.v_o
+                c_F1[j], c_F2[j] = obs.F1, obs.F2
+                c_x1[j], c_x2[j], c_g1[j], c_g2[j] = obs.x1, obs.x2, obs.gap1, obs.gap2
+                c_zo[j] = obs.z_o
+                c_tau1[j], c_tau2[j] = tau[0], tau[1]
+                if limit is not None:
+                    c_ta1[j], c_ta2[j] = applied
+                rows = k + 1
 
-            cmd = step(t, meas)
-            if est_names:
-                e = controller.estimate
-                if e is not None:
-                    est_rows[k] = est_of(e)
-            u = cmd.u
-            if limit is None:
-                rep = advance(cmd.tau, u, dt, f_ext=f) if external else advance(cmd.tau, u, dt)
-                tau = applied = cmd.tau + u * dt
-            else:
-                tau = cmd.tau + u * dt
-                if not isfinite(tau[0] + tau[1]):
-                    raise SimulationError(f"non-finite actuator force {tau.tolist()}")
-                s1, r1, e1 = ramp(cmd.tau[0], u[0], tau[0], limit, dt)
-                s2, r2, e2 = ramp(cmd.tau[1], u[1], tau[1], limit, dt)
-                applied = (e1, e2)
-                if external:
-                    rep = advance((s1, s2), (r1, r2), dt, f_ext=f)
+                cmd = step(t, meas)
+                if est_names:
+                    e = controller.estimate
+                    if e is not None:
+                        buf[est_block, j] = est_of(e)
+                u = cmd.u
+                if limit is None:
+                    rep = advance(cmd.tau, u, dt, f_ext=f) if external else advance(cmd.tau, u, dt)
+                    tau = applied = cmd.tau + u * dt
                 else:
-                    rep = advance((s1, s2), (r1, r2), dt)
-            c_u1[k], c_u2[k] = u[0], u[1]
-            info = cmd.info
-            c_F1d[k] = info.get("F1_d", nan)
-            c_pull[k] = info.get("pull_demand", nan)
-            c_sep[k], c_gap[k] = rep.separated_time, rep.max_gap
-            c_mF1[k], c_mF2[k], c_imp[k] = rep.min_F1, rep.max_F2, rep.impacts
-            if rep.dropped:
-                drop_time = t + dt
+                    tau = cmd.tau + u * dt
+                    if not isfinite(tau[0] + tau[1]):
+                        raise SimulationError(f"non-finite actuator force {tau.tolist()}")
+                    s1, r1, e1 = ramp(cmd.tau[0], u[0], tau[0], limit, dt)
+                    s2, r2, e2 = ramp(cmd.tau[1], u[1], tau[1], limit, dt)
+                    applied = (e1, e2)
+                    if external:
+                        rep = advance((s1, s2), (r1, r2), dt, f_ext=f)
+                    else:
+                        rep = advance((s1, s2), (r1, r2), dt)
+                c_u1[j], c_u2[j] = u[0], u[1]
+                info = cmd.info
+                c_F1d[j] = info.get("F1_d", nan)
+                c_pull[j] = pull = info.get("pull_demand", nan)
+                c_pull_raw[j] = info.get("pull_demand_unprojected", pull)
+                c_sep[j], c_gap[j] = rep.separated_time, rep.max_gap
+                c_mF1[j], c_mF2[j], c_imp[j] = rep.min_F1, rep.max_F2, rep.impacts
+                if rep.dropped:
+                    drop_time = t + dt
+                    break
+            if drop_time is not None:
                 break
+            flush(k0, m)
+            k0 += m
     except SimulationError as exc:
         failure = f"step {k}, t = {k * dt:.9g} s: {exc}"
+    except BaseException:
+        log_file.close()
+        raise
     wall = time.perf_counter() - start
-    if limit is None:
-        cols["tau1_applied"][:rows] = cols["tau1"][:rows]
-        cols["tau2_applied"][:rows] = cols["tau2"][:rows]
-    for i, name in enumerate(est_names):
-        cols[name] = np.ascontiguousarray(est_rows[:, i])
-    if rows < n:
-        cols = {c: v[:rows] for c, v in cols.items()}
-    cols["F_I"][:] = model.interaction_force(cols["F1"], cols["F2"])
+    if k0 < rows:  # the run ended inside a chunk: its rows so far
+        flush(k0, rows - k0)
+    cols = log_file.columns(rows)
     return RunLog(cols, dt, controller.metrics(), wall, failure, drop_time)
