@@ -1,7 +1,10 @@
 """What every ``mpc-push`` command shares: one-line errors, signals, a closed stdout.
 
 * A user error (:class:`mpc_push.errors.MpcPushError`) is one line on stderr
-  and exit code 2.
+  and exit code 2; an error of the machine after the work was done (a full
+  disk: :class:`mpc_push.experiments.outputs.WriteError`, or any other
+  ``OSError``) is one line naming the path and the reason, exit code 1.
+* Output locations are checked before any work (:func:`check_out`).
 * Ctrl-C (SIGINT) and SIGTERM are handled alike: one line saying what was
   kept, exit 130 or 143, no traceback (finished results are written
   atomically, so what is on disk is whole).  Workers ignore SIGINT and die with
@@ -17,9 +20,11 @@ import signal
 import sys
 from collections.abc import Callable
 from functools import wraps
+from pathlib import Path
 from typing import Any, TypeVar
 
 import click
+from click.core import ParameterSource
 
 from mpc_push.errors import MpcPushError
 
@@ -31,9 +36,34 @@ EXIT_SIGTERM = 143
 
 
 class UserError(click.ClickException):
-    """A user error: message on stderr, exit code 2."""
+    """A user error: message on stderr, exit code 2 (or ``exit_code``)."""
 
     exit_code = 2
+
+    def __init__(self, message: str, exit_code: int = 2) -> None:
+        super().__init__(message)
+        self.exit_code = exit_code
+
+
+def check_out(out: Path, param: str = "out") -> Path:
+    """Check the command's ``--out`` folder before any work (exit 2 with one line if unusable).
+
+    A missing parent is refused unless ``out`` is the option's default (which
+    is created with its parents); see
+    :func:`mpc_push.experiments.outputs.check_output_root`.
+    """
+    from mpc_push.experiments.outputs import check_output_root
+
+    ctx = click.get_current_context(silent=True)
+    default = ctx is not None and ctx.get_parameter_source(param) is ParameterSource.DEFAULT
+    return check_output_root(out, create_parents=default)
+
+
+def check_out_file(out: Path) -> Path:
+    """Check a command's ``--out FILE`` before any work: its folder exists and takes a new file."""
+    from mpc_push.experiments.outputs import check_output_file
+
+    return check_output_file(out)
 
 
 class Terminated(KeyboardInterrupt):
@@ -87,8 +117,26 @@ def install_process_handlers() -> None:
         sys.stdout = _PipeSafe(sys.stdout)  # type: ignore[assignment]
     try:
         signal.signal(signal.SIGTERM, _on_sigterm)
+        if signal.getsignal(signal.SIGINT) is not signal.SIG_IGN:  # the import-time handler ends here
+            signal.signal(signal.SIGINT, signal.default_int_handler)
     except ValueError:  # pragma: no cover - not the main thread (embedded use)
         pass
+
+
+#: Most lines of one error message, and characters of each (the last guard against
+#: quoting a huge input; the config layer already quotes short excerpts).
+MAX_MESSAGE_LINES = 50
+MAX_LINE_CHARS = 500
+
+
+def _short(message: str) -> str:
+    """``message`` with each line and the number of lines capped."""
+    from mpc_push.config.safe_yaml import clip
+
+    lines = [clip(line, MAX_LINE_CHARS) for line in message.splitlines()]
+    if len(lines) > MAX_MESSAGE_LINES:
+        lines = [*lines[:MAX_MESSAGE_LINES], f"... and {len(lines) - MAX_MESSAGE_LINES} more lines"]
+    return "\n".join(lines)
 
 
 def user_errors(func: F) -> F:
@@ -100,7 +148,10 @@ def user_errors(func: F) -> F:
         try:
             return func(*args, **kwargs)
         except MpcPushError as exc:
-            raise UserError(str(exc)) from None
+            raise UserError(_short(str(exc)), getattr(exc, "exit_code", 2)) from None
+        except OSError as exc:  # the machine, not the input: e.g. a disk that filled up
+            where = f"{exc.filename}: " if exc.filename else ""
+            raise UserError(_short(f"{where}{exc.strerror or exc}"), 1) from None
         except KeyboardInterrupt as exc:
             code = getattr(exc, "exit_code", EXIT_SIGINT)
             what = "terminated" if code == EXIT_SIGTERM else "interrupted"

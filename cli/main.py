@@ -13,7 +13,7 @@ from pathlib import Path
 from typing import Any
 
 import click
-from mpc_push_cli.common import UserError, user_errors
+from mpc_push_cli.common import UserError, check_out, check_out_file, user_errors
 from mpc_push_cli.sweep import sweep
 
 from mpc_push.errors import MpcPushError
@@ -107,7 +107,7 @@ def _short_run_note(sc: Any) -> str | None:
 @click.option(
     "--out",
     "out",
-    type=click.Path(file_okay=False, path_type=Path),
+    type=click.Path(path_type=Path),  # checked by check_out: one line
     default=Path("results"),
     show_default=True,
     help="Output folder; writes OUT/<scenario>/<controller>/.",
@@ -131,6 +131,7 @@ def run(file: Path, controllers: Sequence[str], out: Path, overrides: Sequence[s
             raise UserError(
                 f"{file}: no controller named {name!r} (scenario has: {', '.join(sc.controllers)})"
             )
+    check_out(out)  # before any simulation
     results = []
     for name in names:
         res = run_controller(sc, name)
@@ -148,7 +149,7 @@ def run(file: Path, controllers: Sequence[str], out: Path, overrides: Sequence[s
 @click.option(
     "--out",
     "out",
-    type=click.Path(file_okay=False, path_type=Path),
+    type=click.Path(path_type=Path),  # checked by check_out: one line
     default=Path("results"),
     show_default=True,
     help="Output folder; writes OUT/<scenario>/ (report at the top, one folder per controller).",
@@ -202,6 +203,7 @@ def compare(
                 f"{f}: no controller named {', '.join(map(repr, missing))} "
                 f"(scenario has: {', '.join(sc.controllers)})"
             )
+    check_out(out)  # before any simulation
     t_all = time.perf_counter()
     failed_names: list[str] = []  # scenarios in which no controller finished
     for i, (f, sc) in enumerate(scenarios, 1):
@@ -286,6 +288,7 @@ def _print_comparison(cmp: Any) -> None:
             *(f"[bold green]{t}*[/]" if b else t for t, b in zip(shown, marks, strict=True)),
         )
     console = Console()
+    _print_degraded(console, cmp.metrics)
     console.print(table)
     _print_legend(console, cmp.results[0].scenario, names)
     console.print(escape(NA_NOTE) + " Values within a metric's tolerance of zero show as 0.")
@@ -317,6 +320,8 @@ def schema(out: Path | None) -> None:
     from mpc_push.config.scenario import scenario_json_schema
     from mpc_push.experiments.outputs import write_text_atomic
 
+    if out is not None:
+        check_out_file(out)
     text = json.dumps(scenario_json_schema(), indent=2, sort_keys=True) + "\n"
     if out is None:
         click.echo(text, nl=False)
@@ -363,6 +368,8 @@ def animate(
     """
     from mpc_push.reporting.animation import animate_run
 
+    if out is not None:
+        check_out_file(out)
     res = animate_run(run_dir, out, fps=fps, speed=speed, start=start, end=end)
     click.echo(
         f"wrote {res.path} ({res.frames} frames, {res.span[0]:g}..{res.span[1]:g} s, "
@@ -390,8 +397,20 @@ def plot(run_dir: Path, out: Path | None) -> None:
     """
     from mpc_push.reporting.run_plots import read_run, write_run_plots
 
+    if out is not None:
+        check_out(out)
     for path in write_run_plots(read_run(run_dir), out):
         click.echo(f"wrote {path}")
+
+
+def _print_degraded(console: Any, metrics: Any) -> None:
+    """First, before any table: each run that spent more than the documented share on a fallback."""
+    from rich.markup import escape
+
+    from mpc_push.reporting.compare import degraded_sentences
+
+    for name, why in degraded_sentences(metrics):
+        console.print(f"[bold red]DEGRADED[/] {escape(name)}: {escape(why)}.")
 
 
 def _print_summary(title: str, results: Sequence[Any]) -> None:
@@ -408,6 +427,7 @@ def _print_summary(title: str, results: Sequence[Any]) -> None:
     for key, label in SUMMARY_KEYS:
         table.add_row(escape(label), *(metric_text(key, r.metrics.get(key)) for r in results))
     console = Console()
+    _print_degraded(console, {r.controller: r.metrics for r in results})
     console.print(table)
     if results:
         sc = results[0].scenario

@@ -10,7 +10,7 @@ from pathlib import Path
 from typing import Any
 
 import click
-from mpc_push_cli.common import EXIT_SIGINT, EXIT_SIGTERM, UserError, user_errors
+from mpc_push_cli.common import EXIT_SIGINT, EXIT_SIGTERM, UserError, check_out, user_errors
 
 
 @click.command()
@@ -18,7 +18,7 @@ from mpc_push_cli.common import EXIT_SIGINT, EXIT_SIGTERM, UserError, user_error
 @click.option(
     "--out",
     "out",
-    type=click.Path(file_okay=False, path_type=Path),
+    type=click.Path(path_type=Path),  # checked by check_out: one line
     default=Path("results/sweeps"),
     show_default=True,
     help="Results root; writes OUT/<sweep name>/.",
@@ -33,8 +33,9 @@ from mpc_push_cli.common import EXIT_SIGINT, EXIT_SIGTERM, UserError, user_error
     "--scheduler",
     metavar="ADDRESS",
     default=None,
-    help="Run on the Dask distributed scheduler at ADDRESS (e.g. tcp://host:8786) "
-    "instead of local processes; needs mpc-push[dask] here and on the workers.",
+    help="Run on the Dask distributed scheduler at ADDRESS ([scheme://]host:port, e.g. "
+    "tcp://host:8786) instead of local processes; it must answer within 10 s, before anything "
+    "is written; needs mpc-push[dask] here and on the workers.",
 )
 @click.option(
     "--max-in-flight",
@@ -76,12 +77,18 @@ def _sweep(
     )
     from rich.table import Table
 
+    from mpc_push.experiments.executors import DASK_CONNECT_TIMEOUT, check_scheduler, check_scheduler_address
     from mpc_push.experiments.sweep import default_workers, load_sweep, run_sweep
     from mpc_push.reporting.sweep import write_sweep_report
 
     if workers is not None and scheduler is not None:
         raise UserError("give --workers or --scheduler, not both")
+    if scheduler is not None:
+        check_scheduler_address(scheduler)  # the form first: no file is read or written for a typo
     spec = load_sweep(file)
+    check_out(out)  # before anything runs or is written
+    if scheduler is not None:
+        check_scheduler(scheduler, DASK_CONNECT_TIMEOUT)
     where = f"Dask scheduler {scheduler}" if scheduler else f"{workers or default_workers()} local worker(s)"
     console = Console(stderr=True)
     console.print(

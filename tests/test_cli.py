@@ -226,7 +226,7 @@ def test_compare_refuses_unknown_controllers_before_running(tmp_path: Path) -> N
 def test_validate_recognises_a_sweep_file_and_prints_its_run_count(tmp_path: Path) -> None:
     res, _ = invoke(["validate", ROOT / "configs" / "sweeps" / "mass_mismatch.yaml"], tmp_path)
     assert res.exit_code == 0, res.output
-    assert "OK (sweep mass_mismatch: 1092 runs = 91 points x 4 controllers x 3 seeds)" in res.output
+    assert "OK (sweep mass_mismatch: 735 runs = 35 points x 7 controllers x 3 seeds)" in res.output
     bad = tmp_path / "s.yaml"
     bad.write_text(f"name: s\nbase: {ROOT / 'configs' / 'paper_nominal.yaml'}\nmetrics: [max_gapp]\n")
     res, _ = invoke(["validate", bad], tmp_path)
@@ -277,3 +277,277 @@ def test_a_scenario_whose_controllers_all_fail_exits_1(tmp_path: Path, command: 
     assert res.exit_code == 1, res.output
     assert "every controller of paper_nominal failed" in res.output
     assert "Traceback" not in res.output
+
+
+# ---------------------------------------------------------------------------
+# Hostile output locations, a full disk, hostile text (issue 13 item 4)
+# ---------------------------------------------------------------------------
+
+
+def tree(root: Path) -> set[str]:
+    """Every path under ``root`` (hidden ones too), relative."""
+    return {str(p.relative_to(root)) for p in root.rglob("*")}
+
+
+@pytest.fixture
+def no_simulation(monkeypatch):
+    """Fail the test if any command starts a simulation or a sweep."""
+
+    def refuse(*args, **kwargs):
+        raise AssertionError("a simulation started before the output location was checked")
+
+    monkeypatch.setattr("mpc_push.experiments.runner.run_controller", refuse)
+    monkeypatch.setattr("mpc_push.experiments.sweep.run_sweep", refuse)
+
+
+SMALL_SWEEP = (
+    "name: s\nbase: {base}\ncontrollers: [mpc]\noverrides: [duration=0.1]\n"
+    "axes:\n  - key: initial.position_error\n    values: [0.0, 0.05]\n"
+)
+
+
+def command_line(command: str, out: str | Path, tmp_path: Path) -> list[str]:
+    if command == "sweep":
+        sweep = tmp_path / "sw.yaml"
+        sweep.write_text(SMALL_SWEEP.format(base=NOMINAL))
+        return ["sweep", sweep, "--out", out]
+    return [command, NOMINAL, "--out", out]
+
+
+@pytest.mark.parametrize("command", ["run", "compare", "sweep"])
+@pytest.mark.parametrize(
+    ("out", "message"),
+    [
+        ("a_file/sub", "--out a_file/sub: a_file is a file, not a folder"),
+        ("a_file", "--out a_file: exists and is not a folder"),
+        ("/dev/null", "--out /dev/null: exists and is not a folder"),
+        ("missing/deeper/out", "--out missing/deeper/out: its parent folder missing/deeper does not exist"),
+    ],
+)
+def test_an_unusable_out_is_refused_before_any_simulation(
+    tmp_path: Path, no_simulation, command: str, out: str, message: str
+) -> None:
+    (tmp_path / "a_file").write_text("x")
+    args = command_line(command, out, tmp_path)
+    before = tree(tmp_path)
+    res, _ = invoke(args, tmp_path)
+    assert res.exit_code == 2, res.output
+    assert message in res.output and "Traceback" not in res.output
+    assert len(res.output.strip().splitlines()) == 1
+    assert tree(tmp_path) == before  # nothing written, not even a probe
+
+
+@pytest.fixture
+def read_only_dir(tmp_path: Path):
+    """A folder no write can enter: chmod 555, or for root (whom modes do not stop) a read-only tmpfs."""
+    import os
+    import subprocess
+
+    folder = tmp_path / "ro"
+    folder.mkdir()
+    if os.geteuid() != 0:
+        folder.chmod(0o555)
+        yield folder
+        folder.chmod(0o755)
+        return
+    mounted = subprocess.run(
+        ["mount", "-t", "tmpfs", "-o", "ro,size=64k", "tmpfs", str(folder)], capture_output=True
+    )
+    if mounted.returncode != 0:
+        pytest.skip("running as root, where chmod does not stop writes, and cannot mount a read-only tmpfs")
+    try:
+        yield folder
+    finally:
+        subprocess.run(["umount", str(folder)], check=False)
+
+
+@pytest.mark.parametrize("command", ["run", "compare", "sweep"])
+def test_a_read_only_out_is_refused_before_any_simulation(
+    tmp_path: Path, read_only_dir: Path, no_simulation, command: str
+) -> None:
+    res, _ = invoke(command_line(command, read_only_dir / "out", tmp_path), tmp_path)
+    assert res.exit_code == 2, res.output
+    assert f"cannot write in {read_only_dir}" in res.output and "Traceback" not in res.output
+    assert not any(read_only_dir.iterdir())
+
+
+def test_the_default_out_is_created_with_its_parents(tmp_path: Path, no_simulation) -> None:
+    """Only a given --out must have a parent: the default results/sweeps is made where missing."""
+    sweep = tmp_path / "sw.yaml"
+    sweep.write_text(SMALL_SWEEP.format(base=NOMINAL))
+    with pytest.raises(AssertionError, match="a simulation started"):  # past the check
+        invoke(["sweep", sweep], tmp_path)
+    assert not (tmp_path / "results").exists()  # created by the sweep itself, not by the check
+
+
+class FullDisk:
+    """``os.fdopen`` whose files take ``room`` bytes, then fail with ENOSPC (like a full disk)."""
+
+    def __init__(self, real, room: int) -> None:
+        self.real, self.room = real, room
+
+    def __call__(self, *args, **kwargs):
+        fh = self.real(*args, **kwargs)
+        disk = self
+
+        class Limited:
+            def __enter__(self):
+                return self
+
+            def __exit__(self, *exc):
+                fh.close()
+
+            def write(self, text):
+                import errno
+                import os
+
+                if len(text) > disk.room:
+                    fh.write(text[: disk.room])
+                    raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+                disk.room -= len(text)
+                return fh.write(text)
+
+        return Limited()
+
+
+@pytest.mark.parametrize("command", ["run", "compare"])
+def test_a_full_disk_is_one_line_exit_1_and_the_old_result_stays(
+    tmp_path: Path, monkeypatch, command: str
+) -> None:
+    import os
+
+    args = [command, NOMINAL, "--out", tmp_path / "out", "--set", "duration=0.2"]
+    args += ["--controller", "mpc"] if command == "run" else ["--controllers", "mpc"]
+    res, _ = invoke(args, tmp_path)
+    assert res.exit_code == 0, res.output
+    run_dir = tmp_path / "out" / "paper_nominal" / "mpc"
+    old = {p.name: p.read_bytes() for p in run_dir.iterdir()}
+    monkeypatch.setattr(os, "fdopen", FullDisk(os.fdopen, room=1000))
+    res, _ = invoke([*args, "--set", "seed=7"], tmp_path)
+    monkeypatch.undo()
+    assert res.exit_code == 1, res.output
+    lines = res.output.strip().splitlines()
+    assert "Traceback" not in res.output
+    assert lines[-1].startswith(f"Error: cannot write {tmp_path / 'out' / 'paper_nominal'}")
+    assert lines[-1].endswith("No space left on device (ENOSPC); the previous result there is unchanged")
+    assert {p.name: p.read_bytes() for p in run_dir.iterdir()} == old
+    assert not [p for p in (tmp_path / "out").rglob(".*")]  # no half-written hidden folder
+
+
+@pytest.fixture
+def tiny_tmpfs(tmp_path: Path):
+    """A 64 KiB tmpfs (root only): a real full disk."""
+    import os
+    import subprocess
+
+    folder = tmp_path / "tiny"
+    folder.mkdir()
+    if (
+        os.geteuid() != 0
+        or subprocess.run(
+            ["mount", "-t", "tmpfs", "-o", "size=64k", "tmpfs", str(folder)], capture_output=True
+        ).returncode
+    ):
+        pytest.skip("mounting a tmpfs needs root (the fault-injected test above covers the same path)")
+    try:
+        yield folder
+    finally:
+        subprocess.run(["umount", str(folder)], check=False)
+
+
+def test_a_really_full_disk_is_one_line_exit_1(tmp_path: Path, tiny_tmpfs: Path) -> None:
+    res, _ = invoke(["run", NOMINAL, "--out", tiny_tmpfs / "o", "--set", "duration=0.5"], tmp_path)
+    assert res.exit_code == 1, res.output
+    assert "No space left on device (ENOSPC)" in res.output and "Traceback" not in res.output
+    assert not any(tiny_tmpfs.iterdir())  # not even the folders made for the result
+
+
+@pytest.mark.parametrize("command", ["validate", "run", "compare"])
+def test_a_lone_surrogate_is_refused_at_validation_with_its_line(tmp_path: Path, command: str) -> None:
+    """``"\\ud800"`` read as a string, then failed to be written as UTF-8 after the runs."""
+    import re
+
+    bad = tmp_path / "bad.yaml"
+    block = re.compile(r"^description: >\n(?: .*\n)*", re.M)  # the folded description
+    text = block.sub(lambda m: 'description: "a \\ud800 b"\n', NOMINAL.read_text())
+    bad.write_text(text)
+    line = next(i for i, s in enumerate(bad.read_text().splitlines(), 1) if "ud800" in s)
+    args = [command, bad] + ([] if command == "validate" else ["--out", tmp_path / "out"])
+    res, _ = invoke(args, tmp_path)
+    assert res.exit_code == 2, res.output
+    assert f"bad.yaml:{line} description: U+D800 is a lone surrogate" in res.output
+    assert "Traceback" not in res.output and not (tmp_path / "out").exists()
+
+
+def test_messages_quote_a_short_excerpt_of_a_huge_value(tmp_path: Path) -> None:
+    text = NOMINAL.read_text()
+    bad = tmp_path / "big.yaml"
+    bad.write_text(text.replace("\nduration:", '\nduration: "' + "x" * 900_000 + '"\nold_duration:', 1))
+    res, _ = invoke(["validate", bad], tmp_path)
+    assert res.exit_code == 2
+    assert "expected a number, got the string 'xxxx" in res.output and "... (900000 characters)" in res.output
+    assert max(len(line) for line in res.output.splitlines()) < 300
+
+
+def test_a_base_that_is_another_file_is_named_not_printed(tmp_path: Path) -> None:
+    secret = tmp_path / "secret.txt"
+    secret.write_text("".join(f"user{i}:x:{i}:{i}:hunter2-{i}:/home:/bin/sh\n" for i in range(40)))
+    sweep = tmp_path / "sw.yaml"
+    sweep.write_text(f"name: s\nbase: {secret}\naxes:\n  - key: duration\n    values: [1.0]\n")
+    res, _ = invoke(["validate", sweep], tmp_path)
+    assert res.exit_code == 2
+    assert f"the base scenario is invalid: {secret}:1: expected a mapping" in res.output
+    assert "got plain text of" in res.output and "hunter2" not in res.output and "user0" not in res.output
+
+
+@pytest.mark.parametrize(
+    "address", ["not a url", "tcp://host", "foo://host:8786", "host:0", "tcp://a b:1", "x" * 5000]
+)
+def test_a_malformed_scheduler_address_is_refused_before_anything(
+    tmp_path: Path, no_simulation, address: str
+) -> None:
+    """It hung 60 s, printed a traceback from Client.__del__, and had written sweep.json and runs/."""
+    args = [*command_line("sweep", tmp_path / "out", tmp_path), "--scheduler", address]
+    res, _ = invoke(args, tmp_path)
+    assert res.exit_code == 2, res.output
+    assert "--scheduler: expected an address like tcp://host:8786" in res.output
+    assert "Traceback" not in res.output and len(res.output.splitlines()) == 1
+    assert len(res.output) < 400 and not (tmp_path / "out").exists()
+
+
+def test_an_unreachable_scheduler_is_one_line_and_nothing_is_written(
+    tmp_path: Path, no_simulation, monkeypatch
+) -> None:
+    pytest.importorskip("distributed")
+    monkeypatch.setattr("mpc_push.experiments.executors.DASK_CONNECT_TIMEOUT", 0.5)
+    args = [*command_line("sweep", tmp_path / "out", tmp_path), "--scheduler", "tcp://127.0.0.1:1"]
+    res, _ = invoke(args, tmp_path)
+    assert res.exit_code == 2, res.output
+    assert "cannot connect to the Dask scheduler at 'tcp://127.0.0.1:1' (timeout 0.5 s)" in res.output
+    assert "Traceback" not in res.output and not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (["schema", "--out", "a_file/x.json"], "--out a_file/x.json: a_file: exists and is not a folder"),
+        (["schema", "--out", "missing/x.json"], "--out missing/x.json: its folder missing does not exist"),
+        (["plot", "run_dir", "--out", "a_file/figs"], "--out a_file/figs: a_file is a file, not a folder"),
+        (["animate", "run_dir", "--out", "/dev/null/a.gif"], "--out /dev/null/a.gif: /dev/null: exists"),
+    ],
+)
+def test_file_outputs_are_checked_before_the_work(tmp_path: Path, args: list[str], message: str) -> None:
+    (tmp_path / "a_file").write_text("x")
+    (tmp_path / "run_dir").mkdir()
+    before = tree(tmp_path)
+    res, _ = invoke(args, tmp_path)
+    assert res.exit_code == 2, res.output
+    assert message in res.output and len(res.output.strip().splitlines()) == 1
+    assert tree(tmp_path) == before
+
+
+def test_no_message_line_quotes_a_huge_command_line_value(tmp_path: Path) -> None:
+    """The last guard (cli/common.py) caps every line, whatever layer built the message."""
+    res, _ = invoke(["run", NOMINAL, "--set", "description=[" + "a" * 100_000], tmp_path)
+    assert res.exit_code == 2 and "--set description" in res.output
+    assert max(len(line) for line in res.output.splitlines()) < 600

@@ -931,7 +931,7 @@ def test_utf8_bom_and_unicode_text_are_fine(tmp_path: Path) -> None:
         ("", "null"),
         ("# only a comment\n", "null"),
         ("- a\n", "a list"),
-        ("just text\n", "the string 'just text'"),
+        ("just text\n", "plain text of 9 characters"),  # the size only: never another file's contents
         ("5\n", "the number 5"),
     ],
 )

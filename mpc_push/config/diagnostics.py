@@ -15,6 +15,12 @@ validates raises :class:`~mpc_push.core.validated.LocatedError` (the line of
 the value) or :class:`KeyProblem` (the line of the key); code that checks a
 file against something else (a sweep against its base scenario) reports
 with :func:`error_at`.  "Did you mean" hints come from :func:`closest`.
+
+A message quotes at most a short excerpt of the input
+(:func:`~mpc_push.config.safe_yaml.excerpt`, each line and key path at most
+:data:`~mpc_push.config.safe_yaml.MESSAGE_CHARS` characters), and a document
+that is not a mapping at all (``base: /etc/passwd``) is described by its
+size, never quoted.
 """
 
 from __future__ import annotations
@@ -28,7 +34,7 @@ from typing import Any, Literal, TypeVar, get_args, get_origin
 from pydantic import BaseModel, ValidationError
 
 from mpc_push.config.names import NAME_RULE
-from mpc_push.config.safe_yaml import Document, Origin, describe
+from mpc_push.config.safe_yaml import EXCERPT_CHARS, Document, Origin, clip, describe, excerpt
 from mpc_push.config.walk import fields_by_key, locate, model_at, node_at, variants
 from mpc_push.core.validated import KeyPath, LocatedError, format_path
 from mpc_push.errors import ConfigError
@@ -68,7 +74,7 @@ def unknown_key(key: str, allowed: Sequence[str]) -> str:
     """``unknown key, did you mean 'mo'?`` or ``unknown key; expected one of: ...``."""
     close = closest(key, allowed)
     if close is not None:
-        return f"unknown key, did you mean {close!r}?"
+        return f"unknown key, did you mean {excerpt(close)}?"
     return "unknown key; expected one of: " + ", ".join(allowed)
 
 
@@ -88,7 +94,7 @@ def error_at(doc: Document, path: KeyPath, message: str, *, key_line: bool = Fal
         message,
         source=origin.source,
         line=origin.key_line if key_line else origin.value_line,
-        key=format_path(path) or None,
+        key=clip(format_path(path)) or None,
     )
 
 
@@ -111,9 +117,11 @@ def require_mapping(root: type[BaseModel], doc: Document) -> None:
     """Raise unless the document is a mapping: ``expected a mapping of keys (name, ...) at the top level``."""
     if not isinstance(doc.value, dict):
         required = [key for key, f in fields_by_key(root).items() if f.is_required()]
+        value = doc.value
+        # the whole document is this one value: give its size, not its text (it may be any file)
+        got = f"plain text of {len(value)} characters" if isinstance(value, str) else describe(value)
         raise ConfigError(
-            f"expected a mapping of keys ({', '.join([*required, '...'])}) at the top level, "
-            f"got {describe(doc.value)}",
+            f"expected a mapping of keys ({', '.join([*required, '...'])}) at the top level, got {got}",
             source=doc.source,
             line=doc.origins[()].value_line,
         )
@@ -180,7 +188,9 @@ def _show(value: Any) -> str:
         return "null"
     if isinstance(value, bool):
         return str(value).lower()
-    return repr(value)
+    if isinstance(value, str):
+        return excerpt(value)
+    return clip(repr(value), EXCERPT_CHARS)
 
 
 def _problem(err: Any, doc: Document, root: type[BaseModel]) -> ConfigError:
@@ -213,7 +223,7 @@ def _problem(err: Any, doc: Document, root: type[BaseModel]) -> ConfigError:
         message = unknown_key(str(path[-1]), list(fields_by_key(model)) if model else [])
     elif rest[:1] == ("[key]",):  # a mapping key that is not a name
         line = origin.key_line
-        message = str(error) if error is not None else f"names must match {NAME_RULE}, got {value!r}"
+        message = str(error) if error is not None else f"names must match {NAME_RULE}, got {_show(value)}"
     elif kind in ("union_tag_not_found", "union_tag_invalid"):
         tags = list(variants(tp, True) or {})
         expected = ", ".join(repr(t) for t in tags)
@@ -226,7 +236,7 @@ def _problem(err: Any, doc: Document, root: type[BaseModel]) -> ConfigError:
             line = origin.value_line
             if isinstance(tag, str):
                 close = closest(tag, tags, cutoff=VALUE_CUTOFF)
-                message = f"unknown type {tag!r}" + (f", did you mean {close!r}?" if close else "")
+                message = f"unknown type {excerpt(tag)}" + (f", did you mean {close!r}?" if close else "")
             else:
                 message = f"expected a string, got {describe(tag)}"
             message += f" (expected one of {expected})"
@@ -239,11 +249,12 @@ def _problem(err: Any, doc: Document, root: type[BaseModel]) -> ConfigError:
         allowed = [a for a in get_args(tp) if isinstance(a, str)] if get_origin(tp) is Literal else []
         close = closest(value, allowed, cutoff=VALUE_CUTOFF) if isinstance(value, str) else None
         if close:
-            message += f" (did you mean {close!r}?)"
+            message += f" (did you mean {excerpt(close)}?)"
     elif kind == "value_error":
         message = str(error or err["msg"])
     elif isinstance(value, (dict, tuple, list)):
         message = err["msg"]
     else:
         message = f"{err['msg']}, got {_show(value)}"
-    return ConfigError(message, source=origin.source, line=line, key=format_path(key_path) or None)
+    message = "\n".join(clip(part) for part in message.split("\n"))  # a validator may quote any input
+    return ConfigError(message, source=origin.source, line=line, key=clip(format_path(key_path)) or None)

@@ -20,7 +20,15 @@ nodes to plain Python itself, so that:
   :data:`MAX_DEPTH` (after alias expansion), :data:`MAX_ALIASES` aliases
   that expand to at most :data:`MAX_ALIAS_NODES` nodes — billion-laughs
   documents are rejected after composition, before anything is expanded;
-* sequences become tuples (so a frozen schema can validate them strictly).
+* sequences become tuples (so a frozen schema can validate them strictly);
+* strings are text: a lone surrogate (``"\\ud800"``, which no file encoding
+  can store and which made writing the results fail) is rejected where it is
+  written.
+
+Messages quote at most :data:`EXCERPT_CHARS` characters of a value
+(:func:`excerpt`) and at most :data:`MESSAGE_CHARS` of anything else
+(:func:`clip`): a 900 KB scalar gives a short line, and a file that is not a
+scenario (``base: /etc/passwd``) is named, not printed.
 
 The result is a :class:`Document`: the value plus the line of every key and
 value, addressed by its key path (:data:`~mpc_push.core.validated.KeyPath`,
@@ -54,6 +62,27 @@ MAX_ALIAS_NODES = 10_000
 """Most nodes that aliases may add when expanded, over the whole document."""
 MAX_INT_DIGITS = 300
 """Longest accepted integer literal (beyond the range of a float anyway)."""
+EXCERPT_CHARS = 80
+"""Most characters of an input value an error message quotes (:func:`excerpt`)."""
+MESSAGE_CHARS = 300
+"""Most characters of one message line built from input, e.g. a key path (:func:`clip`)."""
+
+_SURROGATE = re.compile("[\ud800-\udfff]")
+
+
+def excerpt(text: str, limit: int = EXCERPT_CHARS) -> str:
+    """``repr(text)``, or of its first ``limit`` characters with ``... (N characters)``."""
+    if len(text) <= limit:
+        return repr(text)
+    return f"{text[:limit]!r}... ({len(text)} characters)"
+
+
+def clip(text: str, limit: int = MESSAGE_CHARS) -> str:
+    """``text``, or its first ``limit`` characters with ``... (N characters)``."""
+    if len(text) <= limit:
+        return text
+    return f"{text[:limit]}... ({len(text)} characters)"
+
 
 _STR = "tag:yaml.org,2002:str"
 _NULL = "tag:yaml.org,2002:null"
@@ -215,9 +244,9 @@ def describe(value: Any) -> str:
     if isinstance(value, bool):
         return f"the boolean {str(value).lower()}"
     if isinstance(value, (int, float)):
-        return f"the number {value!r}"
+        return f"the number {clip(repr(value), EXCERPT_CHARS)}"
     if isinstance(value, str):
-        return f"the string {value!r}"
+        return f"the string {excerpt(value)}"
     if isinstance(value, dict):
         return "a mapping"
     if isinstance(value, (tuple, list)):
@@ -353,13 +382,20 @@ def _check_expansion(root: Node, source: str) -> None:
 
 def _scalar(node: ScalarNode, path: KeyPath, source: str) -> Any:
     tag, text = node.tag, node.value
+    where = {"source": source, "line": node.start_mark.line + 1, "key": clip(format_path(path)) or None}
     if tag == _STR:
+        bad = _SURROGATE.search(text)
+        if bad is not None:
+            raise ConfigError(
+                f"U+{ord(bad.group()):04X} is a lone surrogate, not a character (it cannot be "
+                "written as UTF-8): remove its \\u escape",
+                **where,
+            )
         return text
     if tag == _NULL:
         return None
     if tag == _BOOL:
         return text.lower() == "true"
-    where = {"source": source, "line": node.start_mark.line + 1, "key": format_path(path) or None}
     if tag == _INT:
         if len(text.lstrip("+-")) > MAX_INT_DIGITS:
             raise ConfigError(f"integer with more than {MAX_INT_DIGITS} digits", **where)
@@ -393,7 +429,7 @@ def _convert(node: Node, path: KeyPath, origins: dict[KeyPath, Origin], source: 
                     + ("list" if isinstance(key_node, SequenceNode) else "mapping"),
                     source=source,
                     line=key_line,
-                    key=format_path(path) or None,
+                    key=clip(format_path(path)) or None,
                 )
             key = _scalar(key_node, path, source)
             if not isinstance(key, str):
@@ -401,14 +437,14 @@ def _convert(node: Node, path: KeyPath, origins: dict[KeyPath, Origin], source: 
                     f"mapping keys must be strings, got {describe(key)} (quote it)",
                     source=source,
                     line=key_line,
-                    key=format_path(path) or None,
+                    key=clip(format_path(path)) or None,
                 )
             if key in first_line:
                 raise ConfigError(
-                    f"duplicate key {key!r} (first at line {first_line[key]})",
+                    f"duplicate key {excerpt(key)} (first at line {first_line[key]})",
                     source=source,
                     line=key_line,
-                    key=format_path(path + (key,)),
+                    key=clip(format_path(path + (key,))),
                 )
             first_line[key] = key_line
             origins[path + (key,)] = Origin(source, key_line, value_node.start_mark.line + 1)

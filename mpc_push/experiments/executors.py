@@ -18,6 +18,7 @@ from __future__ import annotations
 import math
 import multiprocessing
 import os
+import re
 import socket
 import time
 from collections.abc import Callable, Iterator, Sequence
@@ -25,6 +26,7 @@ from concurrent.futures import FIRST_COMPLETED, Executor, Future, ProcessPoolExe
 from contextlib import contextmanager
 from typing import Any
 
+from mpc_push.config.safe_yaml import excerpt
 from mpc_push.config.scenario import parse_scenario
 from mpc_push.errors import MpcPushError
 from mpc_push.experiments.identity import worker_code_id
@@ -32,11 +34,14 @@ from mpc_push.experiments.processes import worker_initializer
 from mpc_push.experiments.sweep_definition import RunSpec
 
 __all__ = [
+    "DASK_CONNECT_TIMEOUT",
     "DASK_RETRIES",
     "IN_FLIGHT_PER_WORKER",
     "WORKER_ENVIRONMENT",
     "CodeIdentityError",
     "SweepError",
+    "check_scheduler",
+    "check_scheduler_address",
     "default_workers",
     "execute_run",
     "in_flight_bound",
@@ -62,6 +67,9 @@ IN_FLIGHT_PER_WORKER = 2
 DASK_RETRIES = 3
 """``retries=`` of every Dask task: a task that raised is run again this many times
 (a task on a worker that died is rescheduled by the scheduler itself)."""
+
+DASK_CONNECT_TIMEOUT = 10.0
+"""Seconds to reach a Dask scheduler (``--scheduler``) before the sweep gives up with one line."""
 
 Notify = Callable[[str], None]
 """``notify(line)``: a one-line message for the user (e.g. the Dask dashboard's address)."""
@@ -327,6 +335,72 @@ def _dask_workers(client: Any) -> int:
         return 1
 
 
+_SCHEDULER_ADDRESS = re.compile(
+    r"(?:(?P<scheme>[a-z]+)://)?(?P<host>\[[0-9A-Fa-f:.]+\]|[A-Za-z0-9](?:[A-Za-z0-9.-]*[A-Za-z0-9])?)"
+    r":(?P<port>[0-9]{1,5})"
+)
+_SCHEMES = ("tcp", "tls", "ws", "wss", "ucx")
+
+
+def check_scheduler_address(address: str) -> str:
+    """Return ``address`` if it has the form of a Dask scheduler address, else raise SweepError.
+
+    ``[scheme://]host:port``: scheme one of tcp (the default), tls, ws, wss,
+    ucx; host a name, an IPv4 address or ``[IPv6]``; port 1-65535 (or Dask's
+    ``inproc://`` address of a scheduler in this process).  Checked
+    before Dask is asked: a malformed address made Dask's client hang on exit.
+    """
+    if re.fullmatch(r"inproc://\S+", address):  # a scheduler in this process (library use)
+        return address
+    m = _SCHEDULER_ADDRESS.fullmatch(address)
+    scheme = m.group("scheme") if m else None
+    if m is None or (scheme is not None and scheme not in _SCHEMES) or not 1 <= int(m.group("port")) <= 65535:
+        raise SweepError(
+            f"--scheduler: expected an address like tcp://host:8786 ([scheme://]host:port, scheme "
+            f"{', '.join(_SCHEMES)}, port 1-65535), got {excerpt(address)}"
+        )
+    return address
+
+
+def _connect(address: str, timeout: float = DASK_CONNECT_TIMEOUT) -> Any:
+    """A Dask client connected to ``address`` within ``timeout`` s; one SweepError otherwise."""
+    check_scheduler_address(address)
+    try:
+        from distributed import Client
+    except ImportError:
+        raise SweepError(
+            "--scheduler needs Dask's distributed scheduler: pip install 'mpc-push[dask]'"
+        ) from None
+
+    class _Client(Client):
+        """A client that was never connected has nothing to close: its ``__del__``
+        waited 2 x timeout for a scheduler and printed a traceback."""
+
+        def __del__(self) -> None:
+            if getattr(self, "status", None) == "running":
+                super().__del__()
+
+    try:
+        return _Client(address, timeout=timeout, set_as_default=False)
+    except Exception as exc:  # noqa: BLE001 - OSError, TimeoutError, TLS configuration, ...
+        reason = str(exc) or type(exc).__name__
+        raise SweepError(
+            f"cannot connect to the Dask scheduler at {address!r} (timeout {timeout:g} s): {reason}"
+        ) from None
+
+
+def check_scheduler(address: str, timeout: float = DASK_CONNECT_TIMEOUT) -> None:
+    """Reach the Dask scheduler at ``address`` once (then disconnect), before anything is written.
+
+    Raises
+    ------
+    SweepError
+        The address is malformed (:func:`check_scheduler_address`), Dask is not
+        installed, or no scheduler answered within ``timeout`` seconds.
+    """
+    _connect(address, timeout).close()
+
+
 def run_dask(
     specs: Sequence[RunSpec],
     address: str,
@@ -341,19 +415,12 @@ def run_dask(
     :func:`in_flight_bound` of the cluster's threads, recounted every 10 s so
     workers that join later are used); each task is retried
     :data:`DASK_RETRIES` times.  ``notify`` receives the dashboard's address
-    when the scheduler serves one.
+    when the scheduler serves one.  A scheduler that does not answer within
+    :data:`DASK_CONNECT_TIMEOUT` seconds is a :class:`SweepError`.
     """
-    try:
-        from distributed import Client
-        from distributed import as_completed as dask_as_completed
-    except ImportError:
-        raise SweepError(
-            "--scheduler needs Dask's distributed scheduler: pip install 'mpc-push[dask]'"
-        ) from None
-    try:
-        client = Client(address, timeout=30, set_as_default=False)
-    except (OSError, TimeoutError, ValueError) as exc:
-        raise SweepError(f"cannot connect to the Dask scheduler at {address!r}: {exc}") from None
+    client = _connect(address)
+    from distributed import as_completed as dask_as_completed
+
     futures: dict[Any, RunSpec] = {}
     try:
         link = dashboard_link(client)

@@ -6,11 +6,18 @@ whole (never mixed with new files).  Every path component follows the name
 rule of :mod:`mpc_push.config.names` (``[A-Za-z0-9_-]+``, at most 64
 characters), and every path is checked to stay inside the output root after
 resolving symlinks.
+
+Output locations are checked before any work (:func:`check_output_root`): a
+folder that cannot be made or written is an :class:`~mpc_push.errors.OutputError`
+(a user error).  A write that fails afterwards (a full disk, an I/O error) is a
+:class:`WriteError`: one message naming the path and the system's reason,
+exit code 1 in the CLI, and the previous result left as it was.
 """
 
 from __future__ import annotations
 
 import datetime as _dt
+import errno as _errno
 import json
 import math
 import os
@@ -29,6 +36,83 @@ import numpy as np
 
 from mpc_push.config.names import NAME_RULE, is_name
 from mpc_push.errors import OutputError
+
+
+class WriteError(OutputError):
+    """Writing results failed after the work was done (e.g. ``ENOSPC``); the old result is intact.
+
+    Not the user's input but the machine: the CLI exits 1 (:attr:`exit_code`),
+    where a refused input exits 2.
+    """
+
+    exit_code = 1
+    reason: str
+    """The system's text and the errno's name, e.g. ``No space left on device (ENOSPC)``."""
+
+    def __init__(self, path: Path, exc: OSError | WriteError) -> None:
+        self.path = path
+        self.errno: int | None = exc.errno
+        self.reason = exc.reason if isinstance(exc, WriteError) else _reason(exc)
+        super().__init__(f"cannot write {path}: {self.reason}; the previous result there is unchanged")
+
+
+def _reason(exc: OSError) -> str:
+    """``No space left on device (ENOSPC)``: the system's text and the errno's name."""
+    text = exc.strerror or str(exc) or type(exc).__name__
+    name = _errno.errorcode.get(exc.errno) if exc.errno else None
+    return f"{text} ({name})" if name else text
+
+
+def check_output_root(out: Path, *, create_parents: bool = False, what: str = "--out") -> Path:
+    """Check, before any work, that results can be written under ``out``; return it.
+
+    ``out`` may not exist yet (it is created when the first result is
+    written), but its parent must, unless ``create_parents`` (the commands'
+    default folders); every existing part must be a folder, and the nearest
+    existing folder must accept a new entry.  The last is tried for real: a
+    hidden folder is made and removed at once, so it holds for every reason a
+    write can be refused (permissions, a read-only mount, root or not).
+    Nothing else is created.
+
+    Raises
+    ------
+    OutputError
+        Naming ``what`` (the option), the path and the reason.
+    """
+    out = Path(out)
+    if out.exists() and not out.is_dir():
+        raise OutputError(f"{what} {out}: exists and is not a folder")
+    existing = out
+    while not existing.exists():
+        if existing.is_symlink():
+            raise OutputError(f"{what} {out}: {existing} is a broken symlink")
+        existing = existing.parent
+    if not existing.is_dir():
+        raise OutputError(f"{what} {out}: {existing} is a file, not a folder")
+    if existing != out and existing != out.parent and not create_parents:
+        raise OutputError(f"{what} {out}: its parent folder {out.parent} does not exist (create it first)")
+    try:
+        probe = tempfile.mkdtemp(prefix=".mpc-push-probe-", dir=existing)
+        os.rmdir(probe)
+    except OSError as exc:
+        raise OutputError(f"{what} {out}: cannot write in {existing}: {_reason(exc)}") from None
+    return out
+
+
+def check_output_file(path: Path, *, what: str = "--out") -> Path:
+    """Check, before any work, that a file can be written at ``path``; return it.
+
+    Its folder must exist and accept a new entry (as :func:`check_output_root`
+    checks it), and ``path`` must not be a folder.
+    """
+    path = Path(path)
+    if path.is_dir():
+        raise OutputError(f"{what} {path}: is a folder, not a file")
+    parent = path.parent
+    if not parent.exists():
+        raise OutputError(f"{what} {path}: its folder {parent} does not exist (create it first)")
+    check_output_root(parent, what=f"{what} {path}:")
+    return path
 
 
 def check_name(name: str, what: str = "name") -> str:
@@ -68,12 +152,22 @@ def atomic_dir(target: Path) -> Iterator[Path]:
       process is gone) are removed at the next swap.
 
     On an exception the temporary folder is removed and ``target`` is left as
-    it was.
+    it was; an ``OSError`` of the writes (a full disk) becomes a
+    :class:`WriteError` naming ``target``.
     """
-    target.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{target.name}.tmp-{os.getpid()}-", dir=target.parent))
+    made = [p for p in reversed(target.parents) if not p.exists()]  # removed again on a failure
+    try:
+        target.parent.mkdir(parents=True, exist_ok=True)
+        tmp = Path(tempfile.mkdtemp(prefix=f".{target.name}.tmp-{os.getpid()}-", dir=target.parent))
+    except OSError as exc:
+        _remove_empty(made)
+        raise WriteError(target, exc) from None
     try:
         yield tmp
+    except (OSError, WriteError) as exc:
+        shutil.rmtree(tmp, ignore_errors=True)
+        _remove_empty(made)
+        raise WriteError(target, exc) from None
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
@@ -92,9 +186,21 @@ def atomic_dir(target: Path) -> Iterator[Path]:
             # after an exchange ``tmp`` holds the old result
             shutil.rmtree(tmp, ignore_errors=True)
             _remove_stale(target)
+    except OSError as exc:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise WriteError(target, exc) from None
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
+
+
+def _remove_empty(folders: list[Path]) -> None:
+    """Remove the folders a failed write created, innermost first, where they are still empty."""
+    for folder in reversed(folders):
+        try:
+            folder.rmdir()
+        except OSError:
+            return
 
 
 @contextmanager
@@ -161,17 +267,25 @@ def _alive(pid: int) -> bool:
 
 
 def write_text_atomic(path: Path, text: str) -> None:
-    """Write ``text`` to ``path`` via a temporary file and a rename."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
+    """Write ``text`` to ``path`` via a temporary file and a rename.
+
+    Raises :class:`WriteError` (``path`` unchanged) when the system refuses a write.
+    """
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
+    except OSError as exc:
+        raise WriteError(path, exc) from None
     try:
         with os.fdopen(fd, "w", encoding="utf-8", newline="\n") as fh:
             fh.write(text)
         _chmod_public(Path(tmp), 0o666)
         os.replace(tmp, path)
-    except BaseException:
+    except BaseException as exc:
         if os.path.exists(tmp):
             os.unlink(tmp)
+        if isinstance(exc, OSError):
+            raise WriteError(path, exc) from None
         raise
 
 
