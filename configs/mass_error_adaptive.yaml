@@ -31,8 +31,8 @@
 # mpc-adaptive never (7 in-place QP updates, mass in use 2.004 kg), RMS
 # position error after 2 s 1.5e-5 m, max |e_I| after 0.5 s 0.044 N, peak
 # squeeze 59 N (paper-actual 41 N while it lets go; 2 F_I_d + m_o max|a| of its
-# own motion: 60 N). The grid 0.25-4x x -0.3..0.3 m is
-# sweeps/mass_mismatch_adaptive.yaml.
+# own motion: 60 N). The grid 0.25-4x x -0.3..0.3 m is the headline sweep,
+# sweeps/mass_mismatch.yaml (this file is its base).
 name: mass_error_adaptive
 description: >
   True object mass 2 kg against a believed 1 kg, started 0.3 m behind the

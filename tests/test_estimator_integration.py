@@ -268,6 +268,29 @@ def test_delay_with_the_estimator_is_stable_and_keeps_contact(noise: tuple[str, 
         assert run_controller(sc, "mpc").metrics["max_abs_position_error_steady"] > 0.1  # unstable raw
 
 
+@pytest.mark.slow
+def test_estimating_mpc_with_least_squeeze_grips_and_tracks_as_well_as_paper_actual(shipped_run) -> None:
+    """sensor_noise_estimated (5 mm, 5 cm/s, 1 N): issue 11's noise goal, on the shipped config.
+
+    ``mpc-est`` builds eq. 21 on the reference acceleration, so its grip error
+    follows ``m_o (a_d - a)`` of its noisy motion; ``mpc-est-ls`` (least
+    squeeze, no disturbance state) builds it on the plan's acceleration and
+    keeps both the grip and the position error at most paper-actual's.
+    """
+    paper, plain, tuned = (shipped_run(NOISE, n) for n in ("paper-actual", "mpc-est", "mpc-est-ls"))
+    key_I, key_x = "max_abs_interaction_force_error_steady", "max_abs_position_error_steady"
+    assert steady(tuned, key_I) <= steady(paper, key_I)
+    assert steady(tuned, key_x) <= steady(paper, key_x)
+    assert steady(plain, key_I) > 5.0 * steady(paper, key_I)  # the cause: the reference's acceleration
+    c = plain.log.columns
+    late = c["t"] >= 0.5
+    e_I = (c["F_I"] - c["F_I_d"])[late]
+    mo = 1.0  # kg, the config's object
+    assert np.corrcoef(e_I, mo * (np.maximum(c["a_d"], 0) - np.maximum(c["a_o"], 0))[late])[0, 1] > 0.5
+    for r in (plain, tuned):
+        assert r.metrics["separation_time"] == 0.0 and r.metrics["est_alarms"] == 0
+
+
 @pytest.mark.parametrize("noise", [(), tuple(HEAVY)], ids=["exact-sensors", "heavy-noise"])
 def test_paper_controller_identifies_a_double_mass_and_holds_the_grip_better(noise) -> None:
     sc = scenario(

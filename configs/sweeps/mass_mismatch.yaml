@@ -1,33 +1,47 @@
-# Headline study of issue 5: how wrong may the object mass be, and how far off
-# may the object start, before a palm separates?  The controllers always
-# believe 1 kg (model.params.mo); the truth plant's object weighs 0.5 .. 2 kg
-# (-50 % .. +100 %).  The start is off by -0.3 .. +0.3 m: both signs, because
-# they differ (behind the reference, which starts moving in +x, the
-# 'desired' planner asks palm 2 to pull; ahead, it does not).  The base's
-# initial velocity error is set to 0 so that the position error is all there
-# is.  Small sensor noise makes the three seeds differ (the bands in the plots).
+# Headline study (issues 5 and 11): how wrong may the object mass be, and how
+# far off may the object start, before a palm separates -- and what does
+# identifying the mass online change?  The controllers always believe 1 kg
+# (model.params.mo of the base); the truth plant's object weighs 0.25 .. 4 kg
+# (0.25-4x, log-spaced, 7 values).  The start is off by -0.3 .. +0.3 m (5
+# values, steps of 0.15 m): both signs, because they differ (behind the
+# reference, which starts moving in +x, the 'desired' planner asks palm 2 to
+# pull; ahead, it does not); the base's initial velocity error is 0, so the
+# position error is all there is. Five starts, not finer: 13 starts (steps of
+# 0.05 m) measured 2.6x the runs for the same picture in the success maps.  Small sensor noise makes the three seeds
+# differ (the bands in the plots).
 #
-# Regenerate: mpc-push sweep configs/sweeps/mass_mismatch.yaml --out results/sweeps
-# (no --force: runs stored by other code are recomputed, docs/sweeps.md)
+# The controllers are those of ../mass_error_adaptive.yaml: the paper's law
+# with the 'desired' and 'actual' planners, 'actual' on the estimator with the
+# identified mass, the nominal MPC, the MPC robust to +-0.5 kg, the MPC with
+# the paper's bandwidth, and the adaptive MPC (identified mass in the QP,
+# robust rows narrowing with the identification, offset-free, least squeeze,
+# paper-matched weights). Issue 11's goal for the adaptive MPC: contact in
+# every run, median peak squeeze at most 1.25x paper-actual's, RMS position
+# error after 2 s <= 1e-4 m at every mass.
+#
+# The steady-state metrics (``*_steady``) are taken after 2 s here
+# (metrics.transient=2.0), the window of the goal above; the scenario files
+# themselves use 0.5 s.
+#
+# 35 points x 7 controllers x 3 seeds = 735 runs.
+# Regenerate: mpc-push sweep configs/sweeps/mass_mismatch.yaml --out results/sweeps --force
+# (--force: the definition changed from the 0.5-2 kg grid of four controllers)
 name: mass_mismatch
 description: >
-  True object mass 0.5-2 kg (model believes 1 kg) x initial position error
-  -0.3..+0.3 m, paper controllers ('desired' and 'actual' planners) vs the MPC
-  (nominal, and robust to +-0.5 kg),
-  on the paper's sine task (1 m, 0.5 Hz, F_I_d = 5 N, 4 s). Success = no
-  separation (both palms on the object throughout).
-base: ../paper_initial_error.yaml
-controllers: [paper-desired, paper-actual, mpc, mpc-robust]
+  True object mass 0.25-4 kg (model believes 1 kg) x initial position error
+  -0.3..+0.3 m x 3 noise seeds, on the paper's sine task (1 m, 0.5 Hz,
+  F_I_d = 5 N, 4 s): paper controllers ('desired', 'actual', 'actual' with the
+  identified mass), the nominal, robust and paper-matched MPCs and the
+  adaptive MPC. Success = no separation (both palms on the object throughout).
+base: ../mass_error_adaptive.yaml
+controllers: [paper-desired, paper-actual, paper-actual-est, mpc, mpc-robust, mpc-matched, mpc-adaptive]
 repetitions: 3                      # seeds 0, 1, 2 (sensor noise)
 overrides:
-  # the MPC told the mass may be off by +-0.5 kg (robust push-only/grip rows)
-  - "controllers.mpc-robust={type: mpc, horizon: 20, constraints: {mass_uncertainty: 0.5}}"
-  - model.params.mo=1.0             # believed mass, fixed
-  - initial.velocity_error=0.0      # the position error alone
   - sensors.position_noise=1.0e-4   # m
   - sensors.velocity_noise=1.0e-3   # m/s
+  - metrics.transient=2.0           # s: steady metrics after 2 s (the goal's window)
 axes:
   - key: plant.params.mo            # true object mass [kg]
-    linspace: [0.5, 2.0, 7]         # 0.5, 0.75, ..., 2.0
+    values: [0.25, 0.397, 0.63, 1.0, 1.587, 2.52, 4.0]   # 0.25 * 2^(2k/3), k = 0..6
   - key: initial.position_error     # [m]; negative = behind the reference
-    linspace: [-0.3, 0.3, 13]       # steps of 0.05
+    values: [-0.3, -0.15, 0.0, 0.15, 0.3]
