@@ -47,6 +47,8 @@ controllers:
   paper-desired:
     type: paper
     planner: desired
+    acceleration: model
+    acceleration_filter: 0.0
     motion_poles: [-20.0, -20.0, -20.0]
     force_pole: -50.0
     feedforward: true
@@ -56,6 +58,8 @@ controllers:
   paper-actual:
     type: paper
     planner: actual
+    acceleration: model
+    acceleration_filter: 0.0
     motion_poles: [-20.0, -20.0, -20.0]
     force_pole: -50.0
     feedforward: true
@@ -79,6 +83,7 @@ controllers:
       tau_max: null
       rate_max: null
       mass_uncertainty: 0.0
+      terminal: none
     solver:
       eps_abs: 0.001
       eps_rel: 0.001
@@ -109,6 +114,8 @@ controllers:
   paper-desired-est:
     type: paper
     planner: desired
+    acceleration: model
+    acceleration_filter: 0.0
     motion_poles: [-20.0, -20.0, -20.0]
     force_pole: -50.0
     feedforward: true
@@ -139,6 +146,8 @@ controllers:
   paper-actual-est:
     type: paper
     planner: actual
+    acceleration: model
+    acceleration_filter: 0.0
     motion_poles: [-20.0, -20.0, -20.0]
     force_pole: -50.0
     feedforward: true
@@ -183,6 +192,7 @@ controllers:
       tau_max: null
       rate_max: null
       mass_uncertainty: 0.0
+      terminal: none
     solver:
       eps_abs: 0.001
       eps_rel: 0.001

@@ -50,6 +50,8 @@ controllers:
   paper-desired:
     type: paper
     planner: desired
+    acceleration: model
+    acceleration_filter: 0.0
     motion_poles: [-20.0, -20.0, -20.0]
     force_pole: -50.0
     feedforward: true
@@ -59,6 +61,8 @@ controllers:
   paper-actual:
     type: paper
     planner: actual
+    acceleration: model
+    acceleration_filter: 0.0
     motion_poles: [-20.0, -20.0, -20.0]
     force_pole: -50.0
     feedforward: true
@@ -82,6 +86,7 @@ controllers:
       tau_max: null
       rate_max: null
       mass_uncertainty: 0.0
+      terminal: none
     solver:
       eps_abs: 0.001
       eps_rel: 0.001
@@ -126,6 +131,7 @@ controllers:
       tau_max: null
       rate_max: null
       mass_uncertainty: 0.5
+      terminal: none
     solver:
       eps_abs: 0.001
       eps_rel: 0.001

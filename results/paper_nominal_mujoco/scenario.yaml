@@ -48,6 +48,8 @@ controllers:
   paper-desired:
     type: paper
     planner: desired
+    acceleration: model
+    acceleration_filter: 0.0
     motion_poles: [-20.0, -20.0, -20.0]
     force_pole: -50.0
     feedforward: true
@@ -57,6 +59,8 @@ controllers:
   paper-actual:
     type: paper
     planner: actual
+    acceleration: model
+    acceleration_filter: 0.0
     motion_poles: [-20.0, -20.0, -20.0]
     force_pole: -50.0
     feedforward: true
@@ -80,6 +84,7 @@ controllers:
       tau_max: null
       rate_max: null
       mass_uncertainty: 0.0
+      terminal: none
     solver:
       eps_abs: 0.001
       eps_rel: 0.001

@@ -48,6 +48,8 @@ controllers:
   paper-actual:
     type: paper
     planner: actual
+    acceleration: model
+    acceleration_filter: 0.0
     motion_poles: [-20.0, -20.0, -20.0]
     force_pole: -50.0
     feedforward: true
@@ -57,6 +59,8 @@ controllers:
   paper-measured:
     type: paper
     planner: actual
+    acceleration: model
+    acceleration_filter: 0.0
     motion_poles: [-20.0, -20.0, -20.0]
     force_pole: -50.0
     feedforward: true
@@ -80,6 +84,7 @@ controllers:
       tau_max: null
       rate_max: null
       mass_uncertainty: 0.0
+      terminal: none
     solver:
       eps_abs: 0.001
       eps_rel: 0.001
@@ -110,6 +115,8 @@ controllers:
   paper-actual-est:
     type: paper
     planner: actual
+    acceleration: model
+    acceleration_filter: 0.0
     motion_poles: [-20.0, -20.0, -20.0]
     force_pole: -50.0
     feedforward: true
@@ -140,6 +147,8 @@ controllers:
   paper-measured-est:
     type: paper
     planner: actual
+    acceleration: model
+    acceleration_filter: 0.0
     motion_poles: [-20.0, -20.0, -20.0]
     force_pole: -50.0
     feedforward: true
@@ -184,6 +193,7 @@ controllers:
       tau_max: null
       rate_max: null
       mass_uncertainty: 0.0
+      terminal: none
     solver:
       eps_abs: 0.001
       eps_rel: 0.001
@@ -232,3 +242,69 @@ controllers:
       alarm_widening: 2.0
       disturbance: 'off'
       force_objective: plan
+  mpc-est-ls:
+    type: mpc
+    horizon: 20
+    weights:
+      position: 1000000.0
+      velocity: 1000.0
+      acceleration: 1.0
+      force: 1.0
+      input: [0.001, 0.0004]
+      grip_l1: 500.0
+      grip_quadratic: 0.1
+    constraints:
+      F_min: 0.0
+      back_off: 0.02
+      tau_max: null
+      rate_max: null
+      mass_uncertainty: 0.0
+      terminal: none
+    solver:
+      eps_abs: 0.001
+      eps_rel: 0.001
+      max_iter: 200
+      polish: false
+      time_limit: 0.0
+      rho: null
+      adaptive_rho: true
+      check_termination: 5
+      warm_start: true
+      accept_inaccurate: true
+    plan_fresh_steps: 5
+    delay_compensation: 0
+    estimator:
+      type: kalman
+      gain: steady
+      noise: null
+      delay: null
+      process_force: 0.05
+      disturbance: false
+      disturbance_drift: 0.5
+      disturbance_initial_std: 10.0
+      identification:
+        enabled: true
+        bandwidth: 20.0
+        mass_prior_std: 0.5
+        force_prior_std: 10.0
+        mass_drift: 0.01
+        force_drift: 0.1
+        mass_range: [0.1, 10.0]
+        contact_gate: 0.0
+      monitor:
+        horizon: 0.2
+        window: 1.0
+        false_alarm: 0.0001
+    adaptive:
+      mass: false
+      mass_update_fraction: 0.02
+      mass_update_stds: 2.0
+      robust: false
+      robust_stds: 3.0
+      robust_min: 0.02
+      robust_max: 3.0
+      lightest: 0.1
+      robust_grip: 1.0
+      alarm_widening: 2.0
+      disturbance: 'off'
+      force_objective: least_squeeze
