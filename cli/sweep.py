@@ -148,20 +148,13 @@ def _sweep(
         f"{outcome.store}; "
         f"{outcome.errors} with an error"
     )
-    table = Table(title=f"{spec.name}: success (no separation, no slip/drop)")
+    table = Table(title=f"{spec.name}: success ({outcome.runs.rule.short})")
     table.add_column("controller")
     table.add_column("runs", justify="right")
     table.add_column("success", justify="right")
     table.add_column("errors", justify="right")
-    for name in spec.controllers:
-        runs = [r for r in outcome.runs if r.spec.controller == name]
-        ok = sum(r.success for r in runs)
-        table.add_row(
-            name,
-            str(len(runs)),
-            f"{ok} ({100 * ok / len(runs):.0f} %)",
-            str(sum(r.status == "error" for r in runs)),
-        )
+    for name, n, ok, errors in outcome.runs.controller_counts():  # from the summary arrays
+        table.add_row(name, str(n), f"{ok} ({100 * ok / n:.0f} %)" if n else "0", str(errors))
     Console().print(table)
     click.echo(f"wrote {outcome.folder}/report.md, report.html, runs.csv")
     if outcome.lost:

@@ -13,6 +13,7 @@ import re
 import sqlite3
 import sys
 from pathlib import Path
+from typing import Any
 
 import pytest
 from click.testing import CliRunner
@@ -288,6 +289,36 @@ BAD += [  # the sweep file's own schema (mpc_push.config.sweep), through the sce
         "key: seed",
         "axes[0].key",
         "the seed is swept by seeds/repetitions already: drop one",
+    ),
+    (
+        "success:\n  - separation_time <= 0\n  - max_pul_demand <= 0.05\n",
+        "max_pul_demand",
+        "success[1]",
+        "unknown metric 'max_pul_demand', did you mean 'max_pull_demand'?",
+    ),
+    (
+        "success:\n  - separation_time =< 0\n",
+        "=< 0",
+        "success[0]",
+        "expected 'metric op number' with op one of <=, <, >=, >, ==",
+    ),
+    (
+        "success:\n  - max_gap <= inf\n",
+        "max_gap",
+        "success[0]",
+        "the bound of max_gap must be finite, got 'inf'",
+    ),
+    (
+        "success:\n  - max_gap < 1e-6\n  - max_gap  <  1e-6\n",
+        "max_gap  <",
+        "success[1]",
+        'duplicate of item 0 ("max_gap  <  1e-6" is "max_gap < 1e-6")',
+    ),
+    (
+        "success: []\n",
+        "success:",
+        "success",
+        "at least 1 item",
     ),
 ]
 
@@ -605,3 +636,152 @@ def test_cli_says_when_it_caps_the_workers(tmp_path: Path) -> None:
     res = CliRunner().invoke(main, ["sweep", str(path), "--out", str(tmp_path / "out"), "--workers", "40"])
     assert res.exit_code == 0, res.output
     assert "--workers 40 capped to 1 (1 run(s) to compute" in res.output
+
+
+# ---------------------------------------------------------------------------
+# Expansion at scale: ids and texts as every run parsed alone; the run list
+# ---------------------------------------------------------------------------
+
+
+def reference_runs(sweep: Any, every: int = 1) -> list[tuple[int, str, str, int]]:
+    """``(index, run_id, scenario_yaml, seed)`` of every ``every``-th run, each scenario parsed
+    whole from the base file (the expansion before it validated once per grid point)."""
+    from mpc_push.config.sweep import load_sweep_file
+
+    spec, _ = load_sweep_file(sweep.source)
+    base = sweep.base.read_text()
+    out = []
+    for i, run in enumerate(sweep.runs):
+        if i % every:
+            continue
+        items = [
+            *sweep.overrides,
+            *(f"{a.key}={json.dumps(v)}" for a, v in zip(sweep.axes, run.point, strict=True)),
+        ]
+        if spec.seed_list is not None:
+            items.append(f"seed={run.seed}")
+        scenario = parse_scenario(base, str(sweep.base), items)
+        single = scenario.model_copy(
+            update={"controllers": {run.controller: scenario.controllers[run.controller]}}
+        )
+        text = single.to_yaml()
+        out.append((i, run_hash(text, run.controller), text, scenario.seed))
+    return out
+
+
+@pytest.mark.parametrize("name", ["mass_mismatch.yaml", "region_of_attraction.yaml"])
+def test_shipped_sweeps_expand_to_the_ids_and_scenarios_of_runs_parsed_one_by_one(name: str) -> None:
+    sweep = load_sweep(ROOT / "configs" / "sweeps" / name)
+    for i, run_id, text, seed in reference_runs(sweep, every=17):  # every controller and many points
+        run = sweep.runs[i]
+        assert (run.run_id, run.scenario_yaml, run.seed) == (run_id, text, seed), i
+
+
+def test_expansion_matches_one_by_one_parsing_with_seeds_random_and_list_values(tmp_path: Path) -> None:
+    path = write_sweep(
+        tmp_path,
+        """\
+controllers: [mpc, paper-desired]
+seeds: [4, 0]
+overrides: [duration=0.1, "controllers.mpc={type: mpc, horizon: 8}"]
+axes:
+  - key: controllers.paper-desired.motion_poles
+    values: [[-20, -20, -20], [-5.0, -6.0, -7.0]]
+  - key: sensors.position_noise
+    random: {uniform: [0.0, 0.001]}
+    count: 2
+  - key: initial.position_error
+    linspace: [-0.1, 0.1, 3]
+""",
+    )
+    sweep = load_sweep(path)
+    assert len(sweep.runs) == 2 * 2 * 3 * 2 * 2 and sweep.seeds == (4, 0)
+    got = [(i, r.run_id, r.scenario_yaml, r.seed) for i, r in enumerate(sweep.runs)]
+    assert got == reference_runs(sweep)
+
+
+def test_the_run_list_is_a_sequence_holding_40_bytes_per_run(tmp_path: Path) -> None:
+    path = write_sweep(
+        tmp_path,
+        "controllers: [paper-actual, paper-desired]\nrepetitions: 3\n"
+        "axes:\n  - {key: initial.position_error, linspace: [0.0, 0.3, 50]}\n",
+    )
+    runs = load_sweep(path).runs
+    assert len(runs) == 300 and runs.nbytes == 40 * 300
+    assert runs[-1] == runs[299] and runs[1:3] == [runs[1], runs[2]]
+    assert (runs[0].controller, runs[0].seed, runs[3].controller, runs[6].point) == (
+        "paper-actual",
+        0,
+        "paper-desired",
+        (0.00612244897959,),  # linspace points at 12 significant digits
+    )
+    assert [r.run_id for r in runs] == list(runs.run_ids())
+    with pytest.raises(IndexError, match=r"run index 300 out of range \(0 .. 299\)"):
+        runs[300]
+
+
+def test_a_point_invalid_as_a_whole_is_named_once_without_a_seed(tmp_path: Path) -> None:
+    path = write_sweep(
+        tmp_path,
+        "repetitions: 2\naxes:\n  - {key: plant.timestep, values: [1.0e-4, 2.0e-4]}\n"
+        "  - {key: control.timestep, values: [4.0e-4, 5.0e-4]}\n",
+    )
+    with pytest.raises(ConfigError) as info:
+        load_sweep(path)
+    text = str(info.value)
+    assert text.startswith(
+        f"{path}:{line_of(path, 'axes:')} axes: the point plant.timestep=0.0002, "
+        "control.timestep=0.0005 is not a valid scenario: control.timestep: must be an integer multiple"
+    )
+    assert "seed" not in text.split(" is not a valid scenario")[0]
+
+
+# ---------------------------------------------------------------------------
+# The success rule
+# ---------------------------------------------------------------------------
+
+
+def test_a_success_rule_holds_on_completed_runs_with_every_criterion_met() -> None:
+    from mpc_push.config.sweep import parse_criterion
+    from mpc_push.experiments.sweep import SuccessRule
+
+    rule = SuccessRule([parse_criterion("separation_time <= 0"), parse_criterion("max_pull_demand <= 0.05")])
+    assert rule("ok", {"separation_time": 0.0, "max_pull_demand": 0.026})
+    assert not rule("ok", {"separation_time": 0.0, "max_pull_demand": 0.22})
+    assert not rule("ok", {"separation_time": 0.01, "max_pull_demand": 0.0})
+    assert not rule("ok", {"separation_time": 0.0})  # a criterion's metric missing: no success
+    assert not rule("ok", {"separation_time": 0.0, "max_pull_demand": None})
+    assert not rule("error", {"separation_time": 0.0, "max_pull_demand": 0.0})
+    assert rule.short == "separation_time <= 0, max_pull_demand <= 0.05"
+    default = SuccessRule()
+    assert default("ok", {"separation_time": 0.0, "slip_time": 0.0}) and not default(
+        "ok", {"separation_time": 0.0, "slip_time": 0.1}
+    )
+    assert "default rule" in default.describe() and "success rule" in rule.describe()
+
+
+@pytest.mark.slow
+def test_changing_the_success_rule_recomputes_nothing_and_the_summary_follows_it(tmp_path: Path) -> None:
+    body = (
+        "controllers: [paper-desired]\noverrides: [duration=0.05]\n"
+        "axes:\n  - key: initial.position_error\n    values: [0.0, 0.1]\n"
+    )
+    path = write_sweep(tmp_path, body)
+    out = tmp_path / "out"
+    first = run_sweep(load_sweep(path), out, workers=1, report=write_sweep_report)
+    assert [r["success"] for r in read_csv(out / "t" / "runs.csv")] == ["true", "true"]
+    path.write_text(path.read_text() + "success: [max_abs_position_error < 0.05]\n")
+    second = run_sweep(load_sweep(path), out, workers=1, report=write_sweep_report)  # no --force
+    assert (second.executed, second.cached) == (0, 2) and first.runs.code_id == second.runs.code_id
+    errors = [r.metrics["max_abs_position_error"] for r in second.runs]
+    assert errors[0] < 0.05 < errors[1]  # the start 0.1 m off never gets within 5 cm... at the start
+    assert [r["success"] for r in read_csv(out / "t" / "runs.csv")] == ["true", "false"]
+    assert [r.success for r in second.runs] == [True, False]
+    report = (out / "t" / "report.md").read_text()
+    assert (
+        "Success = the run completed and max_abs_position_error < 0.05 (the sweep file's success rule)"
+        in report.replace("\\", "")
+    )
+    assert json.loads((out / "t" / "sweep.json").read_text())["success"] == ["max_abs_position_error < 0.05"]
+    summary = read_csv(out / "t" / "summary.csv")
+    assert [r["successes"] for r in summary] == ["1", "0"]

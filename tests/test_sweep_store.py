@@ -332,3 +332,34 @@ def test_a_dask_sweep_whose_worker_is_killed_completes_with_every_run_once(tmp_p
     assert comparable(dask.runs) == comparable(undisturbed.runs)
     with sqlite3.connect(dask.store) as db:
         assert db.execute("SELECT COUNT(*), COUNT(DISTINCT run_id) FROM runs").fetchone() == (24, 24)
+
+
+def test_the_summary_holds_a_few_bytes_per_run_whatever_the_sweep_size(tmp_path: Path, monkeypatch) -> None:
+    """Resume and summary (plan, results table, runs.csv streamed from the store): Python
+    allocations grow by far less than a row of runs.csv per run (bounded by count, not time)."""
+    import tracemalloc
+
+    monkeypatch.setattr(executors, "execute_run", fake_run)
+    peaks = {}
+    for n in (200, 1600):
+        folder = tmp_path / str(n)
+        folder.mkdir()
+        sweep = load_sweep(
+            write_sweep(
+                folder,
+                "controllers: [paper-desired, paper-actual]\noverrides: [duration=0.01]\n"
+                f"axes:\n  - key: initial.position_error\n    linspace: [0.0, 0.3, {n // 2}]\n",
+            )
+        )
+        with ThreadPoolExecutor(2) as pool:
+            run_sweep(sweep, folder / "out", executor=pool, summary=False)
+            tracemalloc.start()
+            outcome = run_sweep(sweep, folder / "out", executor=pool)
+            peaks[n] = tracemalloc.get_traced_memory()[1]
+            tracemalloc.stop()
+        assert (outcome.executed, outcome.cached, outcome.errors) == (0, n, 0)
+        rows = (outcome.folder / "runs.csv").read_text().splitlines()
+        assert len(rows) == n + 1
+        assert [r.split(",")[3] for r in rows[1:4]] == [r.run_id for r in sweep.runs[:3]]
+    per_run = (peaks[1600] - peaks[200]) / 1400
+    assert per_run < 200, f"{per_run:.0f} bytes of Python allocations per run"

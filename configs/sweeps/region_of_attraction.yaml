@@ -14,13 +14,14 @@
 # slower than the reference, which starts moving in +x.
 #
 # Success (the `success` rule below, docs/sweeps.md) = in contact and
-# pull-free: no separation (separation_time <= 0) and max_pull_demand <=
-# 0.05 N (1 % of F_I_d; the controller's own model predicts at most that pull
-# for its command).  The tolerance is for grazing runs: on this grid 4 runs
-# that never separate demand 0.019-0.026 N and open gaps of 0.09-0.4 um
-# (paper-desired and -noff at -0.15 m, +0.75 m/s; paper-actual-noff there
-# and at +0.075 m, -0.75 m/s), while every run that separates demands 0.22 N
-# or more; `max_pull_demand <= 0` counts the grazing runs as failures.
+# pull-free: no separation (separation_time <= 0) and no pull demanded
+# (max_pull_demand <= 0: the controller's own model never predicts a pull
+# for its command).  No tolerance: on this grid 4 runs that never separate
+# ask for 0.019-0.026 N and open gaps of 0.09-0.4 um (paper-desired and -noff
+# at -0.15 m, +0.75 m/s; paper-actual-noff there and at +0.075 m, -0.75 m/s)
+# and count as failures; every run that separates asks for 0.22 N or more,
+# so `max_pull_demand <= 0.05` (1 % of F_I_d) would count exactly the runs
+# that stay in contact.
 # runs.csv has both metrics per run; the report plots them per axis.
 #
 # Regenerate: mpc-push sweep configs/sweeps/region_of_attraction.yaml --out results/sweeps
@@ -31,7 +32,7 @@ description: >
   with the 'desired' and 'actual' planners, each with and without the dF1_d/dt
   feedforward (our addition), the 'actual' planner on the measured
   acceleration, and the MPC. Success = in contact and pull-free (no
-  separation, max_pull_demand <= 0.05 N).
+  separation, no pull demanded).
 base: ../paper_initial_error_measured.yaml
 controllers: [paper-desired, paper-desired-noff, paper-actual, paper-actual-noff, paper-actual-measured, mpc]
 overrides:
@@ -46,7 +47,7 @@ axes:
     linspace: [-1.5, 1.5, 9]        # steps of 0.375
 success:
   - separation_time <= 0
-  - max_pull_demand <= 0.05         # [N], 1 % of F_I_d
+  - max_pull_demand <= 0            # [N]
 metrics:
   - separation_time
   - max_gap

@@ -19,7 +19,10 @@ from __future__ import annotations
 
 import json
 import math
-from collections.abc import Iterator, Sequence
+import operator
+import re
+from collections.abc import Callable, Iterator, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
@@ -39,7 +42,24 @@ from mpc_push.config.names import Name
 from mpc_push.config.safe_yaml import Document, read_yaml_file
 from mpc_push.core.validated import LocatedError
 
-__all__ = ["AXIS_KINDS", "AxisSpec", "RandomDraws", "SweepFile", "load_sweep_file", "show"]
+__all__ = [
+    "AXIS_KINDS",
+    "MAX_RUNS",
+    "AxisSpec",
+    "RandomDraws",
+    "SuccessCriterion",
+    "SweepFile",
+    "load_sweep_file",
+    "parse_criterion",
+    "show",
+]
+
+MAX_RUNS = 100_000
+"""Most runs one sweep may expand to (points x controllers x seeds).
+
+Checked on the counts the file states (a ``linspace`` or ``random`` count, the
+length of ``values``, ``repetitions``), before any value is made:
+:meth:`SweepFile.run_count`."""
 
 AxisKind = Literal["values", "linspace", "random"]
 AXIS_KINDS: tuple[AxisKind, ...] = ("values", "linspace", "random")
@@ -86,6 +106,57 @@ def _unique(values: Sequence[Any], key: str) -> None:
     if first is not None:
         i, j = first
         raise LocatedError((key, i), f"duplicate of item {j} ({show(values[i])})")
+
+
+_COMPARE: dict[str, Callable[[float, float], bool]] = {
+    "<=": operator.le,
+    "<": operator.lt,
+    ">=": operator.ge,
+    ">": operator.gt,
+    "==": operator.eq,
+}
+_CRITERION = re.compile(r"\s*([A-Za-z_][A-Za-z0-9_.]*)\s*(<=|>=|==|<|>)\s*(\S+)\s*")
+
+
+@dataclass(frozen=True)
+class SuccessCriterion:
+    """One bound of a sweep's ``success`` rule: ``metric op bound`` (``max_pull_demand <= 0.05``)."""
+
+    metric: str  # a registered metric (mpc_push/metrics/registry.py)
+    op: str  # one of <=, <, >=, >, ==
+    bound: float
+
+    def holds(self, value: float | None) -> bool:
+        """Whether ``value`` meets the bound; a missing or non-finite value never does."""
+        return value is not None and math.isfinite(value) and _COMPARE[self.op](value, self.bound)
+
+    @property
+    def text(self) -> str:
+        return f"{self.metric} {self.op} {self.bound:g}"
+
+
+def parse_criterion(text: str) -> SuccessCriterion:
+    """``"separation_time <= 0"`` -> :class:`SuccessCriterion`; ValueError naming what is wrong."""
+    from mpc_push.metrics.registry import METRICS, is_registered
+
+    found = _CRITERION.fullmatch(text)
+    if found is None:
+        raise ValueError(
+            f"expected 'metric op number' with op one of {', '.join(_COMPARE)} "
+            f"(e.g. 'max_pull_demand <= 0.05'), got {text!r}"
+        )
+    metric, op, bound_text = found.groups()
+    if not is_registered(metric):
+        close = closest(metric, list(METRICS))
+        hint = f", did you mean {close!r}?" if close else "; see mpc_push/metrics/registry.py"
+        raise ValueError(f"unknown metric {metric!r}{hint}")
+    try:
+        bound = float(bound_text)
+    except ValueError:
+        raise ValueError(f"the bound of {metric} is not a number: {bound_text!r}") from None
+    if not math.isfinite(bound):
+        raise ValueError(f"the bound of {metric} must be finite, got {bound_text!r}")
+    return SuccessCriterion(metric, op, bound)
 
 
 class RandomDraws(_Config):
@@ -159,6 +230,20 @@ class AxisSpec(_Config):
         """Which of ``values``, ``linspace``, ``random`` gives the values."""
         return next(k for k in AXIS_KINDS if getattr(self, k) is not None)
 
+    @property
+    def size(self) -> int:
+        """How many values the axis has, from its spec alone (none is made)."""
+        if self.values is not None:
+            return len(self.values)
+        if self.linspace is not None:
+            return self.linspace[2]
+        return self.count or 0
+
+    @property
+    def size_key(self) -> tuple[str | int, ...]:
+        """The key that states :attr:`size` (``linspace``, ``count`` or ``values``)."""
+        return {"values": ("values",), "linspace": ("linspace", 2), "random": ("count",)}[self.kind]
+
 
 class SweepFile(_Config):
     """A sweep definition as written: what to run, before it is expanded into runs."""
@@ -179,6 +264,33 @@ class SweepFile(_Config):
     overrides: tuple[str, ...] = Field((), description="key.path=value items applied to the base, as --set")
     axes: tuple[AxisSpec, ...] = Field((), description="swept key paths, combined as a grid")
     metrics: tuple[str, ...] = Field((), description="metric names the report plots; empty = a standard set")
+    success: tuple[str, ...] | None = Field(
+        None,
+        min_length=1,
+        description="when a completed run succeeds: every 'metric op number' holds "
+        "(e.g. 'max_pull_demand <= 0.05'); omitted = no separation, slip or drop",
+    )
+
+    @field_validator("success")
+    @classmethod
+    def _criteria(cls, success: tuple[str, ...] | None) -> tuple[str, ...] | None:
+        seen: dict[SuccessCriterion, int] = {}
+        texts = success or ()
+        for i, text in enumerate(texts):
+            try:
+                criterion = parse_criterion(text)
+            except ValueError as exc:
+                raise LocatedError((i,), str(exc)) from None
+            if criterion in seen:
+                j = seen[criterion]
+                raise LocatedError((i,), f"duplicate of item {j} ({show(text)} is {show(texts[j])})")
+            seen[criterion] = i
+        return success
+
+    @property
+    def success_criteria(self) -> tuple[SuccessCriterion, ...] | None:
+        """The ``success`` rule parsed; None = the default rule."""
+        return None if self.success is None else tuple(parse_criterion(t) for t in self.success)
 
     @field_validator("metrics")
     @classmethod
@@ -196,6 +308,7 @@ class SweepFile(_Config):
     def _consistent(self) -> SweepFile:
         if self.seeds is not None and self.repetitions is not None:
             raise KeyProblem(("repetitions",), "give seeds or repetitions, not both")
+        self.check_size(len(self.controllers) if self.controllers is not None else 1)
         if self.seeds is not None:
             _unique(self.seeds, "seeds")
         if self.controllers is not None:
@@ -210,6 +323,39 @@ class SweepFile(_Config):
                 )
             keys.append(axis.key)
         return self
+
+    @property
+    def seed_count(self) -> int:
+        """Seeds each point runs with: ``len(seeds)``, ``repetitions`` or 1 (the base's)."""
+        if self.seeds is not None:
+            return len(self.seeds)
+        return self.repetitions if self.repetitions is not None else 1
+
+    def run_count(self, controllers: int) -> int:
+        """Runs the sweep expands to with ``controllers`` controllers: arithmetic on the counts."""
+        return math.prod(a.size for a in self.axes) * controllers * self.seed_count
+
+    def check_size(self, controllers: int) -> None:
+        """Refuse a sweep of more than :data:`MAX_RUNS` runs before any value is made.
+
+        The key named is the one count that alone exceeds the limit (an axis's
+        ``linspace`` count or ``count``, ``repetitions``), else ``axes``.
+        """
+        runs = self.run_count(controllers)
+        if runs <= MAX_RUNS:
+            return
+        parts = [f"{a.size} values of {a.key}" for a in self.axes]
+        if self.seed_count > 1:
+            parts.append(f"{self.seed_count} seeds")
+        if controllers > 1:
+            parts.append(f"{controllers} controllers")
+        message = f"the sweep expands to {runs} runs ({' x '.join(parts)}), more than {MAX_RUNS}: split it"
+        for i, axis in enumerate(self.axes):
+            if axis.size > MAX_RUNS:
+                raise LocatedError(("axes", i, *axis.size_key), message)
+        if self.repetitions is not None and self.repetitions > MAX_RUNS:
+            raise LocatedError(("repetitions",), message)
+        raise LocatedError(("axes",) if self.axes else ("controllers",), message)
 
     @property
     def seed_list(self) -> tuple[int, ...] | None:

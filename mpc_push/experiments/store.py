@@ -32,10 +32,11 @@ Tables (``docs/sweeps.md`` shows how to read them):
 
 from __future__ import annotations
 
+import itertools
 import json
 import sqlite3
 import zlib
-from collections.abc import Iterator, Sequence
+from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass
 from hashlib import sha256
 from pathlib import Path
@@ -253,6 +254,13 @@ class RunStore:
         """Every stored run id and the code id that computed it."""
         return dict(self._db.execute("SELECT run_id, code_id FROM runs"))
 
+    def codes_of(self, run_ids: Sequence[str]) -> dict[str, str]:
+        """The code id that computed each of ``run_ids`` that is stored (at most 500 ids a call)."""
+        if len(run_ids) > 500:
+            raise ValueError(f"at most 500 run ids a call, got {len(run_ids)}")
+        marks = ", ".join("?" * len(run_ids))
+        return dict(self._db.execute(f"SELECT run_id, code_id FROM runs WHERE run_id IN ({marks})", run_ids))
+
     def count(self) -> int:
         return int(self._db.execute("SELECT COUNT(*) FROM runs").fetchone()[0])
 
@@ -270,6 +278,33 @@ class RunStore:
         for run_id, status, error, code, commit, set_id, *values in cur:
             metrics = {n: values[index[n]] for n in sets[set_id]}
             yield run_id, StoredResult(status, error, metrics, code, commit)
+
+    def results_of(
+        self, run_ids: Iterable[str], code_id: str, chunk: int = 500
+    ) -> Iterator[tuple[str, StoredResult | None]]:
+        """``(run_id, StoredResult or None)`` for each of ``run_ids`` in their order: the run as
+        ``code_id`` stored it, None when it is not stored by that code.  Reads ``chunk`` ids
+        at a time, so memory does not grow with the number of runs."""
+        sets = {i: json.loads(names) for names, i in self._sets.items()}
+        it = iter(run_ids)
+        while True:
+            ids = list(itertools.islice(it, chunk))
+            if not ids:
+                return
+            cur = self._db.execute(
+                "SELECT r.run_id, r.status, r.error, r.code_id, r.git_commit, r.metric_set, m.* FROM runs r "
+                f"LEFT JOIN metrics m ON m.run_id = r.run_id WHERE r.code_id = ? "
+                f"AND r.run_id IN ({', '.join('?' * len(ids))})",
+                (code_id, *ids),
+            )
+            names = [d[0] for d in cur.description][6:]
+            index = {n: i for i, n in enumerate(names)}
+            found = {}
+            for run_id, status, error, code, commit, set_id, *values in cur:
+                metrics = {n: values[index[n]] for n in sets[set_id]}
+                found[run_id] = StoredResult(status, error, metrics, code, commit)
+            for run_id in ids:
+                yield run_id, found.get(run_id)
 
     def codes(self) -> dict[str, dict[str, Any]]:
         """Every recorded code identity: ``code_id -> {version, source_hash, git_commit, dirty}``."""

@@ -17,7 +17,11 @@ Finished runs are stored in ``<out>/<name>/runs.sqlite``, keyed by run id
 code that computed them; running the sweep again reuses the runs of the same
 code and recomputes the others.  Only the parent process writes files.  The
 summary (``runs.csv`` and the report of :mod:`mpc_push.reporting.sweep`) is
-rebuilt from the stored runs of the current definition each time.  The names
+rebuilt from the stored runs of the current definition each time, streamed
+from the store in run order: ``runs.csv`` row by row, the report from a
+:class:`RunTable` (flags and the report's metrics as arrays), so the client's
+memory grows by about a hundred bytes per run.  Success is the sweep file's
+rule (:class:`SuccessRule`).  The names
 of the executors module are importable from here too.
 """
 
@@ -30,13 +34,17 @@ import json
 import math
 import os
 import time
+from array import array
 from collections import Counter
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from concurrent.futures import Executor
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
+from mpc_push.config.sweep import SuccessCriterion
 from mpc_push.errors import OutputError
 from mpc_push.experiments.executors import (
     WORKER_ENVIRONMENT,
@@ -53,10 +61,25 @@ from mpc_push.experiments.executors import (
     worker_environment,
 )
 from mpc_push.experiments.identity import code_identity
-from mpc_push.experiments.outputs import dumps_json, git_commit, inside, package_versions, write_text_atomic
-from mpc_push.experiments.store import STORE_FILE, RunRecord, RunStore, StoredResult
-from mpc_push.experiments.sweep_definition import MAX_RUNS, Axis, RunSpec, Sweep, load_sweep, run_hash
-from mpc_push.metrics.registry import success_metrics, timing_pattern
+from mpc_push.experiments.outputs import (
+    WriteError,
+    dumps_json,
+    git_commit,
+    inside,
+    package_versions,
+    write_text_atomic,
+)
+from mpc_push.experiments.store import STORE_FILE, RunRecord, RunStore
+from mpc_push.experiments.sweep_definition import (
+    MAX_RUNS,
+    Axis,
+    RunList,
+    RunSpec,
+    Sweep,
+    load_sweep,
+    run_hash,
+)
+from mpc_push.metrics.registry import SWEEP_DEFAULT, success_metrics, timing_pattern
 
 __all__ = [
     "MAX_RUNS",
@@ -65,6 +88,8 @@ __all__ = [
     "CodeIdentityError",
     "RunSpec",
     "Sweep",
+    "RunTable",
+    "SuccessRule",
     "SweepError",
     "SweepOutcome",
     "SweepRun",
@@ -77,6 +102,7 @@ __all__ = [
     "run_hash",
     "run_sweep",
     "runs_csv",
+    "success_rule",
     "worker_environment",
 ]
 
@@ -93,6 +119,60 @@ registry's ``timing`` entries, as a regex (``TIMING_METRIC.search(key)``)."""
 # ---------------------------------------------------------------------------
 
 
+class SuccessRule:
+    """When a run succeeds: the sweep file's ``success`` criteria, or the default rule.
+
+    Default (no ``success`` key): the run completed, measured ``separation_time``,
+    and each :data:`SUCCESS_ZERO_METRICS` entry it has is 0 (no separation and,
+    where the scenario measures them, no slip and no drop).  With criteria: the
+    run completed and every criterion holds (a run without a criterion's metric,
+    or with it missing or non-finite, does not succeed).
+    """
+
+    def __init__(self, criteria: Sequence[SuccessCriterion] | None = None) -> None:
+        self.criteria: tuple[SuccessCriterion, ...] | None = None if criteria is None else tuple(criteria)
+
+    def __call__(self, status: str, metrics: dict[str, float | None]) -> bool:
+        if status != "ok":
+            return False
+        if self.criteria is None:
+            return is_success(status, metrics)
+        return all(c.holds(metrics.get(c.metric)) for c in self.criteria)
+
+    @property
+    def default(self) -> bool:
+        return self.criteria is None
+
+    @property
+    def short(self) -> str:
+        """For a figure title: ``no separation, no slip/drop`` or the criteria."""
+        if self.criteria is None:
+            return "no separation, no slip/drop"
+        return ", ".join(c.text for c in self.criteria)
+
+    def describe(self) -> str:
+        """The rule as a sentence, for the report."""
+        if self.criteria is None:
+            return (
+                "Success = the run completed with no separation (separation_time = 0) and, where "
+                "the scenario measures them, no slip (slip_time = 0) and no drop (dropped = 0) "
+                "(the default rule)."
+            )
+        return (
+            "Success = the run completed and "
+            + " and ".join(c.text for c in self.criteria)
+            + " (the sweep file's success rule)."
+        )
+
+
+def success_rule(sweep: Sweep) -> SuccessRule:
+    """The sweep's success rule (its file's ``success`` key, or the default)."""
+    return SuccessRule(sweep.success)
+
+
+DEFAULT_SUCCESS = SuccessRule()
+
+
 @dataclass(frozen=True)
 class SweepRun:
     """A run of the current definition with its result (stored or just computed)."""
@@ -101,14 +181,15 @@ class SweepRun:
     status: str  # "ok" | "error"
     error: str
     metrics: dict[str, float | None]
+    rule: SuccessRule = field(default=DEFAULT_SUCCESS, compare=False, repr=False)
 
     @property
     def success(self) -> bool:
-        return is_success(self.status, self.metrics)
+        return self.rule(self.status, self.metrics)
 
 
 def is_success(status: str, metrics: dict[str, float | None]) -> bool:
-    """Completed, no separation, and no slip or drop where the run measures them."""
+    """The default rule: completed, no separation, and no slip or drop where the run measures them."""
     if status != "ok":
         return False
     for key in SUCCESS_ZERO_METRICS:
@@ -117,16 +198,122 @@ def is_success(status: str, metrics: dict[str, float | None]) -> bool:
     return "separation_time" in metrics
 
 
+def report_metrics(sweep: Sweep) -> tuple[str, ...]:
+    """The metrics a sweep's report shows: its file's ``metrics``, else the registry's default set."""
+    return tuple(sweep.metrics) or SWEEP_DEFAULT
+
+
+class RunTable(Sequence[SweepRun]):
+    """The results of a sweep's runs, in run order, as compact arrays.
+
+    What the summary needs, a few bytes per run: ``ok`` and ``success``
+    (:class:`SuccessRule`) flags, and the report's metrics (``columns``) as one
+    float64 matrix, NaN where a run lacks a value (absent, None or
+    non-finite); error messages by run index; every metric name any run has
+    (``metric_names``, the columns of ``runs.csv``).  Indexing or iterating
+    gives full :class:`SweepRun` rows, read back from the store (a lost run
+    from what the executor reported).
+    """
+
+    def __init__(
+        self,
+        sweep: Sweep,
+        rule: SuccessRule,
+        columns: Sequence[str],
+        store_path: Path,
+        code_id: str,
+        lost: dict[str, dict[str, Any]],
+    ) -> None:
+        n = len(sweep.runs)
+        self.sweep, self.rule, self.columns = sweep, rule, tuple(columns)
+        self.store_path, self.code_id, self.lost = store_path, code_id, lost
+        self.ok = np.zeros(n, dtype=bool)
+        self.success = np.zeros(n, dtype=bool)
+        self.values = np.full((n, len(self.columns)), np.nan)
+        self.errors: dict[int, str] = {}
+        self.metric_names: set[str] = set()
+        self.commits: set[str] = set()
+
+    @classmethod
+    def read(
+        cls, sweep: Sweep, store: RunStore, code_id: str, lost: dict[str, dict[str, Any]], rule: SuccessRule
+    ) -> RunTable:
+        """Fill the arrays from ``store`` (runs of ``code_id``) and ``lost``, one chunk at a time."""
+        table = cls(sweep, rule, report_metrics(sweep), store.path, code_id, lost)
+        col = {m: j for j, m in enumerate(table.columns)}
+        for i, (status, error, metrics, commit) in enumerate(table._results(store, sweep.runs.run_ids())):
+            table.ok[i] = status == "ok"
+            table.success[i] = rule(status, metrics)
+            if error:
+                table.errors[i] = error
+            if commit is not None:
+                table.commits.add(commit)
+            table.metric_names.update(metrics)
+            for m, v in metrics.items():
+                j = col.get(m)
+                if j is not None and v is not None:
+                    table.values[i, j] = v
+        return table
+
+    def _results(
+        self, store: RunStore, run_ids: Iterable[str]
+    ) -> Iterator[tuple[str, str, dict[str, float | None], str | None]]:
+        """``(status, error, metrics, commit)`` of each run in order; a stored run's commit is
+        ``"unknown"`` when it recorded none, a lost run's (not stored) is None."""
+        for run_id, got in store.results_of(run_ids, self.code_id):
+            if got is not None:
+                yield got.status, got.error, got.metrics, got.git_commit or "unknown"
+            else:
+                out = self.lost[run_id]
+                yield out["status"], out["error"] or "", dict(out["metrics"]), None
+
+    def column(self, metric: str) -> np.ndarray:
+        """The values of one of :attr:`columns`, NaN where a run lacks it."""
+        return self.values[:, self.columns.index(metric)]
+
+    @property
+    def error_count(self) -> int:
+        return int((~self.ok).sum())
+
+    def controller_counts(self) -> list[tuple[str, int, int, int]]:
+        """``(controller, runs, successes, errors)`` per controller, from the arrays (no store read)."""
+        which = self.sweep.runs.controller_indices()
+        out = []
+        for i, name in enumerate(self.sweep.controllers):
+            mask = which == i
+            out.append((name, int(mask.sum()), int(self.success[mask].sum()), int((mask & ~self.ok).sum())))
+        return out
+
+    def __len__(self) -> int:
+        return len(self.ok)
+
+    def __getitem__(self, index: int) -> SweepRun:  # type: ignore[override]
+        spec = self.sweep.runs[index]
+        with RunStore(self.store_path) as store:
+            status, error, metrics, _ = next(self._results(store, [spec.run_id]))
+        return SweepRun(spec, status, error, metrics, self.rule)
+
+    def __iter__(self) -> Iterator[SweepRun]:
+        runs = self.sweep.runs
+        with RunStore(self.store_path) as store:
+            for spec, (status, error, metrics, _) in zip(
+                runs, self._results(store, runs.run_ids()), strict=True
+            ):
+                yield SweepRun(spec, status, error, metrics, self.rule)
+
+
 @dataclass
 class SweepOutcome:
     """What :func:`run_sweep` did: where, how many runs were executed, reused, failed.
 
+    ``runs`` is every run of the definition, in order (a :class:`RunTable`:
+    compact arrays; iterating reads the rows back from the store).
     ``stale`` of the ``executed`` runs were stored but computed by other code
     (:mod:`mpc_push.experiments.identity`); ``store`` is the run store's file.
     """
 
     folder: Path
-    runs: list[SweepRun]
+    runs: RunTable
     executed: int
     cached: int
     lost: int
@@ -136,16 +323,16 @@ class SweepOutcome:
 
     @property
     def errors(self) -> int:
-        return sum(r.status == "error" for r in self.runs)
+        return self.runs.error_count
 
 
 ProgressCallback = Callable[[int, int], None]
 """``progress(done, total)``: once at the start (``done`` = stored runs), then per run."""
 
-#: Writes a sweep's report: ``report(folder, sweep, rows, commits) -> files written``.
+#: Writes a sweep's report: ``report(folder, sweep, table, commits) -> files written``.
 #: The reporting layer provides one (:func:`mpc_push.reporting.sweep.write_sweep_report`);
 #: the experiments layer does not import it.
-SweepReporter = Callable[[Path, "Sweep", Sequence["SweepRun"], Sequence[str]], list[Path]]
+SweepReporter = Callable[[Path, "Sweep", "RunTable", Sequence[str]], list[Path]]
 
 
 def _check_folder(folder: Path, sweep: Sweep, force: bool) -> None:
@@ -191,26 +378,46 @@ def _legacy_runs(folder: Path) -> bool:
         return False
 
 
-def _plan(sweep: Sweep, stored: dict[str, str], code_id: str) -> tuple[list[RunSpec], int, Counter[str], int]:
-    """Split the runs: ``(todo, reused, stale code ids -> count, not stored)``."""
-    todo: list[RunSpec] = []
-    seen: set[str] = set()
+class _Todo(Sequence[RunSpec]):
+    """The runs to compute, by index into the sweep's runs (8 bytes each; specs made on demand)."""
+
+    def __init__(self, runs: RunList, indices: array[int]) -> None:
+        self.runs, self.indices = runs, indices
+
+    def __len__(self) -> int:
+        return len(self.indices)
+
+    def __getitem__(self, i: int) -> RunSpec:  # type: ignore[override]
+        return self.runs[self.indices[i]]
+
+    def __iter__(self) -> Iterator[RunSpec]:
+        for i in self.indices:
+            yield self.runs[i]
+
+
+def _plan(sweep: Sweep, store: RunStore, code_id: str) -> tuple[_Todo, int, Counter[str], int]:
+    """Split the runs: ``(todo, reused, stale code ids -> count, not stored)``, reading the
+    store's code ids 500 runs at a time.  A run id twice in one grid (e.g. an axis value equal
+    to an override) is counted and computed once."""
+    todo: array[int] = array("q")
     reused = missing = 0
     stale: Counter[str] = Counter()
-    for spec in sweep.runs:
-        if spec.run_id in seen:
-            continue  # the same run twice in one grid (e.g. an axis value equal to an override)
-        seen.add(spec.run_id)
-        code = stored.get(spec.run_id)
-        if code == code_id:
-            reused += 1
-            continue
-        todo.append(spec)
-        if code is None:
-            missing += 1
-        else:
-            stale[code] += 1
-    return todo, reused, stale, missing
+    runs = sweep.runs
+    first = runs.unique()
+    for start in range(0, len(runs), 500):
+        chunk = [i for i in range(start, min(start + 500, len(runs))) if first[i]]
+        stored = store.codes_of([runs.run_id(i) for i in chunk])
+        for i in chunk:
+            code = stored.get(runs.run_id(i))
+            if code == code_id:
+                reused += 1
+                continue
+            todo.append(i)
+            if code is None:
+                missing += 1
+            else:
+                stale[code] += 1
+    return _Todo(runs, todo), reused, stale, missing
 
 
 def _resume_line(reused: int, stale: Counter[str], missing: int, code: str) -> str:
@@ -322,9 +529,7 @@ def run_sweep(
         )
     with RunStore(folder / STORE_FILE) as store:
         store.register_code(identity.as_dict(), {"versions": package_versions()})
-        stored = store.stored_codes()
-        todo, cached, stale, missing = _plan(sweep, stored, code_id)
-        del stored
+        todo, cached, stale, missing = _plan(sweep, store, code_id)
         if cached or stale:
             say(_resume_line(cached, stale, missing, identity.describe()))
         total = cached + len(todo)
@@ -352,25 +557,15 @@ def run_sweep(
                     close()  # stops the executor now (cancels what has not started)
                 batcher.flush()  # interrupted or refused too: what finished is kept
 
-        results: dict[str, StoredResult] = dict(store.results(code_id))
-    rows = []
-    for spec in sweep.runs:
-        got = results.get(spec.run_id)
-        if got is not None:
-            rows.append(SweepRun(spec, got.status, got.error, dict(got.metrics)))
-        else:
-            out = lost_runs[spec.run_id]
-            rows.append(SweepRun(spec, out["status"], out["error"], dict(out["metrics"])))
+        table = RunTable.read(sweep, store, code_id, lost_runs, success_rule(sweep))
     files: list[Path] = []
     if summary:
-        write_text_atomic(folder / "runs.csv", runs_csv(sweep, rows))
+        write_runs_csv(folder / "runs.csv", sweep, table)
         files = [folder / "runs.csv"]
         if report is not None:
-            ids = {r.spec.run_id for r in rows}
-            used = sorted({results[i].git_commit or "unknown" for i in ids if i in results})
-            files += report(folder, sweep, rows, used)
+            files += report(folder, sweep, table, sorted(table.commits))
     return SweepOutcome(
-        folder, rows, executed, cached, lost, files, stale=sum(stale.values()), store=folder / STORE_FILE
+        folder, table, executed, cached, lost, files, stale=sum(stale.values()), store=folder / STORE_FILE
     )
 
 
@@ -436,25 +631,44 @@ def csv_cell(value: Any) -> str:
     return json.dumps(value)  # a list or mapping value of an axis
 
 
-def runs_csv(sweep: Sweep, rows: Sequence[SweepRun]) -> str:
-    """One row per run: swept values, controller, seed, run id, status, success, error, metrics."""
+def _csv_rows(sweep: Sweep, rows: Iterable[SweepRun], metric_cols: Sequence[str]) -> Iterator[list[Any]]:
+    """The header and one row per run of ``runs.csv``."""
     axis_cols = [k for k in sweep.axis_keys if k != "seed"]  # a swept seed is the seed column
-    metric_cols = sorted({k for r in rows for k in r.metrics})
-    buf = io.StringIO()
-    w = csv.writer(buf, lineterminator="\n")
-    w.writerow([*axis_cols, "controller", "seed", "run_id", "status", "success", "error", *metric_cols])
+    yield [*axis_cols, "controller", "seed", "run_id", "status", "success", "error", *metric_cols]
     for r in rows:
         point = dict(zip(sweep.axis_keys, r.spec.point, strict=True))
-        w.writerow(
-            [
-                *(csv_cell(point[k]) for k in axis_cols),
-                r.spec.controller,
-                r.spec.seed,
-                r.spec.run_id,
-                r.status,
-                csv_cell(r.success),
-                r.error,
-                *(csv_cell(r.metrics.get(k)) for k in metric_cols),
-            ]
-        )
+        yield [
+            *(csv_cell(point[k]) for k in axis_cols),
+            r.spec.controller,
+            r.spec.seed,
+            r.spec.run_id,
+            r.status,
+            csv_cell(r.success),
+            r.error,
+            *(csv_cell(r.metrics.get(k)) for k in metric_cols),
+        ]
+
+
+def runs_csv(sweep: Sweep, rows: Sequence[SweepRun]) -> str:
+    """One row per run: swept values, controller, seed, run id, status, success, error, metrics."""
+    metric_cols = sorted({k for r in rows for k in r.metrics})
+    buf = io.StringIO()
+    csv.writer(buf, lineterminator="\n").writerows(_csv_rows(sweep, rows, metric_cols))
     return buf.getvalue()
+
+
+def write_runs_csv(path: Path, sweep: Sweep, table: RunTable) -> None:
+    """:func:`runs_csv` of ``table``, streamed from the store into ``path`` (via a temporary
+    file and a rename): memory does not grow with the number of runs."""
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    try:
+        fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o666)  # the umask applies
+        with os.fdopen(fd, "w", encoding="utf-8", newline="\n") as fh:
+            csv.writer(fh, lineterminator="\n").writerows(_csv_rows(sweep, table, sorted(table.metric_names)))
+        os.replace(tmp, path)
+    except BaseException as exc:
+        if tmp.exists():
+            tmp.unlink()
+        if isinstance(exc, OSError):
+            raise WriteError(path, exc) from None
+        raise

@@ -1,13 +1,17 @@
 """Sweep summaries: success rates, percentiles over seeds, metric-vs-parameter figures.
 
-Built from the :class:`~mpc_push.experiments.sweep.SweepRun` list of the current
-definition only (never from whatever else lies in the folder), and written
+Built from the :class:`~mpc_push.experiments.sweep.RunTable` of the current
+definition only (never from whatever else lies in the folder): flags and the
+report's metrics as arrays, grouped by index arithmetic, so a report of many
+runs costs a few bytes per run and one pass per table cell over arrays.  Written
 next to ``runs.csv``: ``report.md``, a self-contained ``report.html``,
 ``summary.csv`` (one row per grid point x controller) and the PNGs in
 ``figures/`` (replaced whole).
 
-Statistics: a run *succeeds* when it completed with no separation and, where
-measured, no slip or drop (:func:`mpc_push.experiments.sweep.is_success`).  Success rates
+Statistics: a run *succeeds* by the sweep's rule
+(:class:`mpc_push.experiments.sweep.SuccessRule`: the file's ``success``
+criteria, or by default completed with no separation and, where measured, no
+slip or drop); the report says which rule it used.  Success rates
 count every run (an error is not a success); metric percentiles use the
 runs that completed (status ``ok``).  Percentiles are linear-interpolated
 (numpy's default).  Figures are drawn with :func:`mpc_push.reporting.figures.pyplot`.
@@ -28,7 +32,7 @@ from typing import Any
 import numpy as np
 
 from mpc_push.experiments.outputs import atomic_dir, git_commit, inside, package_versions, write_text_atomic
-from mpc_push.experiments.sweep import Axis, Sweep, SweepRun, csv_cell
+from mpc_push.experiments.sweep import Axis, RunTable, Sweep, csv_cell
 from mpc_push.metrics.registry import SWEEP_DEFAULT, is_registered, spec
 from mpc_push.reporting.figures import (
     COLUMN_WIDTH_IN,
@@ -67,10 +71,10 @@ def _value_text(value: Any) -> str:
 
 @dataclass
 class _Groups:
-    """Runs indexed by controller and axis values."""
+    """The runs' table with each run's controller and axis positions (index arrays)."""
 
     sweep: Sweep
-    runs: Sequence[SweepRun]
+    table: RunTable
 
     @cached_property
     def tree(self) -> Any:
@@ -82,34 +86,42 @@ class _Groups:
         except Exception:  # a label falls back to the key path
             return {}
 
-    def select(self, controller: str | None = None, **fixed: Any) -> list[SweepRun]:
-        """Runs of ``controller`` whose axis values equal ``fixed`` (by axis index ``a<i>``)."""
-        out = []
-        for r in self.runs:
-            if controller is not None and r.spec.controller != controller:
-                continue
-            if all(r.spec.point[int(k[1:])] == v for k, v in fixed.items()):
-                out.append(r)
-        return out
+    @cached_property
+    def _controller(self) -> np.ndarray:
+        return self.sweep.runs.controller_indices()
 
+    @cached_property
+    def _axis(self) -> list[np.ndarray]:
+        return [self.sweep.runs.axis_indices(k) for k in range(len(self.sweep.axes))]
 
-def success_rate(runs: Sequence[SweepRun]) -> float:
-    return sum(r.success for r in runs) / len(runs) if runs else math.nan
+    def select(self, controller: str | None = None, **fixed: Any) -> np.ndarray:
+        """Mask of the runs of ``controller`` whose axis values equal ``fixed`` (by axis index ``a<i>``)."""
+        mask = np.ones(len(self.table), dtype=bool)
+        if controller is not None:
+            mask &= self._controller == self.sweep.controllers.index(controller)
+        for k, v in fixed.items():
+            i = int(k[1:])
+            equal = [j for j, x in enumerate(self.sweep.axes[i].values) if x == v]
+            mask &= np.isin(self._axis[i], equal)
+        return mask
 
+    def success_rate(self, mask: np.ndarray) -> float:
+        n = int(mask.sum())
+        return int(self.table.success[mask].sum()) / n if n else math.nan
 
-def metric_values(runs: Sequence[SweepRun], metric: str) -> np.ndarray:
-    vals = [r.metrics.get(metric) for r in runs if r.status == "ok"]
-    return np.array([v for v in vals if v is not None and math.isfinite(v)], dtype=float)
+    def metric_values(self, mask: np.ndarray, metric: str) -> np.ndarray:
+        """The finite values of ``metric`` over the completed runs of ``mask``, in run order."""
+        col = self.table.column(metric)
+        return col[mask & self.table.ok & np.isfinite(col)]
 
 
 def percentiles(values: np.ndarray, qs: Sequence[float] = PERCENTILES) -> list[float]:
     return [float(np.percentile(values, q)) for q in qs] if values.size else [math.nan] * len(qs)
 
 
-def _metrics_shown(sweep: Sweep, runs: Sequence[SweepRun]) -> list[str]:
-    present = {k for r in runs for k, v in r.metrics.items() if v is not None}
-    wanted = list(sweep.metrics) or [k for k, _ in DEFAULT_METRICS]
-    return [m for m in wanted if m in present]
+def _metrics_shown(table: RunTable) -> list[str]:
+    """The report's metrics (the sweep file's, else the default set) that some run has."""
+    return [m for m in table.columns if not np.isnan(table.column(m)).all()]
 
 
 # ---------------------------------------------------------------------------
@@ -139,7 +151,7 @@ def fig_success(groups: _Groups, i: int, path: Path) -> list[Path]:
     values, xs, ticks = _x_positions(axis)
     fig, ax = plt.subplots(figsize=(COLUMN_WIDTH_IN, 2.2), layout="constrained")
     for c_i, c in enumerate(sweep.controllers):
-        ys = [100 * success_rate(groups.select(c, **{f"a{i}": v})) for v in values]
+        ys = [100 * groups.success_rate(groups.select(c, **{f"a{i}": v})) for v in values]
         ax.plot(xs, ys, marker="o", ms=2.5, color=f"C{c_i}", label=c)
     ax.set(xlabel=_axis_label(groups, axis), ylabel="success [%]", ylim=(-5, 105), title="success rate")
     if ticks:
@@ -177,7 +189,7 @@ def fig_metric(groups: _Groups, metric: str, i: int, path: Path) -> list[Path]:
             return (float(value) - lows) / (highs - lows)
         return index / max(1, len(series) - 1)
 
-    all_vals = metric_values(groups.runs, metric)
+    all_vals = groups.metric_values(groups.select(), metric)
     scale = _y_scale(all_vals)
     peaks: dict[str, float] = {}
     bottoms: dict[str, float] = {}
@@ -188,7 +200,7 @@ def fig_metric(groups: _Groups, metric: str, i: int, path: Path) -> list[Path]:
             for v in values:
                 fixed = {f"a{i}": v} if other is None else {f"a{i}": v, f"a{other}": s}
                 p_lo, p50, p_hi = percentiles(
-                    metric_values(groups.select(c, **fixed), metric), (BAND[0], 50, BAND[1])
+                    groups.metric_values(groups.select(c, **fixed), metric), (BAND[0], 50, BAND[1])
                 )
                 med.append(p50)
                 lo.append(p_lo)
@@ -251,7 +263,10 @@ def fig_success_map(groups: _Groups, path: Path) -> list[Path]:
     image_ = None
     for ax, c in zip(axes[0], sweep.controllers, strict=True):
         grid = np.array(
-            [[100 * success_rate(groups.select(c, a0=v0, a1=v1)) for v0 in a0.values] for v1 in a1.values]
+            [
+                [100 * groups.success_rate(groups.select(c, a0=v0, a1=v1)) for v0 in a0.values]
+                for v1 in a1.values
+            ]
         )
         image_ = ax.imshow(
             grid,
@@ -273,7 +288,7 @@ def fig_success_map(groups: _Groups, path: Path) -> list[Path]:
     axes[0][0].set_ylabel(_axis_label(groups, a1))
     if image_ is not None:
         fig.colorbar(image_, ax=axes[0].tolist(), label="success [%]", aspect=30, pad=0.01)
-    fig.suptitle("success rate (no separation, no slip/drop) over seeds", fontsize=7)
+    fig.suptitle(f"success rate ({groups.table.rule.short}) over seeds", fontsize=7)
     return save(fig, path)
 
 
@@ -318,7 +333,7 @@ def success_tables(groups: _Groups) -> list[tuple[str, list[str], list[list[str]
             rows = [
                 [
                     _value_text(v0),
-                    *(_pct(success_rate(groups.select(c, a0=v0, a1=v1))) for v1 in a1.values),
+                    *(_pct(groups.success_rate(groups.select(c, a0=v0, a1=v1))) for v1 in a1.values),
                 ]
                 for v0 in a0.values
             ]
@@ -330,7 +345,7 @@ def success_tables(groups: _Groups) -> list[tuple[str, list[str], list[list[str]
         rows = [
             [
                 _value_text(v),
-                *(_pct(success_rate(groups.select(c, a0=v))) for c in sweep.controllers),
+                *(_pct(groups.success_rate(groups.select(c, a0=v))) for c in sweep.controllers),
             ]
             for v in a0.values
         ]
@@ -339,7 +354,7 @@ def success_tables(groups: _Groups) -> list[tuple[str, list[str], list[list[str]
         (
             "success rate",
             list(sweep.controllers),
-            [[_pct(success_rate(groups.select(c))) for c in sweep.controllers]],
+            [[_pct(groups.success_rate(groups.select(c))) for c in sweep.controllers]],
         )
     ]
 
@@ -350,7 +365,7 @@ def percentile_table(groups: _Groups, metrics: Sequence[str]) -> tuple[list[str]
     for c in groups.sweep.controllers:
         runs = groups.select(c)
         for m in metrics:
-            vals = metric_values(runs, m)
+            vals = groups.metric_values(runs, m)
             rows.append(
                 [code(c), escape(_label(m)), str(vals.size), *(metric_text(m, v) for v in percentiles(vals))]
             )
@@ -368,15 +383,16 @@ def findings(groups: _Groups) -> list[str]:
     out = []
     for c in sweep.controllers:
         runs = groups.select(c)
-        errors = sum(r.status == "error" for r in runs)
-        ok = sum(r.success for r in runs)
-        text = f"`{c}`: {ok} of {len(runs)} runs succeed ({_pct(success_rate(runs))})"
+        errors = int((runs & ~groups.table.ok).sum())
+        ok = int(groups.table.success[runs].sum())
+        text = f"`{c}`: {ok} of {int(runs.sum())} runs succeed ({_pct(groups.success_rate(runs))})"
         if errors:
             text += f"; {errors} ended with an error"
         parts = []
         for i, axis in enumerate(sweep.axes):
-            full = [v for v in axis.values if success_rate(groups.select(c, **{f"a{i}": v})) == 1.0]
-            none = [v for v in axis.values if success_rate(groups.select(c, **{f"a{i}": v})) == 0.0]
+            rates = [groups.success_rate(groups.select(c, **{f"a{i}": v})) for v in axis.values]
+            full = [v for v, rate in zip(axis.values, rates, strict=True) if rate == 1.0]
+            none = [v for v, rate in zip(axis.values, rates, strict=True) if rate == 0.0]
             if len(full) == len(axis.values):
                 parts.append(f"every {axis.key} value succeeds everywhere")
                 continue
@@ -420,7 +436,7 @@ def success_regions(groups: _Groups) -> list[str]:
     for c in sweep.controllers:
         cells = []
         for v0 in _x_positions(a0)[0]:
-            good = [success_rate(groups.select(c, a0=v0, a1=v1)) == 1.0 for v1 in values1]
+            good = [groups.success_rate(groups.select(c, a0=v0, a1=v1)) == 1.0 for v1 in values1]
             if all(good):
                 where = "all"
             elif not any(good):
@@ -450,18 +466,20 @@ def summary_csv(groups: _Groups, metrics: Sequence[str]) -> str:
             cells = [
                 *(csv_cell(v) for v in point),
                 c,
-                len(runs),
-                sum(r.status == "ok" for r in runs),
-                sum(r.success for r in runs),
-                csv_cell(success_rate(runs)),
+                int(runs.sum()),
+                int((runs & groups.table.ok).sum()),
+                int(groups.table.success[runs].sum()),
+                csv_cell(groups.success_rate(runs)),
             ]
             for m in metrics:
-                cells += [csv_cell(x) for x in percentiles(metric_values(runs, m), (BAND[0], 50, BAND[1]))]
+                cells += [
+                    csv_cell(x) for x in percentiles(groups.metric_values(runs, m), (BAND[0], 50, BAND[1]))
+                ]
             w.writerow(cells)
     return buf.getvalue()
 
 
-def _provenance(sweep: Sweep, runs: Sequence[SweepRun], commits: Sequence[str]) -> list[str]:
+def _provenance(sweep: Sweep, commits: Sequence[str]) -> list[str]:
     v = package_versions()
     now = git_commit()
     lines = [
@@ -485,12 +503,10 @@ def _axes_text(groups: _Groups) -> list[str]:
     return out
 
 
-def write_sweep_report(
-    folder: Path, sweep: Sweep, runs: Sequence[SweepRun], commits: Sequence[str] = ()
-) -> list[Path]:
+def write_sweep_report(folder: Path, sweep: Sweep, runs: RunTable, commits: Sequence[str] = ()) -> list[Path]:
     """Write report.md, report.html, summary.csv, figures/ (PNG + SVG) into ``folder``; return the paths."""
-    groups = _Groups(sweep, list(runs))
-    metrics = _metrics_shown(sweep, runs)
+    groups = _Groups(sweep, runs)
+    metrics = _metrics_shown(runs)
     fig_dir = inside(folder, "figures")
     with atomic_dir(fig_dir) as tmp:
         pngs = _figures(groups, metrics, tmp)
@@ -500,12 +516,9 @@ def write_sweep_report(
     p_header, p_rows = percentile_table(groups, metrics)
     found = findings(groups)
     bounds = success_regions(groups)
-    n_err = sum(r.status == "error" for r in runs)
     intro = (
-        f"{len(runs)} runs: {sum(r.success for r in runs)} succeed, {n_err} ended with an error. "
-        "Success = the run completed with no separation (separation_time = 0) and, where the "
-        "scenario measures them, no slip (slip_time = 0) and no drop (dropped = 0). Success rates "
-        "count every run; percentiles use the runs that completed."
+        f"{len(runs)} runs: {int(runs.success.sum())} succeed, {runs.error_count} ended with an error. "
+        f"{runs.rule.describe()} Success rates count every run; percentiles use the runs that completed."
     )
     first = next((f for f in figs if f.name == "success_map.png"), figs[0] if figs else None)
 
@@ -524,7 +537,7 @@ def write_sweep_report(
     if sweep.overrides:
         md += ["Overrides: " + ", ".join(code(o) for o in sweep.overrides) + ".", ""]
     md += [f"- {line}" for line in _axes_text(groups)] + [""]
-    md += ["### Controllers", "", *_controller_table(sweep, runs), ""]
+    md += ["### Controllers", "", *_controller_table(sweep), ""]
     md += ["### Metrics", "", *_metric_table(metrics), ""]
     for title, header, rows in s_tables:
         md += [f"### {escape(title)}", "", *table([escape(h) for h in header], rows), ""]
@@ -546,7 +559,7 @@ def write_sweep_report(
     for f, svg in zip(figs, svgs, strict=True):
         alt = f.stem.replace("_", " ")
         md += [image(f"figures/{f.name}", alt), "", f"{escape(alt)} ([SVG](figures/{svg.name}))", ""]
-    md += ["## Provenance", "", *_provenance(sweep, runs, commits), ""]
+    md += ["## Provenance", "", *_provenance(sweep, commits), ""]
     md += ["## Sweep file", "", "```yaml", sweep.text.rstrip(), "```", ""]
     text = "\n".join(md)
     images = {f"figures/{f.name}": f for f in figs}
@@ -567,7 +580,7 @@ def _metric_table(metrics: Sequence[str]) -> list[str]:
     return table(["key", "metric", "unit", "definition"], rows, align="llll")
 
 
-def _controller_table(sweep: Sweep, runs: Sequence[SweepRun]) -> list[str]:
+def _controller_table(sweep: Sweep) -> list[str]:
     """What each controller is: type, summary and key settings, from the base with the overrides."""
     from mpc_push.config.scenario import parse_scenario
     from mpc_push.reporting.compare import controller_rows
