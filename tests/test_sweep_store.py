@@ -112,6 +112,38 @@ def test_a_batch_is_stored_whole_or_not_at_all(tmp_path: Path) -> None:
         assert dict(store.results())["d"].metrics == {"new": 2.0}
 
 
+class _FullDisk:
+    """A connection whose inserts fail as SQLite does on a full disk; everything else passes."""
+
+    def __init__(self, db: sqlite3.Connection) -> None:
+        self._db = db
+
+    def executemany(self, *args: Any) -> None:
+        exc = sqlite3.OperationalError("database or disk is full")
+        exc.sqlite_errorname = "SQLITE_FULL"  # type: ignore[attr-defined]
+        raise exc
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self._db, name)
+
+
+def test_a_full_disk_while_storing_is_a_machine_error_and_keeps_the_stored_runs(tmp_path: Path) -> None:
+    from mpc_push.experiments.store import StoreWriteError
+
+    with RunStore(tmp_path / "runs.sqlite") as store:
+        store.append([record("a", {"x": 1.0})])
+        real = store._db
+        store._db = _FullDisk(real)  # type: ignore[assignment]
+        with pytest.raises(StoreWriteError) as err:
+            store.append([record("b", {"x": 2.0})])
+        store._db = real
+        assert err.value.exit_code == 1  # the machine, not the input (exit 2)
+        text = str(err.value)
+        assert "SQLITE_FULL" in text and "rerun the same command to resume" in text
+        assert "delete" not in text  # deleting would lose the stored runs
+        assert store.stored_codes() == {"a": "0.1.0+abc"}
+
+
 def test_runs_csv_from_the_store_equals_runs_csv_from_the_fresh_runs(tmp_path: Path) -> None:
     sweep = load_sweep(small_sweep(tmp_path))
     with ThreadPoolExecutor(2) as pool:

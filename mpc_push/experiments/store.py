@@ -112,6 +112,28 @@ class StoredResult:
     git_commit: str | None
 
 
+#: SQLite's codes for the machine failing, not the file being wrong: the stored runs are
+#: fine, the disk (or its permissions) is not.
+_MACHINE_ERRORS = frozenset({"SQLITE_FULL", "SQLITE_IOERR", "SQLITE_READONLY", "SQLITE_CANTOPEN"})
+
+
+class StoreWriteError(OutputError):
+    """The run store could not be written (a full disk, an I/O error): exit 1, the stored runs kept."""
+
+    exit_code = 1
+
+
+def _machine_error(path: Path, exc: sqlite3.Error) -> StoreWriteError | None:
+    """A :class:`StoreWriteError` when ``exc`` is the machine's fault, else ``None``."""
+    name = getattr(exc, "sqlite_errorname", "")
+    if not (name in _MACHINE_ERRORS or name.startswith("SQLITE_IOERR")):
+        return None
+    return StoreWriteError(
+        f"cannot write the run store {path}: {exc} ({name}); the runs stored before are kept: "
+        "free the space (or fix the permissions) and rerun the same command to resume"
+    )
+
+
 def _quote(name: str) -> str:
     return '"' + name.replace('"', '""') + '"'
 
@@ -146,6 +168,9 @@ class RunStore:
                     "delete it to recompute, or choose another --out"
                 )
         except sqlite3.DatabaseError as exc:
+            machine = _machine_error(self.path, exc)
+            if machine is not None:
+                raise machine from None
             raise OutputError(
                 f"{self.path} is not a readable run store ({exc}); delete it or choose another --out"
             ) from None
@@ -239,10 +264,13 @@ class RunStore:
                     rows,
                 )
             db.execute("COMMIT")
-        except BaseException:
+        except BaseException as exc:
             db.execute("ROLLBACK")
             self._metric_columns = {r[1] for r in db.execute("PRAGMA table_info(metrics)")} - {"run_id"}
             self._sets = {names: i for i, names in db.execute("SELECT id, names FROM metric_sets")}
+            machine = _machine_error(self.path, exc) if isinstance(exc, sqlite3.Error) else None
+            if machine is not None:
+                raise machine from None
             raise
         if new:
             self._metric_columns.update(new)
