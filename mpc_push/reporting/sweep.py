@@ -251,17 +251,30 @@ def _y_scale(values: np.ndarray) -> tuple[str, dict[str, float]] | None:
     return ("symlog", {"linthresh": float(np.percentile(positive, 5))})
 
 
+#: Panels per row of the success map (one panel per controller).
+_MAP_PANELS_PER_ROW = 4
+
+
 def fig_success_map(groups: _Groups, path: Path) -> list[Path]:
     """Success rate over the first two axes, one panel per controller."""
     plt = pyplot()
     sweep = groups.sweep
     a0, a1 = sweep.axes[0], sweep.axes[1]
     n = len(sweep.controllers)
+    per_row = min(n, _MAP_PANELS_PER_ROW)  # more panels per row crowd their titles together
+    rows = math.ceil(n / per_row)
+    width = 2 * COLUMN_WIDTH_IN
     fig, axes = plt.subplots(
-        1, n, figsize=(2 * COLUMN_WIDTH_IN, 2.5), sharey=True, squeeze=False, layout="constrained"
+        rows, per_row, figsize=(width, 0.4 + 2.3 * rows), sharey=True, squeeze=False, layout="constrained"
     )
+    # a rate in each cell only where it fits (about 0.2 in for "100" at 4.5 pt); the colour says the rest
+    cell_in = 0.85 * width / per_row / len(a0.values)
+    label_cells = cell_in >= 0.2 and len(a0.values) * len(a1.values) <= 120
+    flat = [ax for row in axes for ax in row]
+    for ax in flat[n:]:
+        ax.set_visible(False)
     image_ = None
-    for ax, c in zip(axes[0], sweep.controllers, strict=True):
+    for ax, c in zip(flat, sweep.controllers, strict=False):
         grid = np.array(
             [
                 [100 * groups.success_rate(groups.select(c, a0=v0, a1=v1)) for v0 in a0.values]
@@ -277,17 +290,17 @@ def fig_success_map(groups: _Groups, path: Path) -> list[Path]:
             vmax=100,
             extent=(-0.5, len(a0.values) - 0.5, -0.5, len(a1.values) - 0.5),
         )
-        if grid.size <= 120:  # small grids: print the rate in each cell
+        if label_cells:
             for (y, x), rate in np.ndenumerate(grid):
                 if not math.isnan(rate):
                     ax.text(x, y, f"{rate:.0f}", ha="center", va="center", fontsize=4.5)
         ax.set_xticks(range(len(a0.values)), [_value_text(v) for v in a0.values], rotation=90)
         ax.set_yticks(range(len(a1.values)), [_value_text(v) for v in a1.values])
-        ax.set(title=c)
+        ax.set_title(c, fontsize=6.5)
     fig.supxlabel(_axis_label(groups, a0), fontsize=7)
-    axes[0][0].set_ylabel(_axis_label(groups, a1))
+    fig.supylabel(_axis_label(groups, a1), fontsize=7)
     if image_ is not None:
-        fig.colorbar(image_, ax=axes[0].tolist(), label="success [%]", aspect=30, pad=0.01)
+        fig.colorbar(image_, ax=flat[:n], label="success [%]", aspect=30 * rows, pad=0.01)
     fig.suptitle(f"success rate ({groups.table.rule.short}) over seeds", fontsize=7)
     return save(fig, path)
 
