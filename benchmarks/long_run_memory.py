@@ -12,8 +12,8 @@ after :func:`mpc_push.sim.simulate` (the loop and its log, which streams to
 an unnamed temporary file, :mod:`mpc_push.sim.log`), after the metrics and
 after the whole run (``run``'s four files, written to a temporary folder).
 Growth is peak minus the RSS just before the loop.  The loop's growth should
-not depend on the duration; the whole run's grows with it: the metrics and
-the ``trajectory.csv`` writer read every row.  What a controller keeps per
+not depend on the duration; the whole run's grows with it: the metrics read
+every row (``trajectory.csv`` is written in chunks of 1024 rows).  What a controller keeps per
 step (the MPC's solve statistics: a few numbers per step, by design) grows
 with the duration too.  Linux only (``/proc``).
 """

@@ -459,3 +459,95 @@ def test_adopting_the_identified_mass_quiets_the_monitor() -> None:
     assert not alarm[t > 2.2].any()  # one window (1 s) plus a horizon after the switch
     assert tr.estimators[0].params.mo == pytest.approx(2.0, rel=0.01)
     assert abs(tr.col("disturbance")[t > 2.5].mean() - 1.0) < 0.05  # d is the external force again
+
+
+# ---------------------------------------------------------------- the plain-float step
+
+
+def _reference_filter(f_settings: EstimatorSettings, noise: NoiseLevels, steps: int, seed: int):
+    """The filter's recursion written out in numpy (predict, Joseph-form correction, steady K).
+
+    Returns the inputs and, per step, the lagged state, its covariance and
+    the NIS, for a measurement sequence with missing samples and (with force
+    sensors) missing force rows in its first second.
+    """
+    from mpc_push.estimation.kalman import measurement_noise, process_noise, steady_state
+
+    n = 3 if f_settings.disturbance else 2
+    A, G, H = sampled_model(P, DT, f_settings.disturbance)
+    Q = process_noise(P, DT, f_settings.disturbance, f_settings.process_force, f_settings.disturbance_drift)
+    C, D = measurement_model(P, f_settings.disturbance)
+    R = measurement_noise(noise)
+    rng = np.random.default_rng(seed)
+    xi = np.zeros(n)
+    Pc = np.diag([R[0, 0], R[1, 1], f_settings.disturbance_initial_std**2][:n])
+    tau = np.array([20.0, -20.0])
+    inputs, expected = [], []
+    steady = {r: steady_state(A, C[:r], Q, R[:r, :r]) for r in (2, 4)}
+    transient = True
+    for k in range(1, steps + 1):
+        u = np.array([30.0 * math.sin(3e-3 * k), -10.0])
+        tau_prev, tau = tau, tau + u * DT
+        y = np.array([1e-3 * rng.normal(), 1e-2 * rng.normal(), 5 + rng.normal(), -5 + rng.normal()])
+        if k % 37 == 5 and k < 1000:
+            y[0] = math.nan  # nothing fused (early: the start-up then ends)
+        if noise.force is None or (k % 11 == 3 and k < 1000):
+            y[2] = math.nan  # position and velocity only
+        inputs.append((y, tau.copy(), u))
+        xi = A @ xi + G @ tau_prev + H @ u
+        track = f_settings.gain == "covariance" or transient
+        if track:
+            Pc = A @ Pc @ A.T + Q
+        nis = math.nan
+        if math.isfinite(y[0]):
+            r = 4 if math.isfinite(y[2]) else 2
+            Cr, Dr, Rr = C[:r], D[:r], R[:r, :r]
+            _, P_ss, K, S_inv = steady[r]
+            if track:
+                S_inv = np.linalg.inv(Cr @ Pc @ Cr.T + Rr)
+                if f_settings.gain == "covariance":
+                    K = Pc @ Cr.T @ S_inv
+                IKC = np.eye(n) - K @ Cr
+                Pc = IKC @ Pc @ IKC.T + K @ Rr @ K.T
+                Pc = 0.5 * (Pc + Pc.T)
+                if f_settings.gain == "steady" and np.max(np.abs(Pc - P_ss)) <= 1e-6 * np.max(np.abs(P_ss)):
+                    Pc, transient = P_ss, False
+            nu = y[:r] - Cr @ xi - Dr @ tau
+            xi = xi + K @ nu
+            nis = float(nu @ S_inv @ nu)
+        expected.append((xi.copy(), Pc.copy(), nis))
+    return inputs, expected
+
+
+@pytest.mark.parametrize("gain", ["steady", "covariance"])
+@pytest.mark.parametrize("disturbance", [True, False])
+@pytest.mark.parametrize("force", [None, 1.0])
+def test_the_float_step_is_the_numpy_recursion(gain: str, disturbance: bool, force: float | None) -> None:
+    """State, covariance (through the start-up and after) and NIS match the recursion in numpy."""
+    from mpc_push.estimation.kalman import ContactKalmanFilter
+
+    s = EstimatorSettings(gain=gain, disturbance=disturbance)
+    noise = NoiseLevels(position=1e-3, velocity=1e-2, force=force)
+    inputs, expected = _reference_filter(s, noise, 4000, seed=5)
+    f = ContactKalmanFilter(P, DT, s, noise, 0)
+    f.reset(0.0, 0.0, math.nan, math.nan, np.array([20.0, -20.0]))
+    for (y, tau, u), (xi, Pc, nis) in zip(inputs, expected, strict=True):
+        f.step(*y.tolist(), tuple(tau.tolist()), tuple(u.tolist()))
+        np.testing.assert_allclose(f.lagged_state, xi, rtol=1e-9, atol=1e-12)
+        np.testing.assert_allclose(f.lagged_covariance, Pc, rtol=1e-9, atol=1e-15)
+        assert (math.isnan(nis) and math.isnan(f.last_nis)) or f.last_nis == pytest.approx(nis, rel=1e-8)
+    assert f.transient == (gain == "covariance")  # the start-up ended within the run
+
+
+def test_estimate_from_values_is_the_constructed_one() -> None:
+    """The per-step constructor gives an equal, frozen Estimate (dataclasses.replace works on it)."""
+    import dataclasses
+
+    values = tuple(float(i) for i in range(len(ESTIMATE_COLUMNS) + 1))
+    fast, slow = Estimate.from_values(values), Estimate(*values)
+    assert fast == slow and hash(fast) == hash(slow) and fast.as_row() == slow.as_row()
+    assert dataclasses.replace(fast, mo=2.5).mo == 2.5
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        fast.mo = 1.0  # type: ignore[misc]
+    with pytest.raises(ValueError):
+        Estimate.from_values(values[:-1])

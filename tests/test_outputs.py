@@ -7,7 +7,15 @@ import numpy as np
 import pytest
 
 from mpc_push.errors import OutputError
-from mpc_push.experiments.outputs import atomic_dir, check_name, dumps_json, format_csv, inside
+from mpc_push.experiments.outputs import (
+    atomic_dir,
+    check_name,
+    dumps_json,
+    format_csv,
+    inside,
+    iter_csv,
+    write_text_atomic,
+)
 
 
 @pytest.mark.parametrize("bad", ["..", "a/b", "", "x y", "/abs", "a\\b", "é"])
@@ -52,9 +60,35 @@ def test_csv_round_trips_exactly_and_json_has_no_nan() -> None:
     assert "NaN" not in dumps_json({"a": float("nan"), "b": [float("inf"), 1.0]})
 
 
-def test_outputs_get_ordinary_permissions(tmp_path: Path) -> None:
-    from mpc_push.experiments.outputs import write_text_atomic
+def _reference_csv(columns: dict[str, np.ndarray]) -> str:
+    """The CSV as one string, row by row (the writer before it went a chunk at a time)."""
+    names = list(columns)
+    mat = np.column_stack([np.asarray(columns[c], dtype=float) for c in names])
+    lines = [",".join(names)]
+    lines.extend(",".join(repr(float(v)) for v in row) for row in mat)
+    return "\n".join(lines) + "\n"
 
+
+@pytest.mark.parametrize("chunk", [1, 3, 7, 1024])
+def test_the_chunked_csv_has_the_bytes_of_the_whole(tmp_path: Path, chunk: int) -> None:
+    """Any chunk size, streamed to a file, gives the one-string CSV byte for byte (nan, -0.0, inf too)."""
+    rng = np.random.default_rng(4)
+    special = [np.nan, -0.0, np.inf, -np.inf, 1e-300, 5e-324, 1e16, 0.1, 123456789.0, -1 / 3]
+    cols = {
+        "t": np.arange(23) * 1e-3,
+        "x": np.concatenate([special, rng.normal(size=13) * 10.0 ** rng.integers(-8, 8, 13)]),
+        "n": np.arange(23, dtype=np.int64),  # written as floats
+    }
+    want = _reference_csv(cols)
+    assert format_csv(cols) == want
+    pieces = list(iter_csv(cols, chunk=chunk))
+    assert len(pieces) == 1 + -(-23 // chunk)  # the header, then one piece per chunk of rows
+    write_text_atomic(tmp_path / "trajectory.csv", iter_csv(cols, chunk=chunk))
+    assert (tmp_path / "trajectory.csv").read_bytes() == want.encode()
+    assert format_csv({"t": np.array([])}) == "t\n"
+
+
+def test_outputs_get_ordinary_permissions(tmp_path: Path) -> None:
     old = os.umask(0o022)
     try:
         with atomic_dir(tmp_path / "run") as d:
@@ -63,3 +97,42 @@ def test_outputs_get_ordinary_permissions(tmp_path: Path) -> None:
         os.umask(old)
     assert (tmp_path / "run").stat().st_mode & 0o777 == 0o755
     assert (tmp_path / "run" / "a.csv").stat().st_mode & 0o777 == 0o644
+
+
+def test_the_csv_is_written_in_memory_bounded_by_a_chunk(tmp_path: Path) -> None:
+    """Writing a long trajectory holds one chunk of rows as text, not the whole file."""
+    import tracemalloc
+
+    rows = 100_000
+    cols = {name: np.random.default_rng(i).normal(size=rows) for i, name in enumerate("abcd")}
+    tracemalloc.start()
+    try:
+        write_text_atomic(tmp_path / "trajectory.csv", iter_csv(cols))
+        _, peak = tracemalloc.get_traced_memory()
+    finally:
+        tracemalloc.stop()
+    size = (tmp_path / "trajectory.csv").stat().st_size
+    assert size > 7_000_000  # about 20 characters per value
+    assert peak < 1_000_000  # measured ~0.46 MB for 1024 rows; the whole text would be > 7 MB
+
+
+def test_figures_rendered_by_the_pool_are_the_serial_ones(tmp_path: Path) -> None:
+    """compare's figure workers (per-run figures and the overlay as separate jobs) write the same bytes."""
+    from mpc_push.config.scenario import load_scenario
+    from mpc_push.experiments.runner import run_controller
+    from mpc_push.reporting.compare import FigurePool, write_comparison
+
+    root = Path(__file__).resolve().parents[1]
+    sc = load_scenario(root / "configs" / "paper_initial_error.yaml", ["duration=0.3"])
+    results = [run_controller(sc, name) for name in ("paper-desired", "mpc")]
+    serial, _ = write_comparison(results, tmp_path / "serial")
+    with FigurePool() as pool:
+        for r in results:
+            pool.submit(r)
+        pooled, _ = write_comparison(results, tmp_path / "pooled", pool)
+    names = sorted(p.relative_to(serial) for p in serial.rglob("*") if p.is_file())
+    assert names == sorted(p.relative_to(pooled) for p in pooled.rglob("*") if p.is_file())
+    assert sum(n.suffix == ".svg" for n in names) == 5  # two per run and the overlay
+    for name in names:
+        if name.name != "manifest.json":  # holds the output path and the time
+            assert (serial / name).read_bytes() == (pooled / name).read_bytes(), name

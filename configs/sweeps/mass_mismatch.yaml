@@ -7,8 +7,8 @@
 # reference, which starts moving in +x, the 'desired' planner asks palm 2 to
 # pull; ahead, it does not); the base's initial velocity error is 0, so the
 # position error is all there is. Five starts, not finer: 13 starts (steps of
-# 0.05 m) measured 2.6x the runs for the same picture in the success maps.  Small sensor noise makes the three seeds
-# differ (the bands in the plots).
+# 0.05 m) would be 2.6x the runs (1911), about 12 minutes on two cores.
+# Small sensor noise makes the three seeds differ (the bands in the plots).
 #
 # The controllers are those of ../mass_error_adaptive.yaml: the paper's law
 # with the 'desired' and 'actual' planners, 'actual' on the estimator with the

@@ -24,7 +24,8 @@ Equations and tuning: ``docs/estimation.md``.
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass
+from collections.abc import Sequence
+from dataclasses import dataclass, fields
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -40,9 +41,13 @@ from mpc_push.estimation.settings import EstimatorSettings, NoiseLevels
 Array = NDArray[np.float64]
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(frozen=True)
 class Estimate:
     """What the estimator believes at time ``t`` (SI units); every field is log-friendly.
+
+    The estimator builds one every control period with :meth:`from_values`
+    (the fields' values in order, set in one call instead of one frozen
+    assignment per field).
 
     Attributes
     ----------
@@ -103,17 +108,37 @@ class Estimate:
 
     def as_row(self) -> dict[str, float]:
         """The fields as floats with ``est_`` prefixed (the log columns :data:`ESTIMATE_COLUMNS`)."""
-        return {f"est_{k}": float(v) for k, v in asdict(self).items() if k != "t"}
+        return {f"est_{k}": float(getattr(self, k)) for k in ESTIMATE_FIELDS if k != "t"}
+
+    @classmethod
+    def from_values(cls, values: Sequence[float | bool | int]) -> Estimate:
+        """An estimate from its fields' values in the order of :data:`ESTIMATE_FIELDS`.
+
+        Frozen like one made by the constructor, and equal to it; no check of
+        the values (the estimator's own, per step).
+        """
+        est = object.__new__(cls)
+        est.__dict__.update(zip(ESTIMATE_FIELDS, values, strict=True))
+        return est
 
     def measurement(self) -> Measurement:
         """The estimate as a :class:`Measurement` (``F1``, ``F2`` from the model) a controller can take."""
         return Measurement(self.x_o, self.v_o, self.F1, self.F2)
 
 
+#: The fields of :class:`Estimate`, in order.
+ESTIMATE_FIELDS: tuple[str, ...] = tuple(f.name for f in fields(Estimate))
 #: Log columns of :meth:`Estimate.as_row`, in order.
-ESTIMATE_COLUMNS: tuple[str, ...] = tuple(
-    f"est_{name}" for name in Estimate.__dataclass_fields__ if name != "t"
-)
+ESTIMATE_COLUMNS: tuple[str, ...] = tuple(f"est_{name}" for name in ESTIMATE_FIELDS if name != "t")
+
+
+def _pair(v: ArrayLike) -> tuple[float, float]:
+    """Two floats of a length-2 array or sequence (the per-step inputs; no array is built for a pair)."""
+    if type(v) is np.ndarray and v.shape == (2,):
+        a, b = v.tolist()
+    else:
+        a, b = np.asarray(v, dtype=float).reshape(2).tolist()
+    return float(a), float(b)
 
 
 def time_within(t: ArrayLike, values: ArrayLike, target: float, rel_tol: float = 0.05) -> float:
@@ -240,16 +265,16 @@ class Estimator:
         """
         if not self._ready:
             raise ParameterError("estimator: call reset() before update()")
-        tau_a = np.asarray(tau, dtype=float).reshape(2)
-        u_a = np.asarray(u_prev, dtype=float).reshape(2)
-        if not (math.isfinite(tau_a[0] + tau_a[1]) and math.isfinite(u_a[0] + u_a[1])):
-            raise ParameterError(f"tau, u_prev: must be finite, got {tau_a!r}, {u_a!r}")
+        t1, t2 = _pair(tau)
+        u1, u2 = _pair(u_prev)
+        if not (math.isfinite(t1 + t2) and math.isfinite(u1 + u2)):
+            raise ParameterError(f"tau, u_prev: must be finite, got {[t1, t2]!r}, {[u1, u2]!r}")
         m = measurement
         f = self.filter
         self._t = float(t)
         self._steps += 1
         mon = self.monitor
-        if f.step(m.x_o, m.v_o, m.F1, m.F2, tau_a, u_a):  # a fresh measurement, of the lagged time
+        if f.step(m.x_o, m.v_o, m.F1, m.F2, (t1, t2), (u1, u2)):  # a fresh measurement, of the lagged time
             mon.step(f.last_input)
             if mon.due:
                 y = f.last_measurement
@@ -257,8 +282,7 @@ class Estimator:
                 mon.evaluate(y, C, D, R, f.tau_lagged)
                 mon.start(f.lagged_state, f.lagged_covariance)
             if self.identifier is not None:
-                tau_j, u_j = f.tau_lagged, f.u_lagged
-                self._identify(m, float(tau_j[0] + tau_j[1]), float(u_j[0] + u_j[1]))
+                self._identify(m, *f.lagged_sums)
         mon.tick()
         return self._estimate()
 
@@ -292,19 +316,14 @@ class Estimator:
         key = -1 if f.transient else f.lag  # the steady covariance is constant: cache it
         stds = self._std_cache.get(key)
         if stds is None:
-            P = f.covariance
-            stds = (
-                math.sqrt(P[0, 0]),
-                math.sqrt(P[1, 1]),
-                math.sqrt(P[2, 2]) if f.n == 3 else 0.0,
-            )
+            stds = f.stds_now()
             if key >= 0:
                 self._std_cache[key] = stds
         return stds
 
     def _estimate(self) -> Estimate:
         f = self.filter
-        x = f.state
+        x_o, v_o, d = f.state_now
         a, F1, F2 = f.outputs()
         sx, sv, sd = self._stds()
         ident = self.identifier
@@ -313,28 +332,33 @@ class Estimator:
             mo, mo_std, fe, fe_std = ident.mass, ident.mass_std, ident.force, ident.force_std
         else:
             mo, mo_std, fe, fe_std = f.params.mo, math.nan, math.nan, math.nan
-        return Estimate(
-            t=self._t,
-            x_o=float(x[0]),
-            v_o=float(x[1]),
-            a_o=a,
-            F1=F1,
-            F2=F2,
-            disturbance=float(x[2]) if f.n == 3 else 0.0,
-            x_o_std=sx,
-            v_o_std=sv,
-            disturbance_std=sd,
-            mo=mo,
-            mo_std=mo_std,
-            f_ext=fe,
-            f_ext_std=fe_std,
-            nis=f.last_nis,
-            residual=mon.residual,
-            residual_window=mon.statistic,
-            residual_threshold=mon.threshold,
-            alarm=mon.alarm,
-            alarms=mon.alarms,
-            lag=f.lag,
+        # in field order (t, x_o, v_o, a_o, F1, F2, disturbance, x_o_std, v_o_std, disturbance_std,
+        # mo, mo_std, f_ext, f_ext_std, nis, residual, residual_window, residual_threshold, alarm,
+        # alarms, lag)
+        return Estimate.from_values(
+            (
+                self._t,
+                x_o,
+                v_o,
+                a,
+                F1,
+                F2,
+                d,
+                sx,
+                sv,
+                sd,
+                mo,
+                mo_std,
+                fe,
+                fe_std,
+                f.last_nis,
+                mon.residual,
+                mon.statistic,
+                mon.threshold,
+                mon.alarm,
+                mon.alarms,
+                f.lag,
+            )
         )
 
     def metrics(self) -> dict[str, float]:

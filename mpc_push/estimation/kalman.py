@@ -176,6 +176,55 @@ def steady_state(A: Array, C: Array, Q: Array, R: Array) -> tuple[Array, Array, 
     return P, 0.5 * (P_post + P_post.T), K, 0.5 * (S_inv + S_inv.T)
 
 
+Rows = tuple[tuple[float, ...], ...]
+
+
+def _rows(M: Array, n: int = 3) -> Rows:
+    """``M`` as a tuple of rows of floats, zero-padded to ``n`` rows (the step's plain-float form)."""
+    rows = [tuple(float(v) for v in row) for row in np.atleast_2d(M)]
+    width = len(rows[0])
+    rows += [(0.0,) * width] * (n - len(rows))
+    return tuple(rows)
+
+
+def _square3(M: Array) -> Rows:
+    """An ``n x n`` matrix (n <= 3) zero-padded to 3 x 3, as float rows."""
+    out = np.zeros((3, 3))
+    k, m = M.shape
+    out[:k, :m] = M
+    return _rows(out)
+
+
+def _sandwich(M: Rows, P: Rows, add: Rows) -> Rows:
+    """``M P M^T + add`` on float rows, for ``M`` with 3 columns and ``P`` symmetric 3 x 3.
+
+    The result's upper triangle is computed and mirrored: it is exactly symmetric.
+    """
+    (p00, p01, p02), (p10, p11, p12), (p20, p21, p22) = P
+    T = [
+        (m0 * p00 + m1 * p10 + m2 * p20, m0 * p01 + m1 * p11 + m2 * p21, m0 * p02 + m1 * p12 + m2 * p22)
+        for m0, m1, m2 in M
+    ]
+    k = len(M)
+    out = [[0.0] * k for _ in range(k)]
+    for i in range(k):
+        t0, t1, t2 = T[i]
+        row, add_row = out[i], add[i]
+        for j in range(i, k):
+            m0, m1, m2 = M[j]
+            row[j] = out[j][i] = t0 * m0 + t1 * m1 + t2 * m2 + add_row[j]
+    return tuple(map(tuple, out))
+
+
+def _inverse(S: Rows) -> Rows:
+    """Inverse of a symmetric positive definite matrix on float rows (closed form for 2 x 2)."""
+    if len(S) == 2:
+        (a, b), (_, d) = S
+        det = a * d - b * b
+        return ((d / det, -b / det), (-b / det, a / det))
+    return _rows(np.linalg.inv(np.array(S)), len(S))
+
+
 class ContactKalmanFilter:
     """Kalman filter of ``[x_o, v_o, d]`` with the controller's ``tau``/``u`` as known inputs.
 
@@ -192,6 +241,16 @@ class ContactKalmanFilter:
         Measurement noise assumed (resolved: no ``None`` from the scenario left).
     delay : int
         Measurement delay [control periods] carried forward.
+
+    Notes
+    -----
+    The model is built with numpy and scipy (:meth:`set_params`); the step
+    itself runs on plain floats: the estimate is a list of three floats (``d``
+    held at exactly 0 without the disturbance state: its row and column of
+    ``A``, ``G``, ``H`` and ``K`` are zero, which adds exact zeros), the
+    matrices are tuples of rows.  The error covariance is propagated with
+    numpy only while it is not at its steady value (the start-up of the
+    steady gain, or every step with the ``covariance`` gain).
     """
 
     def __init__(
@@ -207,25 +266,29 @@ class ContactKalmanFilter:
         self.delay = int(delay)
         self.has_force = noise.force is not None
         self.n = 3 if settings.disturbance else 2
+        self._covariance_gain = settings.gain == "covariance"
         self._build(params)
-        self._history: deque[tuple[Array, Array, Array]] = deque(maxlen=self.delay + 1)  # (tau_i, b_i, u_i)
-        self._xi = np.zeros(self.n)
-        self._P = np.zeros((self.n, self.n))
+        # (tau_i, b_i = G tau_i + H u_i, u_i) of the periods since the lagged estimate, floats
+        self._history: deque[tuple[tuple[float, float], tuple[float, float, float], tuple[float, float]]]
+        self._history = deque(maxlen=self.delay + 1)
+        self._xi = [0.0, 0.0, 0.0]  # lagged estimate (d = 0 without the state)
+        self._P: Rows = _square3(np.zeros((1, 1)))  # lagged error covariance, padded to 3 x 3
         self._j = 0  # time index of the lagged estimate
         self._k = 0  # time index of now
-        self._xi_now = np.zeros(self.n)
-        self._tau_now = np.zeros(2)
-        self._tau_lag = np.zeros(2)
-        self._u_lag = np.zeros(2)
+        self._xi_now = [0.0, 0.0, 0.0]
+        self._tau_now = (0.0, 0.0)
+        self._tau_lag = (0.0, 0.0)
+        self._u_lag = (0.0, 0.0)
         self._transient = True
         self._eye = np.eye(self.n)
         #: NIS ``nu^T S^-1 nu`` of the last fusion (``nan`` if nothing was fused), its rows, ``nu``,
-        #: the measurement vector fused (``None``) and the input term ``G tau + H u`` of the prediction.
+        #: the measurement vector fused (``None``) and the input term ``G tau + H u`` of the prediction
+        #: (three floats; the last is 0 without the disturbance state).
         self.last_nis: float = math.nan
         self.last_n_y: int = 0
-        self.last_innovation: Array | None = None
-        self.last_measurement: Array | None = None
-        self.last_input = np.zeros(self.n)
+        self.last_innovation: tuple[float, ...] | None = None
+        self.last_measurement: tuple[float, ...] | None = None
+        self.last_input: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
     # ------------------------------------------------------------------ model
 
@@ -241,19 +304,59 @@ class ContactKalmanFilter:
         self.C_all, self.D_all, self.R_all = C, D, R
         # Per measurement set (all rows, or position and velocity only): C, D, R and the steady gain.
         self._sets: dict[int, tuple[Array, Array, Array, Array, Array, Array]] = {}
+        # ... and the step's plain-float form: C rows (3 wide), D rows, K rows (3 of them), S^-1 rows.
+        self._fsets: dict[int, tuple[Rows, ...]] = {}
+        # ... and the maps of the fixed-gain error covariance: C A, C Q C^T + R, F A, W, P_steady.
+        self._transient_maps: dict[int, tuple[Rows, ...]] = {}
         priors: dict[int, Array] = {}
         for r in {len(rows), 2}:
             idx = rows[:r]
             Cr, Dr, Rr = C[idx], D[idx], R[np.ix_(idx, idx)]
             priors[r], P_post, K, S_inv = steady_state(self.A, Cr, self.Q, Rr)
             self._sets[r] = (Cr, Dr, Rr, K, S_inv, P_post)
+            self._fsets[r] = (self._c_rows(Cr), _rows(Dr, r), _rows(K), _rows(S_inv, r))
+            # The fixed-gain error covariance in one sandwich each (F = I - K C):
+            # S = (C A) P (C A)^T + C Q C^T + R,  P+ = (F A) P (F A)^T + F Q F^T + K R K^T.
+            F = np.eye(n) - K @ Cr
+            self._transient_maps[r] = (
+                self._c_rows(Cr @ self.A),
+                _rows(Cr @ self.Q @ Cr.T + Rr, r),
+                _square3(F @ self.A),
+                _square3(F @ self.Q @ F.T + K @ Rr @ K.T),
+                _square3(P_post),
+            )
         #: Steady prior and posterior covariance of the DARE (all measured rows).
         self.P_steady_prior = priors[len(rows)]
         self.P_steady = self._sets[len(rows)][5]
+        # The plain-float model, padded to three states (zero row and column of d without it).
+        A3 = np.zeros((3, 3))
+        A3[:n, :n] = self.A
+        self._Af = _rows(A3)
+        self._Qf = _square3(self.Q)
+        self._Gf = _rows(self.G)
+        self._Hf = _rows(self.H)
         # Forward maps for the reported covariance of the now-estimate: A^s, sum A^i Q A^iT.
         self._forward_cov: dict[int, tuple[Array, Array]] = {0: (np.eye(n), np.zeros((n, n)))}
+        self._forward_rows: dict[int, tuple[Rows, Rows]] = {}  # the same as float rows, 3 x 3
         p = params
         self._consts = (p.m, p.m1, p.m2, p.b, p.b1, p.b2, p.c, p.c1, p.c2)
+
+    def _c_rows(self, C: Array) -> tuple[tuple[float, ...], ...]:
+        """Rows of a measurement matrix as floats, three columns wide (zero for a missing ``d``)."""
+        wide = np.zeros((C.shape[0], 3))
+        wide[:, : self.n] = C
+        return _rows(wide, C.shape[0])
+
+    def _input_term(self, tau: tuple[float, float], u: tuple[float, float]) -> tuple[float, float, float]:
+        """``G tau + H u`` (three floats)."""
+        t1, t2 = tau
+        u1, u2 = u
+        G, H = self._Gf, self._Hf
+        return (
+            (G[0][0] * t1 + G[0][1] * t2) + (H[0][0] * u1 + H[0][1] * u2),
+            (G[1][0] * t1 + G[1][1] * t2) + (H[1][0] * u1 + H[1][1] * u2),
+            (G[2][0] * t1 + G[2][1] * t2) + (H[2][0] * u1 + H[2][1] * u2),
+        )
 
     def measurement_set(self, rows: int) -> tuple[Array, Array, Array]:
         """``(C, D, R)`` of the first ``rows`` measurements (4: with forces, 2: position, velocity)."""
@@ -271,7 +374,7 @@ class ContactKalmanFilter:
         self._build(params)
         self._transient = True
         self._history = deque(
-            ((tau, self.G @ tau + self.H @ u, u) for tau, _, u in self._history),
+            ((tau, self._input_term(tau, u), u) for tau, _, u in self._history),
             maxlen=self.delay + 1,
         )
 
@@ -287,33 +390,43 @@ class ContactKalmanFilter:
         if not (math.isfinite(x_o) and math.isfinite(v_o)):
             raise ParameterError(f"reset: the first measurement must be finite, got x_o={x_o!r}, v_o={v_o!r}")
         n = self.n
-        self._xi = np.zeros(n)
-        self._xi[0], self._xi[1] = x_o, v_o
+        xi = np.zeros(n)
+        xi[0], xi[1] = x_o, v_o
         P = np.zeros((n, n))
         P[0, 0], P[1, 1] = self.R_all[0, 0], self.R_all[1, 1]
         if n == 3:
             P[2, 2] = self.settings.disturbance_initial_std**2
-        self._P = P
         self._history.clear()
         self._j = self._k = 0
-        self._tau_now = np.asarray(tau0, dtype=float).reshape(2).copy()
+        t1, t2 = np.asarray(tau0, dtype=float).reshape(2).tolist()
+        self._tau_now = (t1, t2)
         if self.has_force and math.isfinite(F1) and math.isfinite(F2):
             idx = [2, 3]
             C, D, R = self.C_all[idx], self.D_all[idx], self.R_all[np.ix_(idx, idx)]
-            nu = np.array([F1, F2]) - C @ self._xi - D @ self._tau_now
+            nu = np.array([F1, F2]) - C @ xi - D @ np.array(self._tau_now)
             S = C @ P @ C.T + R
             K = P @ C.T @ np.linalg.inv(S)
             IKC = np.eye(n) - K @ C
-            self._xi = self._xi + K @ nu
+            xi = xi + K @ nu
             P = IKC @ P @ IKC.T + K @ R @ K.T
-            self._P = 0.5 * (P + P.T)
-        self._xi_now = self._xi.copy()
+            P = 0.5 * (P + P.T)
+        self._P = _square3(P)
+        self._xi = [*xi.tolist(), 0.0][:3]
+        self._xi_now = list(self._xi)
         self._transient = True
-        self._tau_lag = self._tau_now.copy()
-        self._u_lag = np.zeros(2)
+        self._tau_lag = self._tau_now
+        self._u_lag = (0.0, 0.0)
         self.last_nis, self.last_n_y, self.last_innovation = math.nan, 0, None
 
-    def step(self, x_o: float, v_o: float, F1: float, F2: float, tau: Array, u_prev: Array) -> bool:
+    def step(
+        self,
+        x_o: float,
+        v_o: float,
+        F1: float,
+        F2: float,
+        tau: tuple[float, float],
+        u_prev: tuple[float, float],
+    ) -> bool:
         """One control period later: fuse the (delayed) measurement, predict to now.
 
         Parameters
@@ -322,9 +435,9 @@ class ContactKalmanFilter:
             The measurement handed in now, taken ``delay`` periods ago
             (``nan`` entries are missing: non-finite ``x_o``/``v_o`` means
             predict only, non-finite forces mean position and velocity only).
-        tau : array, shape (2,)
+        tau : pair of floats
             Actuator forces now [N] (start of the coming period).
-        u_prev : array, shape (2,)
+        u_prev : pair of floats
             Rate held over the last period [N/s]; ``tau - u_prev dt`` is where it started.
 
         Returns
@@ -335,52 +448,123 @@ class ContactKalmanFilter:
             :attr:`last_innovation` describe this step's fusion (``nan``,
             0, ``None`` if nothing was fused).
         """
-        tau_prev = tau - u_prev * self.dt
-        self._history.append((tau_prev, self.G @ tau_prev + self.H @ u_prev, u_prev))
+        t1, t2 = tau
+        u1, u2 = u_prev
+        dt = self.dt
+        tau_prev = (t1 - u1 * dt, t2 - u2 * dt)
+        u = (u1, u2)
+        hist = self._history
+        hist.append((tau_prev, self._input_term(tau_prev, u), u))
         self._k += 1
-        self._tau_now = tau
+        self._tau_now = (t1, t2)
         fresh = self._k - self.delay >= 1  # the measurement of time j + 1
         self.last_nis, self.last_n_y, self.last_innovation = math.nan, 0, None
         self.last_measurement = None
+        A0, A1, A2 = self._Af
         if fresh:
-            hist = self._history
-            tau_j = tau if self.delay == 0 else hist[1][0]
-            xi = self.A @ self._xi + hist[0][1]
-            covariance = self.settings.gain == "covariance"
-            track = covariance or self._transient  # propagate P (else it is the steady value)
-            P = self.A @ self._P @ self.A.T + self.Q if track else self._P
-            nis, n_y, nu = math.nan, 0, None
+            tau_j = self._tau_now if self.delay == 0 else hist[1][0]
+            b0, b1, b2 = b = hist[0][1]
+            x0, x1, x2 = self._xi
+            x0, x1, x2 = (
+                (A0[0] * x0 + A0[1] * x1 + A0[2] * x2) + b0,
+                (A1[0] * x0 + A1[1] * x1 + A1[2] * x2) + b1,
+                (A2[0] * x0 + A2[1] * x1 + A2[2] * x2) + b2,
+            )
+            track = self._covariance_gain or self._transient  # propagate P (else it is the steady value)
+            P = self._P
+            nis, n_y = math.nan, 0
+            nu: tuple[float, ...] | None = None
             if math.isfinite(x_o) and math.isfinite(v_o):
                 r = 4 if self.has_force and math.isfinite(F1) and math.isfinite(F2) else 2
-                C, D, R, K, S_inv, P_ss = self._sets[r]
-                y = np.array((x_o, v_o, F1, F2)[:r])
+                y = (x_o, v_o, F1, F2) if r == 4 else (x_o, v_o)
                 self.last_measurement = y
-                nu = y - C @ xi - D @ tau_j
-                if track:
-                    S_inv = np.linalg.inv(C @ P @ C.T + R)
-                    if covariance:
-                        K = P @ C.T @ S_inv
-                    IKC = self._eye - K @ C
-                    P = IKC @ P @ IKC.T + K @ R @ K.T
-                    P = 0.5 * (P + P.T)
-                    if not covariance and np.max(np.abs(P - P_ss)) <= STEADY_TOLERANCE * np.max(np.abs(P_ss)):
-                        P, self._transient = P_ss, False
-                xi = xi + K @ nu
-                nis, n_y = float(nu @ S_inv @ nu), r
-            self._xi, self._P, self._tau_lag, self._u_lag = xi, P, tau_j, hist[0][2]
-            self.last_input = hist[0][1]
+                if self._covariance_gain:
+                    P, K, S_inv = self._optimal_gain(r)
+                elif track:
+                    P, S_inv = self._fixed_gain_transient(r)
+                    K = self._fsets[r][2]
+                else:
+                    K, S_inv = self._fsets[r][2], self._fsets[r][3]
+                C, D = self._fsets[r][0], self._fsets[r][1]
+                j1, j2 = tau_j
+                nu = tuple(
+                    (yi - (c[0] * x0 + c[1] * x1 + c[2] * x2)) - (d[0] * j1 + d[1] * j2)
+                    for yi, c, d in zip(y, C, D, strict=True)
+                )
+                K0, K1, K2 = K
+                if r == 4:
+                    n0, n1, n2, n3 = nu
+                    x0 += K0[0] * n0 + K0[1] * n1 + K0[2] * n2 + K0[3] * n3
+                    x1 += K1[0] * n0 + K1[1] * n1 + K1[2] * n2 + K1[3] * n3
+                    x2 += K2[0] * n0 + K2[1] * n1 + K2[2] * n2 + K2[3] * n3
+                    S0, S1, S2, S3 = S_inv
+                    nis = (
+                        (n0 * S0[0] + n1 * S1[0] + n2 * S2[0] + n3 * S3[0]) * n0
+                        + (n0 * S0[1] + n1 * S1[1] + n2 * S2[1] + n3 * S3[1]) * n1
+                        + (n0 * S0[2] + n1 * S1[2] + n2 * S2[2] + n3 * S3[2]) * n2
+                        + (n0 * S0[3] + n1 * S1[3] + n2 * S2[3] + n3 * S3[3]) * n3
+                    )
+                else:
+                    n0, n1 = nu
+                    x0 += K0[0] * n0 + K0[1] * n1
+                    x1 += K1[0] * n0 + K1[1] * n1
+                    x2 += K2[0] * n0 + K2[1] * n1
+                    S0, S1 = S_inv
+                    nis = (n0 * S0[0] + n1 * S1[0]) * n0 + (n0 * S0[1] + n1 * S1[1]) * n1
+                n_y = r
+            elif track:  # nothing fused: the prior
+                P = _sandwich(self._Af, P, self._Qf)
+            self._xi, self._P, self._tau_lag, self._u_lag = [x0, x1, x2], P, tau_j, hist[0][2]
+            self.last_input = b
             self.last_nis, self.last_n_y, self.last_innovation = nis, n_y, nu
             self._j += 1
         # Forward to now with the commands of the periods j .. k-1.
-        x = self._xi
         steps = self._k - self._j
         if steps:
-            A = self.A
-            hist = self._history
+            x0, x1, x2 = self._xi
             for i in range(len(hist) - steps, len(hist)):
-                x = A @ x + hist[i][1]
-        self._xi_now = x
+                b0, b1, b2 = hist[i][1]
+                x0, x1, x2 = (
+                    (A0[0] * x0 + A0[1] * x1 + A0[2] * x2) + b0,
+                    (A1[0] * x0 + A1[1] * x1 + A1[2] * x2) + b1,
+                    (A2[0] * x0 + A2[1] * x1 + A2[2] * x2) + b2,
+                )
+            self._xi_now = [x0, x1, x2]
+        else:
+            self._xi_now = self._xi
         return fresh
+
+    def _optimal_gain(self, r: int) -> tuple[Rows, Rows, Rows]:
+        """The ``covariance`` gain: predict and correct ``P`` with ``r`` rows (numpy, Joseph form).
+
+        Returns ``(P+, K, S^-1)`` as float rows.
+        """
+        n = self.n
+        C, _, R, _, _, _ = self._sets[r]
+        P = np.array(self._P)[:n, :n]
+        P = self.A @ P @ self.A.T + self.Q
+        S_inv = np.linalg.inv(C @ P @ C.T + R)
+        K = P @ C.T @ S_inv
+        IKC = self._eye - K @ C
+        P = IKC @ P @ IKC.T + K @ R @ K.T
+        return _square3(0.5 * (P + P.T)), _rows(K), _rows(S_inv, r)
+
+    def _fixed_gain_transient(self, r: int) -> tuple[Rows, Rows]:
+        """The steady gain's start-up: ``(P+, S^-1)`` of a fusion of ``r`` rows, in floats.
+
+        Holds ``P`` at the steady value (and ends the start-up) once it is
+        within :data:`STEADY_TOLERANCE` of it.
+        """
+        CA, SQ, FA, W, P_ss = self._transient_maps[r]
+        P = self._P
+        S_inv = _inverse(_sandwich(CA, P, SQ))
+        P = _sandwich(FA, P, W)
+        scale = max(abs(v) for row in P_ss for v in row)
+        if max(abs(a - b) for pr, sr in zip(P, P_ss, strict=True) for a, b in zip(pr, sr, strict=True)) <= (
+            STEADY_TOLERANCE * scale
+        ):
+            P, self._transient = P_ss, False
+        return P, S_inv
 
     # ------------------------------------------------------------- read-outs
 
@@ -392,12 +576,18 @@ class ContactKalmanFilter:
     @property
     def state(self) -> Array:
         """``[x_o, v_o, (d)]`` predicted to now [m, m/s, N] (a copy)."""
-        return self._xi_now.copy()
+        return np.array(self._xi_now[: self.n])
+
+    @property
+    def state_now(self) -> tuple[float, float, float]:
+        """``(x_o, v_o, d)`` predicted to now as floats [m, m/s, N] (``d`` = 0 without the state)."""
+        x0, x1, x2 = self._xi_now
+        return x0, x1, x2
 
     @property
     def lagged_state(self) -> Array:
         """``[x_o, v_o, (d)]`` at the time of the last fused measurement (a copy)."""
-        return self._xi.copy()
+        return np.array(self._xi[: self.n])
 
     @property
     def lagged_covariance(self) -> Array:
@@ -407,26 +597,44 @@ class ContactKalmanFilter:
         the start-up, then held at the steady value (also across a step that
         fused fewer rows or nothing: there it is slightly optimistic).
         """
-        return self._P.copy()
+        return np.array(self._P)[: self.n, : self.n]
 
     @property
     def covariance(self) -> Array:
         """Covariance of :attr:`state` (the lagged posterior predicted to now)."""
+        As, Qs = self._forward(self.lag)
         P = self.lagged_covariance
-        s = self.lag
+        return As @ P @ As.T + Qs
+
+    def _forward(self, s: int) -> tuple[Array, Array]:
+        """``(A^s, sum_{i<s} A^i Q A^iT)``: the covariance map over ``s`` periods (cached)."""
         fwd = self._forward_cov.get(s)
         if fwd is None:
             As, Qs = np.eye(self.n), np.zeros((self.n, self.n))
             for _ in range(s):
                 As, Qs = self.A @ As, self.A @ Qs @ self.A.T + self.Q
             fwd = self._forward_cov[s] = (As, Qs)
-        As, Qs = fwd
-        return As @ P @ As.T + Qs
+        return fwd
+
+    def stds_now(self) -> tuple[float, float, float]:
+        """Standard deviations of ``(x_o, v_o, d)`` now [m, m/s, N] (``d``: 0 without the state).
+
+        The diagonal of :attr:`covariance`, computed on floats.
+        """
+        P = self._P
+        s = self.lag
+        if s:
+            rows = self._forward_rows.get(s)
+            if rows is None:
+                As, Qs = self._forward(s)
+                rows = self._forward_rows[s] = (_square3(As), _square3(Qs))
+            P = _sandwich(rows[0], P, rows[1])
+        return math.sqrt(P[0][0]), math.sqrt(P[1][1]), math.sqrt(P[2][2])
 
     @property
     def transient(self) -> bool:
         """Whether the error covariance is still being propagated (always with the ``covariance`` gain)."""
-        return self.settings.gain == "covariance" or self._transient
+        return self._covariance_gain or self._transient
 
     @property
     def lagged_index(self) -> int:
@@ -436,17 +644,23 @@ class ContactKalmanFilter:
     @property
     def u_lagged(self) -> Array:
         """Actuator rate of the period that ended at the lagged estimate [N/s] (a copy; 0 at reset)."""
-        return self._u_lag.copy()
+        return np.array(self._u_lag)
 
     @property
     def lagged_velocity(self) -> float:
         """``v_o`` of the lagged estimate [m/s]."""
-        return float(self._xi[1])
+        return self._xi[1]
 
     @property
     def tau_lagged(self) -> Array:
         """Actuator forces at the time of the lagged estimate [N] (a copy)."""
-        return self._tau_lag.copy()
+        return np.array(self._tau_lag)
+
+    @property
+    def lagged_sums(self) -> tuple[float, float]:
+        """``(tau1 + tau2, u1 + u2)`` of :attr:`tau_lagged` and :attr:`u_lagged` [N, N/s]."""
+        (t1, t2), (u1, u2) = self._tau_lag, self._u_lag
+        return t1 + t2, u1 + u2
 
     def outputs(self, lagged: bool = False) -> tuple[float, float, float]:
         """``(a_o, F1, F2)`` the model gives [m/s^2, N, N].
@@ -454,12 +668,10 @@ class ContactKalmanFilter:
         Of the now-estimate with the actuators at ``tau`` now, or (``lagged``)
         of the lagged estimate with the actuators then.
         """
-        x = (self._xi if lagged else self._xi_now).tolist()
-        tau = self._tau_lag if lagged else self._tau_now
-        t1, t2 = float(tau[0]), float(tau[1])
+        xo, vo, d = self._xi if lagged else self._xi_now
+        t1, t2 = self._tau_lag if lagged else self._tau_now
         m, m1, m2, b, b1, b2, c, c1, c2 = self._consts
-        xo, vo = x[0], x[1]
-        a = (t1 + t2 - b * vo - c * xo + (x[2] if self.n == 3 else 0.0)) / m  # eq. 5 plus d
+        a = (t1 + t2 - b * vo - c * xo + d) / m  # eq. 5 plus d (d = 0 without the state)
         F1 = t1 - b1 * vo - c1 * xo - m1 * a
         F2 = t2 - b2 * vo - c2 * xo - m2 * a
         return a, F1, F2

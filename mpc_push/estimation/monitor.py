@@ -38,6 +38,8 @@ whether it is exceeded, the number of alarms (rising edges), the time in alarm.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
+from operator import mul
 
 import numpy as np
 from numpy.typing import NDArray
@@ -86,12 +88,13 @@ class ResidualMonitor:
         for _ in range(self.horizon):
             AN, QN = A @ AN, A @ QN @ A.T + Q
         self._A, self._AN, self._QN = A, AN, 0.5 * (QN + QN.T)
+        self._Af = tuple(tuple(float(v) for v in row) for row in A)  # the per-step prediction in floats
 
     def reset(self) -> None:
         self._r = np.zeros(self.blocks)
         self._dof = np.zeros(self.blocks, dtype=np.int64)
         self._i = 0
-        self._xi: Array | None = None  # open-loop prediction of the current block
+        self._xi: list[float] | None = None  # open-loop prediction of the current block
         self._P0: Array | None = None
         self._age = 0
         self.residual = math.nan
@@ -114,14 +117,18 @@ class ResidualMonitor:
 
     def start(self, xi: Array, P: Array) -> None:
         """Start a block from the posterior ``xi`` with covariance ``P`` (just fused)."""
-        self._xi = xi.copy()
-        self._P0 = P.copy()
+        self._xi = np.asarray(xi, dtype=float).tolist()
+        self._P0 = np.array(P, dtype=float)
         self._age = 0
 
-    def step(self, b: Array) -> None:
-        """Advance the open-loop prediction one period with the input term ``b = G tau + H u``."""
-        if self._xi is not None:
-            self._xi = self._A @ self._xi + b
+    def step(self, b: Sequence[float]) -> None:
+        """Advance the open-loop prediction one period with the input term ``b = G tau + H u``.
+
+        ``b`` has at least as many entries as the state (extra ones are ignored).
+        """
+        xi = self._xi
+        if xi is not None:
+            self._xi = [sum(map(mul, row, xi)) + bi for row, bi in zip(self._Af, b[: len(xi)], strict=True)]
             self._age += 1
 
     @property
@@ -129,14 +136,14 @@ class ResidualMonitor:
         """Whether the current block's prediction has reached the horizon."""
         return self._xi is not None and self._age >= self.horizon
 
-    def evaluate(self, y: Array | None, C: Array, D: Array, R: Array, tau: Array) -> None:
+    def evaluate(self, y: Sequence[float] | None, C: Array, D: Array, R: Array, tau: Array) -> None:
         """Close the block with the measurement ``y`` (``None``: missing, the block is dropped)."""
         if self._xi is None or self._P0 is None:
             return
         if y is not None:
             AN = self._AN
             PN = AN @ self._P0 @ AN.T + self._QN
-            e = y - C @ self._xi - D @ tau
+            e = np.asarray(y, dtype=float) - C @ np.array(self._xi) - D @ tau
             S = C @ PN @ C.T + R
             r = float(e @ np.linalg.solve(S, e))
             self._add(r, len(y))

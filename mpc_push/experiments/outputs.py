@@ -26,7 +26,7 @@ import shutil
 import subprocess
 import sys
 import tempfile
-from collections.abc import Iterator, Mapping
+from collections.abc import Iterable, Iterator, Mapping
 from contextlib import contextmanager
 from importlib import metadata
 from pathlib import Path
@@ -266,8 +266,8 @@ def _alive(pid: int) -> bool:
     return True
 
 
-def write_text_atomic(path: Path, text: str) -> None:
-    """Write ``text`` to ``path`` via a temporary file and a rename.
+def write_text_atomic(path: Path, text: str | Iterable[str]) -> None:
+    """Write ``text`` (a string, or its pieces in order) to ``path`` via a temporary file and a rename.
 
     Raises :class:`WriteError` (``path`` unchanged) when the system refuses a write.
     """
@@ -278,7 +278,11 @@ def write_text_atomic(path: Path, text: str) -> None:
         raise WriteError(path, exc) from None
     try:
         with os.fdopen(fd, "w", encoding="utf-8", newline="\n") as fh:
-            fh.write(text)
+            if isinstance(text, str):
+                fh.write(text)
+            else:
+                for piece in text:
+                    fh.write(piece)
         _chmod_public(Path(tmp), 0o666)
         os.replace(tmp, path)
     except BaseException as exc:
@@ -323,13 +327,31 @@ def dumps_json(data: Any) -> str:
     return json.dumps(_clean(data), indent=2, sort_keys=True, default=_json_default) + "\n"
 
 
+#: Rows of ``trajectory.csv`` formatted at a time (:func:`iter_csv`): about 1.7 MB of text at the
+#: 60 columns of an estimating run, whatever the run's length.
+CSV_CHUNK_ROWS = 1024
+
+
+def iter_csv(columns: Mapping[str, np.ndarray], chunk: int = CSV_CHUNK_ROWS) -> Iterator[str]:
+    """:func:`format_csv`'s text in pieces: the header line, then ``chunk`` rows at a time.
+
+    Only one chunk of rows is held as text, so a long run's CSV is written
+    in bounded memory (:func:`write_text_atomic` takes the pieces).
+    """
+    if chunk < 1:
+        raise ValueError(f"chunk: expected >= 1 rows, got {chunk!r}")
+    names = list(columns)
+    yield ",".join(names) + "\n"
+    rows = len(columns[names[0]]) if names else 0
+    for start in range(0, rows, chunk):
+        block = np.column_stack([np.asarray(columns[c][start : start + chunk], dtype=float) for c in names])
+        # tolist() gives Python floats: repr() of each is the shortest round-trip text
+        yield "".join([",".join(map(repr, row)) + "\n" for row in block.tolist()])
+
+
 def format_csv(columns: Mapping[str, np.ndarray]) -> str:
     """CSV text with a header; floats in ``repr`` precision (round-trip exact)."""
-    names = list(columns)
-    mat = np.column_stack([np.asarray(columns[c], dtype=float) for c in names])
-    lines = [",".join(names)]
-    lines.extend(",".join(repr(float(v)) for v in row) for row in mat)
-    return "\n".join(lines) + "\n"
+    return "".join(iter_csv(columns))
 
 
 def git_commit(path: Path | None = None) -> str | None:

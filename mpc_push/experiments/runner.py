@@ -21,8 +21,8 @@ from mpc_push.estimation.settings import EstimatorSettings, NoiseLevels
 from mpc_push.experiments.outputs import (
     atomic_dir,
     dumps_json,
-    format_csv,
     inside,
+    iter_csv,
     manifest,
     write_text_atomic,
 )
@@ -157,7 +157,7 @@ def write_run(result: RunResult, out_root: Path, extra_manifest: dict[str, Any] 
     """Write ``out_root/<scenario>/<controller>/`` atomically; replaces an old one whole."""
     target = inside(Path(out_root), result.scenario.name, result.controller)
     with atomic_dir(target) as tmp:
-        write_text_atomic(tmp / "trajectory.csv", format_csv(result.log.columns))
+        write_text_atomic(tmp / "trajectory.csv", iter_csv(result.log.columns))  # a chunk at a time
         metrics = dict(result.metrics)
         doc: dict[str, Any] = {
             "scenario": result.scenario.name,

@@ -178,6 +178,15 @@ def fig_overlay(results: Sequence[RunResult], path: Path) -> list[Path]:
     A run far off the others' scale (a diverged loop) is clipped and named on
     the panel (:func:`mpc_push.reporting.figures.clip_off_scale`).
     """
+    return save(_overlay_figure(results), path)
+
+
+def render_overlay(results: Sequence[RunResult]) -> dict[str, bytes]:
+    """:func:`fig_overlay`'s figure as ``{overlay.png: bytes, overlay.svg: bytes}``."""
+    return render(_overlay_figure(results), "overlay")
+
+
+def _overlay_figure(results: Sequence[RunResult]) -> Any:
     plt = pyplot()
     fig, axes = plt.subplots(2, 2, figsize=(2 * COLUMN_WIDTH_IN, 3.8), layout="constrained")
     (a1, a2), (a3, a4) = axes
@@ -207,7 +216,7 @@ def fig_overlay(results: Sequence[RunResult], path: Path) -> list[Path]:
     a4.set(xlabel="t [s]", ylabel="max gap [m]", title="palm-object gap (separation)")
     handles, labels = a2.get_legend_handles_labels()
     fig.legend(handles, labels, loc="outside lower center", ncols=min(len(labels), 6), frameon=False)
-    return save(fig, path)
+    return fig
 
 
 # ---------------------------------------------------------------------------
@@ -565,32 +574,50 @@ def tidy_csv(cmp: Comparison) -> str:
     return "\n".join(lines) + "\n"
 
 
+#: The per-run figures (file stem prefixes), in the order their files are listed.
+RUN_FIGURES: tuple[str, ...] = ("forces", "errors")
+
+
+def render_run_figure(result: RunResult, which: str) -> dict[str, bytes]:
+    """One per-run figure (``which`` of :data:`RUN_FIGURES`) as PNG and SVG, file name -> bytes."""
+    build = {"forces": _forces_figure, "errors": _errors_figure}[which]
+    return render(build(result), f"{which}_{result.controller}")
+
+
 def render_run_figures(result: RunResult) -> dict[str, bytes]:
     """The per-controller figures (Fig. 3/5 and 4/6 style) as PNG and SVG, file name -> bytes."""
     out: dict[str, bytes] = {}
-    out.update(render(_forces_figure(result), f"forces_{result.controller}"))
-    out.update(render(_errors_figure(result), f"errors_{result.controller}"))
+    for which in RUN_FIGURES:
+        out.update(render_run_figure(result, which))
     return out
 
 
-class FigurePool:
-    """Renders each run's figures in a second process while the next run simulates.
+#: Processes a :class:`FigurePool` renders in (at most; never more than the machine's cores).
+FIGURE_WORKERS = 2
 
-    A simulation keeps one core busy and matplotlib another; on a 2-core
-    machine this hides most of the figure time.  The worker is forked (so it
-    starts with the modules already imported); where ``fork`` is not
-    available, figures are rendered in this process when collected.  Use as a
-    context manager; :meth:`submit` each finished run, then pass the pool to
-    :func:`write_comparison`.
+
+class FigurePool:
+    """Renders the figures in worker processes while the runs simulate.
+
+    Each run's two figures are two jobs, and the overlay of all runs a third
+    kind (:meth:`submit_overlay`, once the last run is in): with two workers
+    the figures of one run render side by side, and the overlay renders
+    while the other workers finish.  matplotlib is imported before the
+    workers are forked, so each starts warm.  Where ``fork`` is not
+    available, figures are rendered in this process when collected.  Use as
+    a context manager; :meth:`submit` each finished run, then pass the pool
+    to :func:`write_comparison`.
     """
 
-    def __init__(self) -> None:
-        self._futures: dict[str, Future[dict[str, bytes]] | RunResult] = {}
+    def __init__(self, workers: int = FIGURE_WORKERS) -> None:
+        self._futures: dict[str, list[Future[dict[str, bytes]]]] = {}
+        self._overlay: Future[dict[str, bytes]] | None = None
         self._pool: ProcessPoolExecutor | None = None
+        workers = max(1, min(workers, os.cpu_count() or 1))
         if "fork" in mp.get_all_start_methods():
             pyplot()  # import matplotlib before forking
             self._pool = ProcessPoolExecutor(
-                max_workers=1,
+                max_workers=workers,
                 mp_context=mp.get_context("fork"),
                 initializer=worker_initializer,
                 initargs=(os.getpid(),),
@@ -604,16 +631,32 @@ class FigurePool:
             self._pool.shutdown(wait=True, cancel_futures=True)
 
     def submit(self, result: RunResult) -> None:
-        if self._pool is None:
-            self._futures[result.controller] = result
-        else:
-            self._futures[result.controller] = self._pool.submit(render_run_figures, result)
+        """Start rendering ``result``'s figures (nothing happens here without ``fork``)."""
+        if self._pool is not None:
+            pool = self._pool
+            self._futures[result.controller] = [
+                pool.submit(render_run_figure, result, which) for which in RUN_FIGURES
+            ]
+
+    def submit_overlay(self, results: Sequence[RunResult]) -> None:
+        """Start rendering the overlay of all ``results`` (after the last :meth:`submit`)."""
+        if self._pool is not None:
+            self._overlay = self._pool.submit(render_overlay, list(results))
 
     def collect(self, result: RunResult) -> dict[str, bytes]:
-        job = self._futures.pop(result.controller, None)
-        if isinstance(job, Future):
-            return job.result()
-        return render_run_figures(result)
+        """``result``'s figures, file name -> bytes (rendered here if they were not submitted)."""
+        jobs = self._futures.pop(result.controller, None)
+        if jobs is None:
+            return render_run_figures(result)
+        out: dict[str, bytes] = {}
+        for job in jobs:
+            out.update(job.result())
+        return out
+
+    def collect_overlay(self, results: Sequence[RunResult]) -> dict[str, bytes]:
+        """The overlay figure's files (rendered here if it was not submitted)."""
+        job, self._overlay = self._overlay, None
+        return job.result() if job is not None else render_overlay(results)
 
 
 def write_comparison(
@@ -632,10 +675,16 @@ def write_comparison(
     """
     results = list(results)
     sc = results[0].scenario
-    cmp = Comparison(sc.name, results, {r.controller: augment_metrics(r) for r in results})
     target = inside(Path(out_root), sc.name)
+    if figures is not None:
+        figures.submit_overlay(results)  # renders while the per-run figures finish
+    cmp = Comparison(sc.name, results, {r.controller: augment_metrics(r) for r in results})
     commit = git_commit()
     with atomic_dir(target) as tmp:
+        # what needs no figure first, while the figure workers render
+        write_text_atomic(tmp / "metrics.csv", tidy_csv(cmp))
+        write_text_atomic(tmp / "scenario.yaml", sc.to_yaml())
+        write_controller_folders(results, tmp, run_manifest)
         pngs: list[str] = []
         for r in results:
             rendered = figures.collect(r) if figures is not None else render_run_figures(r)
@@ -643,14 +692,13 @@ def write_comparison(
                 (tmp / name).write_bytes(data)
                 if name.endswith(".png"):
                     pngs.append(name)
-        fig_overlay(results, tmp / "overlay.png")
+        overlay = figures.collect_overlay(results) if figures is not None else render_overlay(results)
+        for name, data in overlay.items():
+            (tmp / name).write_bytes(data)
         pngs.insert(0, "overlay.png")
         md_text = markdown(cmp, pngs, commit)
-        write_text_atomic(tmp / "metrics.csv", tidy_csv(cmp))
         write_text_atomic(tmp / "report.md", md_text)
         write_text_atomic(tmp / "report.html", html_report(cmp, md_text, tmp))
-        write_text_atomic(tmp / "scenario.yaml", sc.to_yaml())
-        write_controller_folders(results, tmp, run_manifest)
         written = sorted({*os.listdir(tmp), "manifest.json"})
         write_text_atomic(
             tmp / "manifest.json",
