@@ -1,6 +1,7 @@
 """Benchmark of the MPC step (issue 3, item 7).  A script, not a test.
 
     python benchmarks/bench_mpc.py [--steps 3000] [--reps 3] [--out results/bench]
+                                   [--before old/mpc_bench.json --before-label "commit abc"]
 
 In one process, on closed loops of ``--steps`` control steps (dt = 1 ms) of the
 paper's initial-error task (0.1 m behind, 0.5 m/s slow, F_I_d = 5 N, sine of
@@ -23,7 +24,11 @@ paper's initial-error task (0.1 m behind, 0.5 m/s slow, F_I_d = 5 N, sine of
   alternatives tried cost.
 
 Every MPC row also gives its median over OSQP's own median ``info.run_time``
-in the same run, and the paper-step ratio.
+in the same run, and the paper-step ratio.  The step rows come from loops
+with nothing timed inside the step; the ``compute`` rows (and the
+estimator's update) from a second loop of the same repetition with that
+timer on.  ``--before`` puts the step rows of an earlier run (its
+``mpc_bench.json``, on the same machine) beside the new ones.
 
 The plant is the in-contact x-model (``discrete_x_model``): the MPC predicts it
 exactly, and a controller's work does not depend on who integrates the plant.
@@ -100,8 +105,12 @@ def summary(a) -> dict[str, float]:
     }
 
 
-def closed_loop(ctrl, steps: int) -> dict[str, list]:
-    """Run ``ctrl`` on the in-contact x-model; time ``step`` and ``_compute``."""
+def closed_loop(ctrl, steps: int, time_compute: bool = True) -> dict[str, list]:
+    """Run ``ctrl`` on the in-contact x-model; time ``step`` (and ``_compute`` if ``time_compute``).
+
+    The ``_compute`` timer runs inside the step and adds its own cost to it: the step rows of
+    the table come from loops without it (``time_compute=False``).
+    """
     Ad, Bd = model.discrete_x_model(P, DT)
     ref = TASK.reference(0.0)
     x0, v0 = float(ref.x) + DX, float(ref.v) + DV
@@ -117,7 +126,8 @@ def closed_loop(ctrl, steps: int) -> dict[str, list]:
         compute_us.append((time.perf_counter() - t0) * 1e6)
         return r
 
-    ctrl._compute = timed
+    if time_compute:
+        ctrl._compute = timed
     step_us, cpu_us, states, us, err = [], [], [], [], []
     wall, cpu = time.perf_counter, time.thread_time
     try:
@@ -136,7 +146,8 @@ def closed_loop(ctrl, steps: int) -> dict[str, list]:
             err.append(float(TASK.reference(t).x) - x[0])
             x = Ad @ x + Bd @ cmd.u
     finally:
-        del ctrl._compute
+        if time_compute:
+            del ctrl._compute
     return {
         "step_us": step_us,
         "step_cpu_us": cpu_us,
@@ -204,6 +215,13 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--reps", type=int, default=3, help="repetitions of the timing loops")
     ap.add_argument("--out", type=Path, default=ROOT / "results" / "bench")
     ap.add_argument("--cvxpy-states", type=int, default=2000, help="states re-solved with cvxpy+Clarabel")
+    ap.add_argument(
+        "--before",
+        type=Path,
+        default=None,
+        help="mpc_bench.json of an earlier run on the same machine: its step rows beside the new ones",
+    )
+    ap.add_argument("--before-label", default="before", help="what --before is (e.g. a commit)")
     args = ap.parse_args(argv)
     if args.steps < 2000:
         ap.error("--steps must be >= 2000")
@@ -224,14 +242,17 @@ def main(argv: list[str] | None = None) -> int:
     for _ in range(args.reps):
         for name, c in ctrls.items():
             est_us: list[float] = []
-            if c is est_ctrl:  # the estimator's update timed apart
-                c.estimator.update = timed_call(est_update, est_us)
-            run = closed_loop(c, args.steps)
+            run = closed_loop(c, args.steps, time_compute=False)  # the step rows: nothing inside timed
             m = c.metrics()
+            if c is est_ctrl:  # the estimator's update timed apart, in the second loop
+                c.estimator.update = timed_call(est_update, est_us)
+            timed_run = closed_loop(c, args.steps)  # the same loop again, its _compute timed
+            if c is est_ctrl:
+                del c.estimator.update
             rec = {
                 "step": summary(run["step_us"]),
                 "step_cpu": summary(run["step_cpu_us"]),
-                "compute": summary(run["compute_us"]),
+                "compute": summary(timed_run["compute_us"]),
             }
             if est_us:
                 rec["estimator_update"] = summary(est_us)
@@ -387,6 +408,13 @@ def main(argv: list[str] | None = None) -> int:
         "tried_N20": tried,
         "environment": env,
     }
+    if args.before is not None:
+        old = json.loads(args.before.read_text())
+        doc["before"] = {
+            "label": args.before_label,
+            "environment": old["environment"],
+            "table_us": old["table_us"],
+        }
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "mpc_bench.json").write_text(json.dumps(doc, indent=2, sort_keys=True) + "\n")
     md = markdown(doc)
@@ -426,6 +454,44 @@ def environment(load_before, elapsed: float, args) -> dict:
         "dt_s": DT,
         "elapsed_s": elapsed,
     }
+
+
+#: the rows of the before/after table: (key in table_us, label)
+BEFORE_AFTER_ROWS = (
+    ("paper", "paper controller"),
+    ("mpc_N10", "MPC N=10"),
+    ("mpc_N20", "MPC N=20"),
+    ("mpc_N50", "MPC N=50"),
+    ("mpc_N20_est", "MPC N=20, estimator on"),
+)
+
+
+def before_after(doc: dict) -> list[str]:
+    """The step medians and p99 of an earlier run (``--before``) beside this run's, with the ratios."""
+    b, now = doc["before"], doc["table_us"]
+    env = b["environment"]
+    base_b, base_n = b["table_us"]["paper"]["step"]["p50"], now["paper"]["step"]["p50"]
+    lines = [
+        "",
+        f"## Before / after ({b['label']}: run just before on the same machine, load average "
+        f"{env['loadavg_before'][0]:.2f} -> {env['loadavg_after'][0]:.2f})",
+        "",
+        "| step of | before median µs | after median µs | before p99 µs | after p99 µs "
+        "| before / paper step | after / paper step | before / OSQP run_time | after / OSQP run_time |",
+        "|---|---:|---:|---:|---:|---:|---:|---:|---:|",
+    ]
+    for key, label in BEFORE_AFTER_ROWS:
+        if key not in b["table_us"] or key not in now:
+            continue
+        sb, sn = b["table_us"][key]["step"], now[key]["step"]
+        ob, on = b["table_us"][key].get("osqp"), now[key].get("osqp")
+        rb = f"{sb['p50'] / ob['p50']:.2f}" if ob else ""
+        rn = f"{sn['p50'] / on['p50']:.2f}" if on else ""
+        lines.append(
+            f"| {label} | {sb['p50']:.1f} | {sn['p50']:.1f} | {sb['p99']:.1f} | {sn['p99']:.1f} "
+            f"| {sb['p50'] / base_b:.2f} | {sn['p50'] / base_n:.2f} | {rb} | {rn} |"
+        )
+    return lines
 
 
 def markdown(doc: dict) -> str:
@@ -546,6 +612,8 @@ def markdown(doc: dict) -> str:
             f"| {v['du_rel_p99']:.1e} | {v['du_rel_max']:.1e} "
             f"| {v['max_abs_position_error_after_0.5s_m']:.1e} |"
         )
+    if "before" in doc:
+        lines += before_after(doc)
     lines.append("")
     return "\n".join(lines)
 

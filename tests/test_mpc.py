@@ -16,12 +16,13 @@ import numpy as np
 import pytest
 from pydantic import ValidationError
 
-from mpc_push.controllers.base import Measurement
+from mpc_push.controllers.base import Measurement, NextForces
 from mpc_push.controllers.mpc.controller import MpcController
 from mpc_push.controllers.mpc.cvxpy_reference import MpcCvxpyController, ReferenceMpc
 from mpc_push.controllers.mpc.layout import DecisionLayout, RowLayout
 from mpc_push.controllers.mpc.preview import reference_preview
 from mpc_push.controllers.mpc.problem import MpcProblem, sampled_z_model
+from mpc_push.controllers.mpc.projection import ActuatorLimits, PushProjection
 from mpc_push.controllers.mpc.settings import MpcCvxpySettings, MpcSettings
 from mpc_push.controllers.mpc.status import OSQP_NAN_PLACEHOLDER, STATUS_NAMES
 from mpc_push.core import model
@@ -426,6 +427,61 @@ def test_projection_is_the_closest_safe_input():
         for r in ring:
             f1, f2 = model.contact_forces(Ad @ x + Bd @ r, P)
             assert not (f1 >= 0.2 + 1e-9 and -f2 >= 0.2 + 1e-9)
+
+
+def test_force_limit_holds_exactly_with_a_force_on_the_object():
+    """With a force ``f`` the projection sees ``x[3] = tau2 + f``; its box is built on the
+    controller's own ``tau2``, so ``|tau2 + u2 dt| <= tau_max`` holds exactly (``x[3] - f`` is
+    ``tau2`` only up to a rounding, and a box built on it can exceed ``tau_max`` by one)."""
+    T = 20.0
+    limits = ActuatorLimits(dt=DT, tau_max=T, rate_max=5000.0)
+    proj = PushProjection.of(NextForces.of(P, DT), 0.1, limits)
+    rng = np.random.default_rng(0)
+    near = 0  # results within a rounding of the limit: where the box's own tau matters
+    for _ in range(4000):
+        tau1, tau2 = rng.uniform(-T, T), T * rng.choice([-1.0, 1.0]) * rng.uniform(0.9, 1.0)
+        force = float(rng.normal(0.0, 3.0))
+        x = np.array([rng.normal(0.0, 0.5), rng.normal(0.0, 1.0), tau1, tau2 + force])
+        u = rng.normal(0.0, 3000.0, 2)
+        up, _, _ = proj(x, u, force, tau2)
+        excess = abs(tau2 + up[1] * DT) - T
+        excess1 = abs(tau1 + up[0] * DT) - T
+        if max(excess, excess1) > 1e-9:  # no push-only move within the limits: push-only wins
+            continue
+        near += excess > -1e-9
+        assert excess <= 0.0 and excess1 <= 0.0
+    assert near > 50
+
+
+def test_adaptive_mpc_logs_the_pull_of_the_force_it_predicts_with():
+    """``pull_demand`` and ``pull_demand_unprojected`` of the adaptive MPC hold the force its
+    prediction holds (``adaptation.force``): ``[F1, F2] = Fx x_f + Fu u - [0, f]``."""
+    noise = {"position": 1e-4, "velocity": 1e-3, "force": None}
+    # a light grip (0.5 N): a prediction that left the -3 N out would see palm 2 pull by ~0.5 N
+    task = Task(SineTrajectory(amplitude=1.0, frequency=0.5), 0.5)
+    ctrl = MpcController(
+        P, task, DT, settings(estimator={"noise": noise}, adaptive={"disturbance": "identified"})
+    )
+    Ad, Bd = model.discrete_x_model(P, DT)
+    x0, v0 = 0.0, float(task.reference(0.0).v)
+    tau0 = model.rest_actuator_forces(x0, v0, P)
+    x = np.array([x0, v0, *tau0])
+    shift = np.array([0.0, 0.0, 0.0, -3.0])  # a force of -3 N on the object
+    ctrl.reset(0.0, Measurement(x0, v0), tau0)
+    nf = ctrl.next_forces
+    forces, left_out = [], []
+    for k in range(800):
+        cmd = ctrl.step(k * DT, Measurement(x[0], x[1]))
+        e, f = ctrl.estimate, ctrl.adaptation.force
+        xf = np.array([e.x_o, e.v_o, cmd.tau[0], cmd.tau[1] + f])
+        F1, F2 = nf.Fx @ xf + nf.Fu @ cmd.u
+        assert cmd.info["pull_demand"] == pytest.approx(max(F2 - f, -F1, 0.0), abs=1e-9)
+        G1, G2 = nf.Fx @ (xf - [0.0, 0.0, 0.0, f]) + nf.Fu @ cmd.u  # the force left out
+        left_out.append(max(G2, -G1, 0.0))
+        forces.append(f)
+        x = Ad @ (x + shift) + Bd @ cmd.u - shift
+    assert abs(forces[-1] + 3.0) < 0.3  # the prediction held the force: the check had one
+    assert max(left_out) > 0.1  # and leaving it out would have logged pulls
 
 
 # ---------------------------------------------------------------------------

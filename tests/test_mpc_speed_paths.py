@@ -69,6 +69,13 @@ def loop(ctrl: MpcController, steps: int, dx: float = -0.1, dv: float = -0.5) ->
     return np.array(us), infos
 
 
+def with_fields(estimate: Any, **fields: Any) -> Any:
+    """``estimate`` with ``fields`` replaced (an immutable record: a named tuple or a dataclass)."""
+    if hasattr(estimate, "_replace"):
+        return estimate._replace(**fields)
+    return dataclasses.replace(estimate, **fields)
+
+
 def untimed(metrics: dict[str, float]) -> dict[str, float]:
     return {k: v for k, v in metrics.items() if "_us_" not in k}
 
@@ -210,14 +217,14 @@ def test_the_session_follows_bounds_the_adaptive_mpc_rewrites_in_place() -> None
     ctrl.reset(0.0, Measurement(x0, v0), tau0)
     ad, first = ctrl.adaptation, ctrl.estimate
     assert ad is not None and first is not None
-    calm = dataclasses.replace(first, mo=1.0, mo_std=0.02, alarm=False)
+    calm = with_fields(first, mo=1.0, mo_std=0.02, alarm=False)
     x = np.array([x0, v0, *tau0])
     block, i = ctrl.reference.at(0.0)
     ctrl.estimate = calm
     ctrl._prepare(0.0, x)
     ctrl.solver.bounds(block, i, x)  # the session's copy of this block, validated
     width = ad.interval[1]
-    ctrl.estimate = dataclasses.replace(calm, alarm=True)
+    ctrl.estimate = with_fields(calm, alarm=True)
     ctrl._prepare(0.0, x)  # the alarm widens the interval: the grip rows rewritten in place
     assert ad.interval[1] > width and ctrl.reference._block is block
     lo, hi = ctrl.solver.bounds(block, i, x)

@@ -120,3 +120,85 @@ def test_law_is_the_step_without_state() -> None:
     # any state, e.g. one the caller predicted: tau comes from x, not from the controller
     y = x + np.array([0.0, 0.0, 1.0, -1.0])
     assert not np.array_equal(ctrl.law(0.0, y, Measurement(*x0))[0], u_law)
+
+
+def _next_forces_ode(x: np.ndarray, u: np.ndarray, f: float, p: Params = P) -> tuple[float, float]:
+    """``(F1, F2)`` one period ahead with the constant force ``f`` on the object, from the bodies.
+
+    In contact the three bodies move as one: ``m a = tau1 + tau2 + f - b v - c x``, ``tau' = u``
+    (so ``x_f = [x, v, tau1, tau2 + f]`` follows the x-model); palm 1's balance gives
+    ``F1 = tau1 - m1 a - b1 v - c1 x`` and the object's ``F2 = m_o a - F1 - f``.
+    """
+    Ad, Bd = model.discrete_x_model(p, DT)
+    xn = Ad @ (x + np.array([0.0, 0.0, 0.0, f])) + Bd @ u
+    xo, vo, tau1 = xn[0], xn[1], xn[2]
+    a = (xn[2] + xn[3] - p.b * vo - p.c * xo) / p.m
+    F1 = tau1 - p.m1 * a - p.b1 * vo - p.c1 * xo
+    return float(F1), float(p.mo * a - F1 - f)
+
+
+def test_logged_pull_demand_holds_the_identified_external_force() -> None:
+    """With an estimator, ``pull_demand`` is predicted with the identified force ``f_ext``."""
+    # a force of -8 N holds the object back: the paper law, which does not know of it, leaves
+    # -F2 = F1 + f - m_o a below zero, a pull only a prediction that holds f shows
+    f_true = -8.0
+    noise = {"position": 1e-4, "velocity": 1e-3, "force": None}
+    ctrl = PaperController(P, TASK, DT, PaperSettings(planner="actual", estimator={"noise": noise}))
+    Ad, Bd = model.discrete_x_model(P, DT)
+    x0 = (0.0, float(TASK.reference(0.0).v))
+    tau0 = model.rest_actuator_forces(*x0, P)
+    x = np.array([*x0, *tau0])
+    ctrl.reset(0.0, Measurement(x[0], x[1]), tau0)
+    shift = np.array([0.0, 0.0, 0.0, f_true])
+    moved = 0
+    for k in range(1500):
+        cmd = ctrl.step(k * DT, Measurement(x[0], x[1]))
+        e = ctrl.estimate
+        fe = e.f_ext if math.isfinite(e.f_ext) else 0.0
+        xe = np.array([e.x_o, e.v_o, *cmd.tau])
+        F1, F2 = _next_forces_ode(xe, cmd.u, fe)
+        assert cmd.info["pull_demand"] == pytest.approx(max(F2, -F1, 0.0), abs=1e-9)
+        G1, G2 = _next_forces_ode(xe, cmd.u, 0.0)  # what the log held before: the force left out
+        moved += abs(max(G2, -G1, 0.0) - max(F2, -F1, 0.0)) > 1e-3
+        x = Ad @ (x + shift) + Bd @ cmd.u - shift
+    assert abs(fe - f_true) < 0.3  # identified, so the check above had a force to hold
+    assert moved > 0  # steps whose pull without f would differ: the force matters to the log
+
+
+def test_pull_demand_without_an_estimator_is_the_model_prediction() -> None:
+    """No estimator: exactly the x-model's next forces, no force term (bit for bit as before)."""
+    ctrl = PaperController(P, TASK, DT, PaperSettings(planner="desired"))
+    x0 = (-0.5, float(TASK.reference(0.0).v) - 1.0)
+    tau0 = model.rest_actuator_forces(*x0, P)
+    nf = ctrl.next_forces
+    r = closed_loop(ctrl, x0, tau0, 200)
+    assert np.max(r[:, 6]) > 1.0
+    ctrl.reset(0.0, Measurement(*x0), tau0)
+    cmd = ctrl.step(0.0, Measurement(*x0))
+    x = np.array([*x0, *tau0])
+    F = nf.Fx @ x + nf.Fu @ cmd.u
+    assert cmd.info["pull_demand"] == pytest.approx(max(F[1], -F[0], 0.0), rel=1e-12, abs=1e-12)
+
+
+@pytest.mark.parametrize("mo", [None, 2.5], ids=["believed", "adopted"])
+def test_scalar_law_is_the_matrix_law_on_random_states(mo) -> None:
+    """The law in floats equals ``u = K x + beta v`` with ``v`` from ``z = T* x`` (eq. 15-21)
+    in numpy, to rounding, on random states; after ``adopt_mass`` on the adopted model."""
+    ctrl = PaperController(P, TASK, DT, PaperSettings(planner="actual"))
+    ctrl.reset(0.0, Measurement(0.0, 0.0), [0.0, 0.0])
+    if mo is not None:
+        ctrl.adopt_mass(0.0, mo)
+    p = ctrl.model_in_use
+    T, (K, beta) = model.T_star(p), model.decoupling_gains(p)
+    k0, k1, k2 = motion_gains(ctrl.settings.motion_poles)
+    rng = np.random.default_rng(3)
+    for _ in range(200):
+        t = float(rng.uniform(0.0, 4.0))
+        x = rng.normal(0.0, [0.5, 1.0, 20.0, 20.0])
+        u, info = ctrl.law(t, x, Measurement(x[0], x[1]))
+        z = T @ x
+        xd, vd, ad, jd = TASK.reference_at(t)
+        v1 = jd + k2 * (ad - z[2]) + k1 * (vd - z[1]) + k0 * (xd - z[0])
+        assert info["v1"] == pytest.approx(v1, rel=1e-12, abs=1e-9)
+        want = K @ x + beta @ np.array([info["v1"], info["v2"]])
+        np.testing.assert_allclose(u, want, rtol=1e-12, atol=1e-9)

@@ -33,6 +33,7 @@ import math
 from abc import ABC, abstractmethod
 from collections import deque
 from dataclasses import dataclass, field
+from math import isfinite
 from typing import TYPE_CHECKING, ClassVar
 
 import numpy as np
@@ -153,6 +154,10 @@ class Controller(ABC):
         self._Ad, self._Bd = model.discrete_x_model(params, self.dt)
         self._K, self._beta = model.decoupling_gains(params)
         self._T = model.T_star(params)
+        # T* (16), K (8) and beta (4) row-major as floats, for the scalar arithmetic of the laws
+        self._T_flat = tuple(self._T.ravel().tolist())
+        self._K_flat = tuple(self._K.ravel().tolist())
+        self._beta_flat = tuple(self._beta.ravel().tolist())
         #: the model-predicted contact forces one period ahead (logged as ``pull_demand``)
         self.next_forces = NextForces.of(params, self.dt)
         # the same map as 12 floats (Fx row-major, then Fu) for the scalar arithmetic of step()
@@ -264,7 +269,7 @@ class Controller(ABC):
         est = self.estimator
         if est is None:
             xo, vo = measurement.x_o, measurement.v_o
-            finite = math.isfinite(xo) and math.isfinite(vo)
+            finite = isfinite(xo) and isfinite(vo)
             if finite and self._delay:
                 xo, vo = self._predict_delayed(xo, vo)
                 measurement = Measurement(xo, vo, measurement.F1, measurement.F2)
@@ -272,11 +277,11 @@ class Controller(ABC):
             if self._estimating:
                 if self._k:
                     self.estimate = est.update(t, measurement, self._tau, self._u_prev)
-            elif math.isfinite(measurement.x_o) and math.isfinite(measurement.v_o):  # a late start
+            elif isfinite(measurement.x_o) and isfinite(measurement.v_o):  # a late start
                 self.estimate = est.reset(t, measurement, self._tau)
                 self._estimating = True
             e = self.estimate
-            finite = e is not None and math.isfinite(e.x_o) and math.isfinite(e.v_o)
+            finite = e is not None and isfinite(e.x_o) and isfinite(e.v_o)
             if e is not None and finite:
                 xo, vo = e.x_o, e.v_o
                 measurement = e.measurement()
@@ -284,18 +289,22 @@ class Controller(ABC):
             x = np.array((xo, vo, tau1, tau2))
             u, info = self._compute(t, x, measurement)
         else:
-            x = np.array((math.nan, math.nan, tau1, tau2))
             u, info = self._on_bad_measurement(t, measurement)
-        u = np.asarray(u, dtype=float)
+        if type(u) is not np.ndarray or u.dtype != np.float64:  # the laws' own arrays pass as they are
+            u = np.asarray(u, dtype=float)
         u1, u2 = u.tolist() if u.shape == (2,) else (math.nan, math.nan)
-        if not (math.isfinite(u1) and math.isfinite(u2)):
+        if not (isfinite(u1) and isfinite(u2)):
             raise SimulationError(
                 f"{self.type} controller produced a non-finite command {u!r} at step {self._k}, t = {t:.6g} s"
             )
         if finite:  # model-predicted contact forces one period ahead: NextForces in scalars
             f = self._next_forces_flat
-            F1n = f[0] * xo + f[1] * vo + f[2] * tau1 + f[3] * tau2 + f[8] * u1 + f[9] * u2
-            F2n = f[4] * xo + f[5] * vo + f[6] * tau1 + f[7] * tau2 + f[10] * u1 + f[11] * u2
+            fe = self._pull_force() if self._estimating else 0.0
+            tau2f = tau2 + fe if fe != 0.0 else tau2  # x_f = x + [0, 0, 0, f] (_pull_force)
+            F1n = f[0] * xo + f[1] * vo + f[2] * tau1 + f[3] * tau2f + f[8] * u1 + f[9] * u2
+            F2n = f[4] * xo + f[5] * vo + f[6] * tau1 + f[7] * tau2f + f[10] * u1 + f[11] * u2
+            if fe != 0.0:
+                F2n -= fe
             info["pull_demand"] = model.pull_demand(F1n, F2n)
         else:
             info["pull_demand"] = math.nan
@@ -306,7 +315,7 @@ class Controller(ABC):
         self._k += 1
         if self._delay:
             self._history.append((tau, u))
-        return Command(tau=tau, u=u, info=info)
+        return Command(tau, u, info)
 
     def model_params_now(self) -> Params:
         """The parameters believed now: :attr:`params` with ``m_o`` the identified mass.
@@ -365,6 +374,24 @@ class Controller(ABC):
         for _, u in self._history:
             x = Ad @ x + Bd @ u
         return float(x[0]), float(x[1])
+
+    def _pull_force(self) -> float:
+        """The constant force on the object [N] the logged ``pull_demand`` is predicted with.
+
+        A force ``f`` on the object (+x) acts in contact like ``f`` added to
+        ``tau2``: ``z = T* x_f`` with ``x_f = x + [0, 0, 0, f]``
+        (:mod:`mpc_push.controllers.mpc.adaptive`, notes 3.), and the object's
+        balance ``m_o x_o'' = F1 + F2 + f`` gives ``F2 = m_o x_o'' - F1 - f``, so
+        ``[F1, F2] = Fx x_f + Fu u - [0, f]``.  The default is the estimator's
+        identified external force (``Estimate.f_ext``) when finite, else 0; a
+        controller that predicts with another force (the adaptive MPC) returns
+        that one.  Only called while an estimator runs.
+        """
+        e = self.estimate
+        if e is None:
+            return 0.0
+        fe = e.f_ext
+        return fe if math.isfinite(fe) else 0.0
 
     def metrics(self) -> dict[str, float]:
         """Run-level numbers the controller collected (solve times, fallbacks, ...)."""

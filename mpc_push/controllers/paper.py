@@ -240,7 +240,13 @@ class PaperController(Controller):
         """
         s = self.settings
         mo = self.model_in_use.mo
-        z1, z2, z3, z4 = (self._T @ x).tolist()
+        # z = T* x and u = K x + beta v in plain floats (4x4 numpy products cost more than the law)
+        x1, x2, x3, x4 = x.tolist()
+        T = self._T_flat
+        z1 = T[0] * x1 + T[1] * x2 + T[2] * x3 + T[3] * x4
+        z2 = T[4] * x1 + T[5] * x2 + T[6] * x3 + T[7] * x4
+        z3 = T[8] * x1 + T[9] * x2 + T[10] * x3 + T[11] * x4
+        z4 = T[12] * x1 + T[13] * x2 + T[14] * x3 + T[15] * x4
         xd, vd, ad, jd = self.task.reference_at(t)
         FId, dFId = self.task.force_reference_at(t)
 
@@ -255,8 +261,10 @@ class PaperController(Controller):
         if s.force_feedback == "measured" and math.isfinite(measurement.F1):
             F1 = measurement.F1
         v2 = (plan.dF1_d if s.feedforward else 0.0) + self._kf * (plan.F1_d - F1)
-        u = self._K @ x + self._beta @ np.array([v1, v2])
-        return u, {"F1_d": plan.F1_d, "F_I_d": FId, "v1": v1, "v2": v2}
+        K, B = self._K_flat, self._beta_flat
+        u1 = (K[0] * x1 + K[1] * x2 + K[2] * x3 + K[3] * x4) + (B[0] * v1 + B[1] * v2)
+        u2 = (K[4] * x1 + K[5] * x2 + K[6] * x3 + K[7] * x4) + (B[2] * v1 + B[3] * v2)
+        return np.array((u1, u2)), {"F1_d": plan.F1_d, "F_I_d": FId, "v1": v1, "v2": v2}
 
     def _compute(self, t: float, x: Array, measurement: Measurement) -> tuple[Array, dict[str, float]]:
         mo = self.mass_to_adopt(t)  # None without an estimator that identifies the mass

@@ -163,6 +163,11 @@ class MpcController(MpcBase[tuple[Array, Array]]):
             x[3] += force  # x_f: T* x_f = T* x + [0, 0, f/m, -m1 f/m] (adaptive.py, 3.)
         return x, force
 
+    def _pull_force(self) -> float:
+        # the logged pull_demand on the force the prediction holds (adaptive.py, 3.; 0 without)
+        ad = self.adaptation
+        return super()._pull_force() if ad is None else ad.force
+
     def use_object_mass(self, t: float, mo: float) -> None:
         """From grid time ``t`` [s] on, predict with the object mass ``mo`` [kg]: the QP updated in place.
 
@@ -210,7 +215,8 @@ class MpcController(MpcBase[tuple[Array, Array]]):
 
     def _solve(self, t: float, x: Array) -> tuple[int, Array | None, float, float]:
         block, i = self.reference.at(t)
-        F_I_d = float(block.preview.F_I_d[i])
+        preview = block.preview
+        F_I_d = preview.F_I_d.item(i)
         ad = self.adaptation
         if ad is None:
             status, sol, y = self.solver.solve(block, i, x, self.stats)
@@ -229,10 +235,10 @@ class MpcController(MpcBase[tuple[Array, Array]]):
         if sol is None or y is None:
             return status, None, 0.0, F_I_d
         rd = self.reader
-        self.memory.accept((sol, block.preview.v[i : i + self.problem.N]))  # a view: survives a rebuild
+        self.memory.accept((sol, preview.v[i : i + self.problem.N]))  # a view: survives a rebuild
         if self.plans.add(sol, y, push_min):
             self.plans.flush(rd, self.stats)
-        u, F1_plan = rd.first_move(x, sol, block.move_offset[i], block.preview.z[i + 1, 3])
+        u, F1_plan = rd.first_move(x, sol, block.move_offset[i], preview.z.item(i + 1, 3))
         return status, u, F1_plan, F_I_d
 
     def metrics(self) -> dict[str, float]:

@@ -206,8 +206,12 @@ class MpcBase(Controller, Generic[PlanT]):
         self._same_move = applied is u
         if not self._same_move:
             nf = self.next_forces
+            fe = self._pull_force() if self._estimating else 0.0  # as the base class (_pull_force)
+            if fe != 0.0:
+                x_step = x_step.copy()
+                x_step[3] += fe
             F1n, F2n = (nf.Fx.dot(x_step) + nf.Fu.dot(u)).tolist()
-            info["pull_demand_unprojected"] = pull_demand(F1n, F2n)
+            info["pull_demand_unprojected"] = pull_demand(F1n, F2n - fe)
         return applied, info
 
     def _on_bad_measurement(self, t: float, measurement: Measurement) -> tuple[Array, dict[str, float]]:
@@ -243,7 +247,9 @@ class MpcBase(Controller, Generic[PlanT]):
     def _apply(
         self, x: Array, u: Array, F1_plan: float, kind: int, status: int, F_I_d: float, force: float = 0.0
     ) -> tuple[Array, dict[str, float]]:
-        u, projected, shortfall = self.projection(x, u, force)
+        # with a force, x[3] = tau2 + force: the limits' box on the controller's own tau2
+        tau2 = self._tau.item(1) if force != 0.0 else None
+        u, projected, shortfall = self.projection(x, u, force, tau2)
         self.stats.record_move(kind, projected, shortfall)
         memory = self.memory
         memory.last = (x, u)  # predicted lazily, only a bad measurement needs it

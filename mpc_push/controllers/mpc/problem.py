@@ -776,7 +776,8 @@ class SolutionReader:
         ``k = 1``.  In scalars: for 2x4, numpy costs more than it saves.
         """
         x1, x2, x3, x4 = x.tolist()
-        w1, w2 = sol[self.w0].tolist()
+        j = self.w0.start  # w~_0 = sol[j], sol[j + 1]; item() reads a float without a view
+        w1, w2 = sol.item(j), sol.item(j + 1)
         c1, c2 = offset
         k, b = self.K, self.bSw
         u = np.array(
@@ -785,7 +786,7 @@ class SolutionReader:
                 c2 + k[4] * x1 + k[5] * x2 + k[6] * x3 + k[7] * x4 + b[2] * w1 + b[3] * w2,
             ]
         )
-        return u, float(F1_ref + self.S_F * sol[self.e1_F])
+        return u, F1_ref + self.S_F * sol.item(self.e1_F)
 
     def planned_v(self, sol: Array, v_ref: Array, k: int) -> Array:
         """Planned ``v_k = v_ref_k + S_w w~_k`` over step ``k = 0..N-1`` of the plan ``sol``.

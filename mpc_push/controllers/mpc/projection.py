@@ -168,14 +168,19 @@ class PushProjection:
         """Model-predicted ``F1`` one period ahead [N]."""
         return float(self.Fx[0] @ x + self.a11 * u[0] + self.a12 * u[1])
 
-    def __call__(self, x: Array, u: Array, force: float = 0.0) -> tuple[Array, bool, float]:
+    def __call__(
+        self, x: Array, u: Array, force: float = 0.0, tau2: float | None = None
+    ) -> tuple[Array, bool, float]:
         """Project ``u`` at the model state ``x``.
 
         ``force`` [N] is a constant force on the object the model state does
         not carry in its ``-F2`` (offset-free tracking, :mod:`.adaptive`): with
         ``x`` the state whose ``z = T* x`` includes it (``x[3] = tau2 + force``),
         the true ``-F2 = (model -F2 of x) + force``, so line 2's target drops
-        by ``force``, and the actuator force is ``tau = [x[2], x[3] - force]``.
+        by ``force``.  ``tau2`` [N] is then the controller's own actuator force
+        (the force limit's box is built on it: ``x[3] - force`` can differ from
+        it by a rounding, and the box by as much beyond ``tau_max``); ``None``
+        takes ``x[3] - force``.
 
         Returns
         -------
@@ -200,7 +205,9 @@ class PushProjection:
         shortfall = PROJECTION_MARGIN - (g1 if g1 < g2 else g2)
         limits = self.limits
         if limits is not None:
-            box = (*limits.box(x3), *limits.box(x4 - force))
+            if tau2 is None:
+                tau2 = x4 - force  # == x4 exactly without a force
+            box = (*limits.box(x3), *limits.box(tau2))
             return self._within_box(box, u, (f1, f2, lo, lo2), g1, g2, shortfall)
         if g1 >= 0.0 and g2 >= 0.0:
             return u, False, shortfall

@@ -190,8 +190,9 @@ class OsqpSession:
         "_hi",
         "_lo",
         "_lu",
-        "_lu_x0",
+        "_lu_shift",
         "_shift",
+        "_shift_hi",
         "_warm_start",
         "_zero_x",
         "_zero_y",
@@ -209,11 +210,14 @@ class OsqpSession:
         rows = problem.rows
         self._zero_x = np.zeros(problem.layout.n)
         self._zero_y = np.zeros(rows.m)
-        # l and u in one buffer, so a step copies one table row; the x0 rows of both as one view
+        # l and u in one buffer, written by one addition: [l | u] = table row + _lu_shift, where
+        # _lu_shift is Mx x on the x0 rows of both halves (views _shift, _shift_hi) and 0 elsewhere
+        # (adding 0 leaves a bound as it is: the same numbers as copying the row and adding Mx x)
         self._lu = np.zeros(2 * rows.m)
         self._lo, self._hi = self._lu[: rows.m], self._lu[rows.m :]
-        self._lu_x0 = self._lu.reshape(2, rows.m)[:, rows.x0]
-        self._shift = np.zeros(problem.Mx.shape[0])
+        self._lu_shift = np.zeros(2 * rows.m)
+        self._shift = self._lu_shift[: rows.m][rows.x0]  # rows.x0 is a slice: views
+        self._shift_hi = self._lu_shift[rows.m :][rows.x0]
         self._checked: tuple[BoundBlock | None, Array | None] = (None, None)
         self.messages = OsqpMessages()
         self.prob = osqp.OSQP()
@@ -288,9 +292,8 @@ class OsqpSession:
         table = self._table(block)
         if table is None:
             return lo, hi
-        np.copyto(self._lu, table[i])
-        x0 = self._lu_x0
-        np.add(x0, shift, out=x0)
+        np.copyto(self._shift_hi, shift)
+        np.add(table[i], self._lu_shift, out=self._lu)
         if force != 0.0:
             g2 = lo[self.problem.rows.grip2]
             np.subtract(g2, force / self.problem.scales.slack, out=g2)
@@ -363,15 +366,30 @@ class OsqpSession:
         x, y : ndarray or None
             The scaled primal and dual solution; ``None`` unless accepted.
         """
-        lo, hi = self.bounds(block, i, x, force)
-        if not self._data_ok(block, force, q):
+        # bounds() and _data_ok() fused: the same arithmetic and checks, without their calls
+        shift = self._shift
+        np.dot(self.problem.Mx, x, out=shift)
+        checked, table = self._checked
+        if checked is not block:
+            table = self._table(block)
+        if table is None or not shift.dot(shift) < _MAX_BOUND_SQ:  # NaN compares False
+            return self._failed(stats)
+        np.copyto(self._shift_hi, shift)
+        np.add(table[i], self._lu_shift, out=self._lu)
+        lo, hi = self._lo, self._hi
+        if force != 0.0:
+            if not abs(force) < MAX_BOUND:
+                return self._failed(stats)
+            g2 = lo[self.problem.rows.grip2]
+            np.subtract(g2, force / self.problem.scales.slack, out=g2)
+        if q is not None and not q.dot(q) < _MAX_BOUND_SQ:
             return self._failed(stats)
         prob = self.prob
         ext = _direct(prob)
         saved, sys.stdout = sys.stdout, self.messages
         try:
             if ext is not None:
-                if self._warm_start and not self.warm:
+                if not self.warm and self._warm_start:
                     # after a failure OSQP's iterate is not a start: the reference (zero error) is
                     ext.warm_start(self._zero_x, self._zero_y)
                 if ext.update_data_vec(q, lo, hi) or ext.solve():
@@ -392,11 +410,11 @@ class OsqpSession:
             return self._failed(stats)
         finally:
             sys.stdout = saved
-        status = int(info.status_val)
+        status = info.status_val  # an int from the extension (pybind11)
         ok = status in self._accepted
         if ok and not valid_solution(sol, y):
             status, ok = STATUS_INVALID_SOLUTION, False
-        stats.record_solve(info.run_time, int(info.iter), status)
+        stats.record_solve(info.run_time, info.iter, status)
         self.warm = ok
         return (status, sol, y) if ok else (status, None, None)
 
