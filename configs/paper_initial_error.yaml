@@ -27,6 +27,10 @@ control:
   timestep: 1.0e-3
 sensors: {position_noise: 0.0, velocity_noise: 0.0}
 controllers:
+  # feedforward: true (dF1_d/dt in the force loop) is our addition: the paper's
+  # force loop is v2 = k_f (F1_d - F1) (paper_exact.yaml). planner: actual reads
+  # "the actual motion" as the model state's acceleration z3 (acceleration:
+  # model, the default; the measured reading: paper_initial_error_measured.yaml).
   paper-desired: {type: paper, planner: desired, motion_poles: [-20, -20, -20], force_pole: -50, feedforward: true}
   paper-actual:  {type: paper, planner: actual, motion_poles: [-20, -20, -20], force_pole: -50, feedforward: true}
   # our contribution: OSQP MPC with F1 >= 0, F2 <= 0 hard (every key and default: mpc_push/controllers/mpc/settings.py)

@@ -9,12 +9,14 @@
 #                           when the model is; the project's default reading)
 #   acceleration: measured  what a robot gets from its velocity sensor: the
 #                           backward difference (v[k] - v[k-1]) / dt over one
-#                           control period (a one-sample lag)
+#                           control period (the mean acceleration over that
+#                           period: it lags z3 by about half a period)
 # Everything else is paper_initial_error.yaml unchanged: the 0.1 m / 0.5 m/s
 # start, the poles and the 1 kHz rate are our choices, as there.
 # Measured (rigid plant): steady max |e_I| 0.00099 N (desired), 0.00011 N
 # (actual, model), 0.0158 N (actual, measured: 16x desired's, the paper's
-# finding), none of the three 'actual' runs asks for a pull.
+# finding); neither 'actual' run asks for a pull (desired: 13.8 N, and palm 2
+# separates for 0.34 s).
 name: paper_initial_error_measured
 description: >
   Paper Fig. 5/6 start (0.1 m behind, 0.5 m/s slower; choice) with the 'actual'

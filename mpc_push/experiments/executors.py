@@ -242,7 +242,8 @@ def run_on_executor(
 #: Thread counts of the numerical libraries in local workers, as Dask's nanny sets
 #: them for its workers: each run is single-threaded, and two BLAS threads per
 #: worker on a machine with as many cores as workers spin against each other
-#: (measured: 2 workers took 5.1 s instead of 3.4 s for the benchmark's 40 runs).
+#: (measured by ``benchmarks/bench_sweep.py``: docs/sweeps.md, "Throughput";
+#: results/bench/sweep_bench.json).
 WORKER_ENVIRONMENT = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
 
 
