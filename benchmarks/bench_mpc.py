@@ -18,7 +18,8 @@ paper's initial-error task (0.1 m behind, 0.5 m/s slow, F_I_d = 5 N, sine of
   osqp-python's public ``update``/``solve`` (the path before issue 15; the
   product drives the extension object, ``mpc_push/controllers/mpc/solver.py``)
   and the MPC acting on the Kalman estimate (``estimator:``, its
-  ``Estimator.update`` timed apart);
+  ``Estimator.update`` timed apart, and of it the Kalman filter's step and the mass
+  identification);
 * at N = 20: where the time goes (OSQP's own time / the session around it /
   the MPC's policy code / the base class) and what the settings and
   alternatives tried cost.
@@ -237,18 +238,29 @@ def main(argv: list[str] | None = None) -> int:
     est_ctrl = ctrls["mpc_N20_est"]
     est_ctrl.reset(0.0, Measurement(0.0, 0.0), [0.0, 0.0])  # builds its estimator
     est_update = est_ctrl.estimator.update
+    # the estimator's parts, timed in the same second loop: the Kalman filter's step and the mass
+    # identification (the rest of Estimator.update: the monitor and building the Estimate)
+    est_parts = {
+        "estimator_filter": (est_ctrl.estimator.filter, "step"),
+        "estimator_identify": (est_ctrl.estimator, "_identify"),
+    }
     reps: dict[str, list[dict]] = {k: [] for k in ctrls}
     runs: dict[str, dict] = {}
     for _ in range(args.reps):
         for name, c in ctrls.items():
             est_us: list[float] = []
+            part_us: dict[str, list[float]] = {k: [] for k in est_parts}
             run = closed_loop(c, args.steps, time_compute=False)  # the step rows: nothing inside timed
             m = c.metrics()
-            if c is est_ctrl:  # the estimator's update timed apart, in the second loop
+            if c is est_ctrl:  # the estimator's update (and its parts) timed apart, in the second loop
                 c.estimator.update = timed_call(est_update, est_us)
+                for key, (obj, attr) in est_parts.items():
+                    setattr(obj, attr, timed_call(getattr(obj, attr), part_us[key]))
             timed_run = closed_loop(c, args.steps)  # the same loop again, its _compute timed
             if c is est_ctrl:
                 del c.estimator.update
+                for obj, attr in est_parts.values():
+                    delattr(obj, attr)
             rec = {
                 "step": summary(run["step_us"]),
                 "step_cpu": summary(run["step_cpu_us"]),
@@ -256,6 +268,7 @@ def main(argv: list[str] | None = None) -> int:
             }
             if est_us:
                 rec["estimator_update"] = summary(est_us)
+                rec.update({key: summary(v) for key, v in part_us.items()})
             if name != "paper":
                 rec["osqp"] = {q: m[f"osqp_run_time_us_{q}"] for q in ("p50", "p90", "p99", "max")}
                 rec["iterations"] = {"p50": m["iterations_p50"], "max": m["iterations_max"]}
@@ -538,6 +551,8 @@ def markdown(doc: dict) -> str:
         row(f"{what}, OSQP info.run_time", o, o)
         if "estimator_update" in t[k]:
             row(f"{what}, of it Estimator.update", t[k]["estimator_update"], o)
+            row(f"{what}, of that the Kalman filter step", t[k]["estimator_filter"], o)
+            row(f"{what}, of that the mass identification", t[k]["estimator_identify"], o)
     row(
         f"cvxpy re-solve, Clarabel ({cvx['cvxpy_clarabel']['solves']} states)",
         cvx["cvxpy_clarabel"],

@@ -26,6 +26,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, fields
+from math import isfinite
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -204,8 +205,8 @@ class Estimator:
         blocks = max(1, round(s.monitor.window / (horizon * self.dt)))
         self.monitor = ResidualMonitor(horizon, blocks, s.monitor.false_alarm, self.dt)
         self.monitor.set_model(self.filter.A, self.filter.Q)
-        self._std_cache: dict[int, tuple[float, float, float]] = {}
         self._b, self._c, self._inv_m = params.b, params.c, 1.0 / params.m
+        self._gate = s.identification.contact_gate
         self._t = 0.0
         self._ready = False
         self._steps = 0
@@ -226,7 +227,6 @@ class Estimator:
         self._inv_m = 1.0 / f.params.m
         self.monitor.set_model(f.A, f.Q)
         self.monitor.start(f.lagged_state, f.lagged_covariance)  # the open block used the old model
-        self._std_cache.clear()
 
     # ------------------------------------------------------------------ verbs
 
@@ -240,14 +240,13 @@ class Estimator:
         f.reset(m.x_o, m.v_o, m.F1, m.F2, tau0)
         self.monitor.reset()
         self.monitor.start(f.lagged_state, f.lagged_covariance)
-        self._std_cache.clear()
         self._t = float(t0)
         self._ready = True
         self._steps = 0
         if self.identifier is not None:
             self.identifier.reset()
-            self._identify(m, float(tau0[0] + tau0[1]), 0.0)
-        return self._estimate()
+            self._identify(m, float(tau0[0] + tau0[1]), 0.0, *f.outputs(True))
+        return self._estimate(f.now())
 
     def update(self, t: float, measurement: Measurement, tau: ArrayLike, u_prev: ArrayLike) -> Estimate:
         """One control period: fuse the measurement handed in now, predict to ``t``.
@@ -274,62 +273,62 @@ class Estimator:
         self._t = float(t)
         self._steps += 1
         mon = self.monitor
-        if f.step(m.x_o, m.v_o, m.F1, m.F2, (t1, t2), (u1, u2)):  # a fresh measurement, of the lagged time
-            mon.step(f.last_input)
-            if mon.due:
+        fresh = f.step(m.x_o, m.v_o, m.F1, m.F2, (t1, t2), (u1, u2))  # a measurement of the next lagged time
+        now = f.now()
+        if fresh:
+            if mon.step(f.last_input):  # the block is due
                 y = f.last_measurement
                 C, D, R = f.measurement_set(len(y) if y is not None else 2)
                 mon.evaluate(y, C, D, R, f.tau_lagged)
                 mon.start(f.lagged_state, f.lagged_covariance)
             if self.identifier is not None:
-                self._identify(m, *f.lagged_sums)
+                if f.lag == 0:  # no delay: the lagged estimate is the one of now
+                    a, F1, F2 = now[3], now[4], now[5]
+                else:
+                    a, F1, F2 = f.outputs(True)
+                self._identify(m, *f.lagged_sums, a, F1, F2)
         mon.tick()
-        return self._estimate()
+        return self._estimate(now)
 
-    def _identify(self, m: Measurement, tau_sum: float, u_sum: float) -> None:
+    def _identify(
+        self, m: Measurement, tau_sum: float, u_sum: float, a: float, F1e: float, F2e: float
+    ) -> None:
         """Feed the identifier the measurement of the lagged time.
 
         ``tau_sum`` [N] is ``tau1 + tau2`` then, ``u_sum`` [N/s] the summed rate
-        of the period before.  The gate and the identifier's noise model use
-        the filter's lagged estimate: forces ``F_i`` (in contact), ``a`` and
-        the jerk ``(u1 + u2 - b a - c v) / m`` (eq. 5 differentiated, ``d'`` = 0).
+        of the period before, ``(a, F1e, F2e)`` the filter's model outputs then
+        (:meth:`~.kalman.ContactKalmanFilter.outputs` of the lagged estimate).
+        The gate and the identifier's noise model use them: forces ``F_i`` (in
+        contact), ``a`` and the jerk ``(u1 + u2 - b a - c v) / m`` (eq. 5
+        differentiated, ``d'`` = 0).
         """
         ident = self.identifier
         if ident is None:
             return
         f = self.filter
-        finite = math.isfinite(m.x_o) and math.isfinite(m.v_o)
+        x_o, v_o = m.x_o, m.v_o
+        finite = isfinite(x_o) and isfinite(v_o)
         if ident.has_force:
             F1, F2 = m.F1, m.F2
-            finite = finite and math.isfinite(F1) and math.isfinite(F2)
+            finite = finite and isfinite(F1) and isfinite(F2)
         else:
             F1 = F2 = math.nan
-        a, F1e, F2e = f.outputs(lagged=True)  # the filter's, at the lagged time
-        usable = finite and min(F1e, -F2e) > self.settings.identification.contact_gate
+        squeeze = -F2e if -F2e < F1e else F1e  # min(F1, -F2)
+        usable = finite and squeeze > self._gate
         v_lag = f.lagged_velocity
         jerk = (u_sum - self._b * a - self._c * v_lag) * self._inv_m
         v_std = 0.0 if ident.active else math.sqrt(float(f.lagged_covariance[1, 1]))  # for a restart
-        ident.sample(m.x_o, m.v_o, F1, F2, tau_sum, v_lag, v_std, a, jerk, usable)
+        ident.sample(x_o, v_o, F1, F2, tau_sum, v_lag, v_std, a, jerk, usable)
 
-    def _stds(self) -> tuple[float, float, float]:
+    def _estimate(self, now: tuple[float, float, float, float, float, float]) -> Estimate:
+        """The estimate of now from the filter's ``now`` (:meth:`~.kalman.ContactKalmanFilter.now`)."""
         f = self.filter
-        key = -1 if f.transient else f.lag  # the steady covariance is constant: cache it
-        stds = self._std_cache.get(key)
-        if stds is None:
-            stds = f.stds_now()
-            if key >= 0:
-                self._std_cache[key] = stds
-        return stds
-
-    def _estimate(self) -> Estimate:
-        f = self.filter
-        x_o, v_o, d = f.state_now
-        a, F1, F2 = f.outputs()
-        sx, sv, sd = self._stds()
+        x_o, v_o, d, a, F1, F2 = now
+        sx, sv, sd = f.stds_now()
         ident = self.identifier
         mon = self.monitor
         if ident is not None:
-            mo, mo_std, fe, fe_std = ident.mass, ident.mass_std, ident.force, ident.force_std
+            mo, mo_std, fe, fe_std = ident.estimate()
         else:
             mo, mo_std, fe, fe_std = f.params.mo, math.nan, math.nan, math.nan
         # in field order (t, x_o, v_o, a_o, F1, F2, disturbance, x_o_std, v_o_std, disturbance_std,

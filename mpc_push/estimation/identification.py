@@ -178,6 +178,7 @@ class MassIdentifier:
         self.theta = [self.params.mo, 0.0, 0.0]  # m_o [kg], f [N], delta [m/s]
         # Symmetric P of theta, stored as its upper triangle (P00, P01, P02, P11, P12, P22).
         self._P = [self._P0[0], 0.0, 0.0, self._P0[1], 0.0, 0.0]
+        self._z: list[float] = [0.0] * 8  # the regressor filters' states (from rest at each restart)
         self._active = False
         self._a2 = self._j2 = 0.0
         self.omega = self._lam
@@ -240,26 +241,22 @@ class MassIdentifier:
             self._u = (rA, rB, e)
             return
         f11, f21, f22, g01, g02, g11, g12 = self._coef
-        z = self._z
         uA, uB, uE = self._u
         # (z1, z2) per channel: r_A, r_B, v - v_r, and the constant 1 (u = 1 on both ends)
-        zA1, zA2, zB1, zB2, zE1, zE2, z11, z12 = z
-        z[0] = f11 * zA1 + g01 * uA + g11 * rA
-        z[1] = f21 * zA1 + f22 * zA2 + g02 * uA + g12 * rA
+        zA1, zA2, zB1, zB2, zE1, zE2, z11, z12 = self._z
+        zA1, zA2 = f11 * zA1 + g01 * uA + g11 * rA, f21 * zA1 + f22 * zA2 + g02 * uA + g12 * rA
         if self.has_force:
-            z[2] = f11 * zB1 + g01 * uB + g11 * rB
-            z[3] = f21 * zB1 + f22 * zB2 + g02 * uB + g12 * rB
-        z[4] = f11 * zE1 + g01 * uE + g11 * e
-        z[5] = f21 * zE1 + f22 * zE2 + g02 * uE + g12 * e
-        z[6] = f11 * z11 + g01 + g11
-        z[7] = f21 * z11 + f22 * z12 + g02 + g12
+            zB1, zB2 = f11 * zB1 + g01 * uB + g11 * rB, f21 * zB1 + f22 * zB2 + g02 * uB + g12 * rB
+        zE1, zE2 = f11 * zE1 + g01 * uE + g11 * e, f21 * zE1 + f22 * zE2 + g02 * uE + g12 * e
+        z11, z12 = f11 * z11 + g01 + g11, f21 * z11 + f22 * z12 + g02 + g12
+        self._z = [zA1, zA2, zB1, zB2, zE1, zE2, z11, z12]
         self._u = (rA, rB, e)
         lam = self._lam
-        W = lam * (z[4] - z[5])  # s H[v - v_r] = H[a] + delta h_2
-        s2 = z[7]  # H[1]
-        h2 = lam * (z[6] - z[7])  # d/dt H[1]: the impulse response
-        yA = z[1] - self._m12 * W
-        y, r, m_r = self._combine(yA, z[3])
+        W = lam * (zE1 - zE2)  # s H[v - v_r] = H[a] + delta h_2
+        s2 = z12  # H[1]
+        h2 = lam * (z11 - z12)  # d/dt H[1]: the impulse response
+        yA = zA2 - self._m12 * W
+        y, r, m_r = self._combine(yA, zB2)
         self._correct(W, s2, h2, m_r, y, r)
 
     def _restart(self, v_ref: float, v_ref_std: float) -> None:
@@ -284,7 +281,8 @@ class MassIdentifier:
         """
         w = self._lam
         if self._a2 > 0.0:
-            w = min(math.sqrt(self._j2 / self._a2), self._lam)
+            w_rms = math.sqrt(self._j2 / self._a2)
+            w = w if w < w_rms else w_rms  # min(w_rms, lambda)
         self.omega = w
         mo = self.theta[0]
         m = self._m12 + mo
@@ -297,7 +295,11 @@ class MassIdentifier:
         rBB = self._rB0 + mo * mo * d2 + floor
         rAB = m * mo * d2
         den = rAA + rBB - 2.0 * rAB
-        alpha = min(max((rBB - rAB) / den, 0.0), 1.0) if den > 0.0 else 0.5
+        if den > 0.0:  # (rBB - rAB) / den kept in [0, 1]
+            alpha = (rBB - rAB) / den
+            alpha = 0.0 if 0.0 > alpha else (1.0 if 1.0 < alpha else alpha)
+        else:
+            alpha = 0.5
         r = alpha * alpha * rAA + (1.0 - alpha) ** 2 * rBB + 2.0 * alpha * (1.0 - alpha) * rAB
         self.r = r
         return alpha * yA + (1.0 - alpha) * yB, r, alpha * m + (1.0 - alpha) * mo
@@ -328,14 +330,18 @@ class MassIdentifier:
         e = y - (mo * W - f * s2 - m_r * delta * h2)
         k0, k1, k2 = h0 / S, h1 / S, h2_ / S
         lo, hi = self.mass_bounds
-        self.theta = [min(max(mo + k0 * e, lo), hi), f + k1 * e, delta + k2 * e]
+        mo = mo + k0 * e
+        mo = lo if lo > mo else (hi if hi < mo else mo)  # kept in [lo, hi]
+        self.theta = [mo, f + k1 * e, delta + k2 * e]
+        # the variances kept >= 0 (written out: builtin max() costs more than the arithmetic here)
+        p00, p11, p22 = p00 - k0 * h0, p11 - k1 * h1, p22 - k2 * h2_
         self._P = [
-            max(p00 - k0 * h0, 0.0),
+            0.0 if 0.0 > p00 else p00,
             p01 - k0 * h1,
             p02 - k0 * h2_,
-            max(p11 - k1 * h1, 0.0),
+            0.0 if 0.0 > p11 else p11,
             p12 - k1 * h2_,
-            max(p22 - k2 * h2_, 0.0),
+            0.0 if 0.0 > p22 else p22,
         ]
         self.updates += 1
 
@@ -365,3 +371,8 @@ class MassIdentifier:
     def force_std(self) -> float:
         """Standard deviation of :attr:`force` [N]."""
         return math.sqrt(self._P[3])
+
+    def estimate(self) -> tuple[float, float, float, float]:
+        """``(mass, mass_std, force, force_std)`` [kg, kg, N, N] in one call (the per-step read-out)."""
+        P = self._P
+        return self.theta[0], math.sqrt(P[0]), self.theta[1], math.sqrt(P[3])

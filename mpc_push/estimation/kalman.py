@@ -63,6 +63,7 @@ from __future__ import annotations
 
 import math
 from collections import deque
+from math import isfinite
 
 import numpy as np
 from numpy.typing import NDArray
@@ -198,14 +199,57 @@ def _square3(M: Array) -> Rows:
 def _sandwich(M: Rows, P: Rows, add: Rows) -> Rows:
     """``M P M^T + add`` on float rows, for ``M`` with 3 columns and ``P`` symmetric 3 x 3.
 
-    The result's upper triangle is computed and mirrored: it is exactly symmetric.
+    The result's upper triangle is computed and mirrored: it is exactly symmetric.  ``M`` of
+    2 or 3 rows (the filter's own sizes) is written out, other sizes loop; the same sums in
+    the same order either way.
     """
     (p00, p01, p02), (p10, p11, p12), (p20, p21, p22) = P
+    k = len(M)
+    if k == 3:
+        (a0, a1, a2), (b0, b1, b2), (c0, c1, c2) = M
+        (q00, q01, q02), (_, q11, q12), (_, _, q22) = add
+        ta0, ta1, ta2 = (
+            a0 * p00 + a1 * p10 + a2 * p20,
+            a0 * p01 + a1 * p11 + a2 * p21,
+            a0 * p02 + a1 * p12 + a2 * p22,
+        )
+        tb0, tb1, tb2 = (
+            b0 * p00 + b1 * p10 + b2 * p20,
+            b0 * p01 + b1 * p11 + b2 * p21,
+            b0 * p02 + b1 * p12 + b2 * p22,
+        )
+        tc0, tc1, tc2 = (
+            c0 * p00 + c1 * p10 + c2 * p20,
+            c0 * p01 + c1 * p11 + c2 * p21,
+            c0 * p02 + c1 * p12 + c2 * p22,
+        )
+        s01 = ta0 * b0 + ta1 * b1 + ta2 * b2 + q01
+        s02 = ta0 * c0 + ta1 * c1 + ta2 * c2 + q02
+        s12 = tb0 * c0 + tb1 * c1 + tb2 * c2 + q12
+        return (
+            (ta0 * a0 + ta1 * a1 + ta2 * a2 + q00, s01, s02),
+            (s01, tb0 * b0 + tb1 * b1 + tb2 * b2 + q11, s12),
+            (s02, s12, tc0 * c0 + tc1 * c1 + tc2 * c2 + q22),
+        )
+    if k == 2:
+        (a0, a1, a2), (b0, b1, b2) = M
+        (q00, q01), (_, q11) = add
+        ta0, ta1, ta2 = (
+            a0 * p00 + a1 * p10 + a2 * p20,
+            a0 * p01 + a1 * p11 + a2 * p21,
+            a0 * p02 + a1 * p12 + a2 * p22,
+        )
+        tb0, tb1, tb2 = (
+            b0 * p00 + b1 * p10 + b2 * p20,
+            b0 * p01 + b1 * p11 + b2 * p21,
+            b0 * p02 + b1 * p12 + b2 * p22,
+        )
+        s01 = ta0 * b0 + ta1 * b1 + ta2 * b2 + q01
+        return ((ta0 * a0 + ta1 * a1 + ta2 * a2 + q00, s01), (s01, tb0 * b0 + tb1 * b1 + tb2 * b2 + q11))
     T = [
         (m0 * p00 + m1 * p10 + m2 * p20, m0 * p01 + m1 * p11 + m2 * p21, m0 * p02 + m1 * p12 + m2 * p22)
         for m0, m1, m2 in M
     ]
-    k = len(M)
     out = [[0.0] * k for _ in range(k)]
     for i in range(k):
         t0, t1, t2 = T[i]
@@ -306,8 +350,9 @@ class ContactKalmanFilter:
         self._sets: dict[int, tuple[Array, Array, Array, Array, Array, Array]] = {}
         # ... and the step's plain-float form: C rows (3 wide), D rows, K rows (3 of them), S^-1 rows.
         self._fsets: dict[int, tuple[Rows, ...]] = {}
-        # ... and the maps of the fixed-gain error covariance: C A, C Q C^T + R, F A, W, P_steady.
-        self._transient_maps: dict[int, tuple[Rows, ...]] = {}
+        # ... and the maps of the fixed-gain error covariance: C A, C Q C^T + R, F A, W, P_steady, and
+        # how close to P_steady ends the start-up (STEADY_TOLERANCE times its largest entry).
+        self._transient_maps: dict[int, tuple[Rows, Rows, Rows, Rows, Rows, float]] = {}
         priors: dict[int, Array] = {}
         for r in {len(rows), 2}:
             idx = rows[:r]
@@ -318,12 +363,14 @@ class ContactKalmanFilter:
             # The fixed-gain error covariance in one sandwich each (F = I - K C):
             # S = (C A) P (C A)^T + C Q C^T + R,  P+ = (F A) P (F A)^T + F Q F^T + K R K^T.
             F = np.eye(n) - K @ Cr
+            P_ss = _square3(P_post)
             self._transient_maps[r] = (
                 self._c_rows(Cr @ self.A),
                 _rows(Cr @ self.Q @ Cr.T + Rr, r),
                 _square3(F @ self.A),
                 _square3(F @ self.Q @ F.T + K @ Rr @ K.T),
-                _square3(P_post),
+                P_ss,
+                STEADY_TOLERANCE * max(abs(v) for row in P_ss for v in row),
             )
         #: Steady prior and posterior covariance of the DARE (all measured rows).
         self.P_steady_prior = priors[len(rows)]
@@ -335,9 +382,13 @@ class ContactKalmanFilter:
         self._Qf = _square3(self.Q)
         self._Gf = _rows(self.G)
         self._Hf = _rows(self.H)
+        # G and H row by row, (G[i, 0], G[i, 1], H[i, 0], H[i, 1]) for i = 0, 1, 2: _input_term's floats
+        self._GH = tuple(v for g, h in zip(self._Gf, self._Hf, strict=True) for v in (*g, *h))
         # Forward maps for the reported covariance of the now-estimate: A^s, sum A^i Q A^iT.
         self._forward_cov: dict[int, tuple[Array, Array]] = {0: (np.eye(n), np.zeros((n, n)))}
         self._forward_rows: dict[int, tuple[Rows, Rows]] = {}  # the same as float rows, 3 x 3
+        # stds_now() per lag while P is held at the steady value (it depends on the lag alone then)
+        self._steady_stds: dict[int, tuple[float, float, float]] = {}
         p = params
         self._consts = (p.m, p.m1, p.m2, p.b, p.b1, p.b2, p.c, p.c1, p.c2)
 
@@ -351,11 +402,11 @@ class ContactKalmanFilter:
         """``G tau + H u`` (three floats)."""
         t1, t2 = tau
         u1, u2 = u
-        G, H = self._Gf, self._Hf
+        g00, g01, h00, h01, g10, g11, h10, h11, g20, g21, h20, h21 = self._GH
         return (
-            (G[0][0] * t1 + G[0][1] * t2) + (H[0][0] * u1 + H[0][1] * u2),
-            (G[1][0] * t1 + G[1][1] * t2) + (H[1][0] * u1 + H[1][1] * u2),
-            (G[2][0] * t1 + G[2][1] * t2) + (H[2][0] * u1 + H[2][1] * u2),
+            (g00 * t1 + g01 * t2) + (h00 * u1 + h01 * u2),
+            (g10 * t1 + g11 * t2) + (h10 * u1 + h11 * u2),
+            (g20 * t1 + g21 * t2) + (h20 * u1 + h21 * u2),
         )
 
     def measurement_set(self, rows: int) -> tuple[Array, Array, Array]:
@@ -453,17 +504,21 @@ class ContactKalmanFilter:
         dt = self.dt
         tau_prev = (t1 - u1 * dt, t2 - u2 * dt)
         u = (u1, u2)
+        b = self._input_term(tau_prev, u)
         hist = self._history
-        hist.append((tau_prev, self._input_term(tau_prev, u), u))
-        self._k += 1
-        self._tau_now = (t1, t2)
-        fresh = self._k - self.delay >= 1  # the measurement of time j + 1
-        self.last_nis, self.last_n_y, self.last_innovation = math.nan, 0, None
-        self.last_measurement = None
+        hist.append((tau_prev, b, u))
+        self._k = k = self._k + 1
+        self._tau_now = tau_now = (t1, t2)
+        delay = self.delay
+        fresh = k - delay >= 1  # the measurement of time j + 1
         A0, A1, A2 = self._Af
         if fresh:
-            tau_j = self._tau_now if self.delay == 0 else hist[1][0]
-            b0, b1, b2 = b = hist[0][1]
+            if delay:  # the period j: its input term and rate, and tau at j + 1
+                _, b, u_j = hist[0]
+                tau_j = hist[1][0]
+            else:  # the period just ended
+                u_j, tau_j = u, tau_now
+            b0, b1, b2 = b
             x0, x1, x2 = self._xi
             x0, x1, x2 = (
                 (A0[0] * x0 + A0[1] * x1 + A0[2] * x2) + b0,
@@ -474,26 +529,27 @@ class ContactKalmanFilter:
             P = self._P
             nis, n_y = math.nan, 0
             nu: tuple[float, ...] | None = None
-            if math.isfinite(x_o) and math.isfinite(v_o):
-                r = 4 if self.has_force and math.isfinite(F1) and math.isfinite(F2) else 2
-                y = (x_o, v_o, F1, F2) if r == 4 else (x_o, v_o)
-                self.last_measurement = y
+            y: tuple[float, ...] | None = None
+            if isfinite(x_o) and isfinite(v_o):
+                r = 4 if self.has_force and isfinite(F1) and isfinite(F2) else 2
+                C, D, K, S_inv = self._fsets[r]
                 if self._covariance_gain:
                     P, K, S_inv = self._optimal_gain(r)
                 elif track:
                     P, S_inv = self._fixed_gain_transient(r)
-                    K = self._fsets[r][2]
-                else:
-                    K, S_inv = self._fsets[r][2], self._fsets[r][3]
-                C, D = self._fsets[r][0], self._fsets[r][1]
                 j1, j2 = tau_j
-                nu = tuple(
-                    (yi - (c[0] * x0 + c[1] * x1 + c[2] * x2)) - (d[0] * j1 + d[1] * j2)
-                    for yi, c, d in zip(y, C, D, strict=True)
-                )
+                # nu = y - C xi - D tau, row by row
+                c, d = C[0], D[0]
+                n0 = (x_o - (c[0] * x0 + c[1] * x1 + c[2] * x2)) - (d[0] * j1 + d[1] * j2)
+                c, d = C[1], D[1]
+                n1 = (v_o - (c[0] * x0 + c[1] * x1 + c[2] * x2)) - (d[0] * j1 + d[1] * j2)
                 K0, K1, K2 = K
                 if r == 4:
-                    n0, n1, n2, n3 = nu
+                    c, d = C[2], D[2]
+                    n2 = (F1 - (c[0] * x0 + c[1] * x1 + c[2] * x2)) - (d[0] * j1 + d[1] * j2)
+                    c, d = C[3], D[3]
+                    n3 = (F2 - (c[0] * x0 + c[1] * x1 + c[2] * x2)) - (d[0] * j1 + d[1] * j2)
+                    y, nu = (x_o, v_o, F1, F2), (n0, n1, n2, n3)
                     x0 += K0[0] * n0 + K0[1] * n1 + K0[2] * n2 + K0[3] * n3
                     x1 += K1[0] * n0 + K1[1] * n1 + K1[2] * n2 + K1[3] * n3
                     x2 += K2[0] * n0 + K2[1] * n1 + K2[2] * n2 + K2[3] * n3
@@ -505,7 +561,7 @@ class ContactKalmanFilter:
                         + (n0 * S0[3] + n1 * S1[3] + n2 * S2[3] + n3 * S3[3]) * n3
                     )
                 else:
-                    n0, n1 = nu
+                    y, nu = (x_o, v_o), (n0, n1)
                     x0 += K0[0] * n0 + K0[1] * n1
                     x1 += K1[0] * n0 + K1[1] * n1
                     x2 += K2[0] * n0 + K2[1] * n1
@@ -514,12 +570,19 @@ class ContactKalmanFilter:
                 n_y = r
             elif track:  # nothing fused: the prior
                 P = _sandwich(self._Af, P, self._Qf)
-            self._xi, self._P, self._tau_lag, self._u_lag = [x0, x1, x2], P, tau_j, hist[0][2]
+            self._xi, self._P, self._tau_lag, self._u_lag = [x0, x1, x2], P, tau_j, u_j
             self.last_input = b
-            self.last_nis, self.last_n_y, self.last_innovation = nis, n_y, nu
+            self.last_nis, self.last_n_y, self.last_innovation, self.last_measurement = nis, n_y, nu, y
             self._j += 1
+        else:
+            self.last_nis, self.last_n_y, self.last_innovation, self.last_measurement = (
+                math.nan,
+                0,
+                None,
+                None,
+            )
         # Forward to now with the commands of the periods j .. k-1.
-        steps = self._k - self._j
+        steps = k - self._j
         if steps:
             x0, x1, x2 = self._xi
             for i in range(len(hist) - steps, len(hist)):
@@ -555,13 +618,20 @@ class ContactKalmanFilter:
         Holds ``P`` at the steady value (and ends the start-up) once it is
         within :data:`STEADY_TOLERANCE` of it.
         """
-        CA, SQ, FA, W, P_ss = self._transient_maps[r]
+        CA, SQ, FA, W, P_ss, close = self._transient_maps[r]
         P = self._P
         S_inv = _inverse(_sandwich(CA, P, SQ))
         P = _sandwich(FA, P, W)
-        scale = max(abs(v) for row in P_ss for v in row)
-        if max(abs(a - b) for pr, sr in zip(P, P_ss, strict=True) for a, b in zip(pr, sr, strict=True)) <= (
-            STEADY_TOLERANCE * scale
+        # every entry within `close` of P_ss (both are exactly symmetric: the upper triangle)
+        (p00, p01, p02), (_, p11, p12), (_, _, p22) = P
+        (s00, s01, s02), (_, s11, s12), (_, _, s22) = P_ss
+        if (
+            abs(p00 - s00) <= close
+            and abs(p11 - s11) <= close
+            and abs(p22 - s22) <= close
+            and abs(p01 - s01) <= close
+            and abs(p02 - s02) <= close
+            and abs(p12 - s12) <= close
         ):
             P, self._transient = P_ss, False
         return P, S_inv
@@ -619,17 +689,26 @@ class ContactKalmanFilter:
     def stds_now(self) -> tuple[float, float, float]:
         """Standard deviations of ``(x_o, v_o, d)`` now [m, m/s, N] (``d``: 0 without the state).
 
-        The diagonal of :attr:`covariance`, computed on floats.
+        The diagonal of :attr:`covariance`, computed on floats (once per lag while the
+        covariance is held at its steady value).
         """
+        s = self._k - self._j
+        steady = not (self._covariance_gain or self._transient)
+        if steady:
+            stds = self._steady_stds.get(s)
+            if stds is not None:
+                return stds
         P = self._P
-        s = self.lag
         if s:
             rows = self._forward_rows.get(s)
             if rows is None:
                 As, Qs = self._forward(s)
                 rows = self._forward_rows[s] = (_square3(As), _square3(Qs))
             P = _sandwich(rows[0], P, rows[1])
-        return math.sqrt(P[0][0]), math.sqrt(P[1][1]), math.sqrt(P[2][2])
+        stds = math.sqrt(P[0][0]), math.sqrt(P[1][1]), math.sqrt(P[2][2])
+        if steady:
+            self._steady_stds[s] = stds
+        return stds
 
     @property
     def transient(self) -> bool:
@@ -661,6 +740,14 @@ class ContactKalmanFilter:
         """``(tau1 + tau2, u1 + u2)`` of :attr:`tau_lagged` and :attr:`u_lagged` [N, N/s]."""
         (t1, t2), (u1, u2) = self._tau_lag, self._u_lag
         return t1 + t2, u1 + u2
+
+    def now(self) -> tuple[float, float, float, float, float, float]:
+        """``(x_o, v_o, d, a_o, F1, F2)``: :attr:`state_now` and :meth:`outputs` in one call."""
+        xo, vo, d = self._xi_now
+        t1, t2 = self._tau_now
+        m, m1, m2, b, b1, b2, c, c1, c2 = self._consts
+        a = (t1 + t2 - b * vo - c * xo + d) / m  # eq. 5 plus d (d = 0 without the state)
+        return xo, vo, d, a, t1 - b1 * vo - c1 * xo - m1 * a, t2 - b2 * vo - c2 * xo - m2 * a
 
     def outputs(self, lagged: bool = False) -> tuple[float, float, float]:
         """``(a_o, F1, F2)`` the model gives [m/s^2, N, N].

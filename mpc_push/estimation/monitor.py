@@ -121,15 +121,32 @@ class ResidualMonitor:
         self._P0 = np.array(P, dtype=float)
         self._age = 0
 
-    def step(self, b: Sequence[float]) -> None:
+    def step(self, b: Sequence[float]) -> bool:
         """Advance the open-loop prediction one period with the input term ``b = G tau + H u``.
 
-        ``b`` has at least as many entries as the state (extra ones are ignored).
+        ``b`` has at least as many entries as the state (extra ones are ignored).  Returns
+        :attr:`due`: whether the block is now to be closed (:meth:`evaluate`).
         """
         xi = self._xi
-        if xi is not None:
+        if xi is None:
+            return False
+        # A xi + b row by row, each sum from 0.0 in sum()'s order (the filter's 2 or 3 states written out)
+        if len(xi) == 3:
+            x0, x1, x2 = xi
+            (a00, a01, a02), (a10, a11, a12), (a20, a21, a22) = self._Af
+            self._xi = [
+                0.0 + a00 * x0 + a01 * x1 + a02 * x2 + b[0],
+                0.0 + a10 * x0 + a11 * x1 + a12 * x2 + b[1],
+                0.0 + a20 * x0 + a21 * x1 + a22 * x2 + b[2],
+            ]
+        elif len(xi) == 2:
+            x0, x1 = xi
+            (a00, a01), (a10, a11) = self._Af
+            self._xi = [0.0 + a00 * x0 + a01 * x1 + b[0], 0.0 + a10 * x0 + a11 * x1 + b[1]]
+        else:
             self._xi = [sum(map(mul, row, xi)) + bi for row, bi in zip(self._Af, b[: len(xi)], strict=True)]
-            self._age += 1
+        self._age += 1
+        return self._age >= self.horizon
 
     @property
     def due(self) -> bool:
