@@ -57,7 +57,6 @@ def phases(config: Path) -> dict[str, float]:
     from mpc_push.metrics.compute import compute_metrics
     from mpc_push.reporting import compare
     from mpc_push.reporting.layout import write_controller_folders
-    from mpc_push.sim import simulate
 
     t1 = time.perf_counter()
     from mpc_push.reporting.figures import pyplot
@@ -71,24 +70,7 @@ def phases(config: Path) -> dict[str, float]:
     for name in sc.controllers:
         a = time.perf_counter()
         plant, ctrl = runner.build_plant(sc), runner.build_controller(sc, name)
-        x0, v0, tau0 = runner.initial_state(sc)
-        import numpy as np
-
-        log = simulate(
-            plant,
-            ctrl,
-            sc.task_object(),
-            duration=sc.duration,
-            dt=sc.control.timestep,
-            x0=x0,
-            v0=v0,
-            tau0=tau0,
-            noise=sc.sensors,
-            rng=np.random.default_rng(sc.seed),
-            disturbances=sc.disturbances,
-            delay_steps=sc.sensors.delay_steps,
-            actuator_limit=sc.plant.actuator_limit,
-        )
+        log = runner.simulate_scenario(sc, plant, ctrl)
         b = time.perf_counter()
         metrics = compute_metrics(
             log,

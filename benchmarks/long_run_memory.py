@@ -42,33 +42,16 @@ def _status(key: str) -> int:
 
 def child(duration: float, controller: str) -> dict[str, float]:
     """One run in this (fresh) process: peak RSS growth of the loop and of the whole run."""
-    import numpy as np
 
     from mpc_push.config.scenario import load_scenario
     from mpc_push.experiments import runner
-    from mpc_push.sim import simulate
 
     sc = load_scenario(CONFIG, [f"duration={duration!r}"])
     plant, ctrl = runner.build_plant(sc), runner.build_controller(sc, controller)
-    x0, v0, tau0 = runner.initial_state(sc)
     Path("/proc/self/clear_refs").write_text("5")  # VmHWM := VmRSS
     before = _status("VmRSS")
     t0 = time.perf_counter()
-    log = simulate(
-        plant,
-        ctrl,
-        sc.task_object(),
-        duration=sc.duration,
-        dt=sc.control.timestep,
-        x0=x0,
-        v0=v0,
-        tau0=tau0,
-        noise=sc.sensors,
-        rng=np.random.default_rng(sc.seed),
-        disturbances=sc.disturbances,
-        delay_steps=sc.sensors.delay_steps,
-        actuator_limit=sc.plant.actuator_limit,
-    )
+    log = runner.simulate_scenario(sc, plant, ctrl)
     loop_s = time.perf_counter() - t0
     loop_peak = _status("VmHWM")
     metrics = runner.compute_metrics(

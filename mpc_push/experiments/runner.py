@@ -115,22 +115,13 @@ def grip_of(scenario: Scenario) -> tuple[float, float, float] | None:
     return scenario.plant_params().mo, scenario.grip.mu, scenario.grip.gravity
 
 
-def run_controller(scenario: Scenario, name: str) -> RunResult:
-    """Run one controller of ``scenario`` on its plant; same seed, same noise for every controller.
-
-    The plant gets the scenario's disturbances and actuator limit, the
-    controller its delayed, noisy measurements; the controller is told
-    neither the disturbances nor the limit.
-    """
-    if name not in scenario.controllers:
-        known = ", ".join(scenario.controllers)
-        raise ConfigError(f"no controller named {name!r} (scenario has: {known})", key="controllers")
-    plant = build_plant(scenario)
-    ctrl = build_controller(scenario, name)
+def simulate_scenario(scenario: Scenario, plant: Plant, controller: Controller) -> RunLog:
+    """The closed loop of ``scenario`` (task, duration, rates, start, sensors, seed, disturbances, delay,
+    actuator limit) with ``plant`` and ``controller`` built for it: the one place they are wired."""
     x0, v0, tau0 = initial_state(scenario)
-    log = simulate(
+    return simulate(
         plant,
-        ctrl,
+        controller,
         scenario.task_object(),
         duration=scenario.duration,
         dt=scenario.control.timestep,
@@ -143,6 +134,21 @@ def run_controller(scenario: Scenario, name: str) -> RunResult:
         delay_steps=scenario.sensors.delay_steps,
         actuator_limit=scenario.plant.actuator_limit,
     )
+
+
+def run_controller(scenario: Scenario, name: str) -> RunResult:
+    """Run one controller of ``scenario`` on its plant; same seed, same noise for every controller.
+
+    The plant gets the scenario's disturbances and actuator limit, the
+    controller its delayed, noisy measurements; the controller is told
+    neither the disturbances nor the limit.
+    """
+    if name not in scenario.controllers:
+        known = ", ".join(scenario.controllers)
+        raise ConfigError(f"no controller named {name!r} (scenario has: {known})", key="controllers")
+    plant = build_plant(scenario)
+    ctrl = build_controller(scenario, name)
+    log = simulate_scenario(scenario, plant, ctrl)
     metrics = compute_metrics(
         log,
         scale=scenario.task_object().scale,
