@@ -143,3 +143,33 @@ def test_a_closed_stdout_does_not_stop_the_run(tmp_path: Path) -> None:
     assert "Traceback" not in err and "BrokenPipe" not in err
     for name in ("paper-desired", "paper-actual", "mpc"):
         assert (tmp_path / "out" / "paper_nominal" / name / "metrics.json").is_file()
+
+
+def test_ctrl_c_while_the_command_imports_is_one_line_and_exit_130(tmp_path: Path) -> None:
+    """SIGINT in the import phase (numpy loaded, the command not started): no import traceback."""
+    import shutil
+
+    script = shutil.which("mpc-push")
+    if script is None:
+        pytest.skip("the mpc-push console script is not installed")
+    proc = subprocess.Popen(
+        [script, "run", str(CONFIG), "--out", str(tmp_path)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    maps = Path(f"/proc/{proc.pid}/maps")
+    deadline = time.monotonic() + 30
+    # numpy's extension is mapped only after mpc_push_cli/__init__ ran (mpc_push imports numpy)
+    while time.monotonic() < deadline and proc.poll() is None:
+        try:
+            if "_multiarray_umath" in maps.read_text():
+                break
+        except OSError:
+            pass
+        time.sleep(0.002)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130, err
+    assert "Traceback" not in err
+    assert len(err.strip().splitlines()) == 1, err
