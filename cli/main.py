@@ -66,6 +66,12 @@ def validate(files: Sequence[Path], overrides: Sequence[str]) -> None:
                 )
                 continue
             sc = load_scenario(path, overrides)
+            from mpc_push.experiments.runner import check_buildable
+
+            try:  # the rule run and compare apply: every controller accepts its model
+                check_buildable(sc, list(sc.controllers))
+            except MpcPushError as exc:
+                raise MpcPushError(f"{path}: {exc}") from None
         except MpcPushError as exc:
             errors.append(str(exc))
             click.echo(str(exc), err=True)
@@ -122,7 +128,7 @@ def run(file: Path, controllers: Sequence[str], out: Path, overrides: Sequence[s
     An existing OUT/<scenario>/<controller>/ is replaced whole.
     """
     from mpc_push.config.scenario import load_scenario
-    from mpc_push.experiments.runner import run_controller, write_run
+    from mpc_push.experiments.runner import check_buildable, run_controller, write_run
 
     sc = load_scenario(file, overrides)
     names = list(controllers) or list(sc.controllers)
@@ -131,6 +137,7 @@ def run(file: Path, controllers: Sequence[str], out: Path, overrides: Sequence[s
             raise UserError(
                 f"{file}: no controller named {name!r} (scenario has: {', '.join(sc.controllers)})"
             )
+    check_buildable(sc, names)  # a controller that refuses its model: before any run
     check_out(out)  # before any simulation
     results = []
     for name in names:
@@ -187,7 +194,7 @@ def compare(
     (as `run` does). See docs/outputs.md.
     """
     from mpc_push.config.scenario import load_scenario
-    from mpc_push.experiments.runner import run_controller
+    from mpc_push.experiments.runner import check_buildable, run_controller
     from mpc_push.reporting.compare import FigurePool, write_comparison
 
     wanted = [c.strip() for c in controllers.split(",") if c.strip()]
@@ -203,6 +210,7 @@ def compare(
                 f"{f}: no controller named {', '.join(map(repr, missing))} "
                 f"(scenario has: {', '.join(sc.controllers)})"
             )
+        check_buildable(sc, wanted or list(sc.controllers))  # before any run
     check_out(out)  # before any simulation
     t_all = time.perf_counter()
     failed_names: list[str] = []  # scenarios in which no controller finished

@@ -551,3 +551,15 @@ def test_no_message_line_quotes_a_huge_command_line_value(tmp_path: Path) -> Non
     res, _ = invoke(["run", NOMINAL, "--set", "description=[" + "a" * 100_000], tmp_path)
     assert res.exit_code == 2 and "--set description" in res.output
     assert max(len(line) for line in res.output.splitlines()) < 600
+
+
+@pytest.mark.parametrize("command", ["validate", "run", "compare"])
+def test_a_model_a_controller_refuses_is_one_error_before_any_run(command: str, tmp_path: Path) -> None:
+    """mo = 1e308 validates as a number but the MPC's QP refuses it: exit 2, nothing written."""
+    args = [command, str(ROOT / "configs" / "paper_nominal.yaml"), "--set", "model.params.mo=1e308"]
+    if command != "validate":
+        args += ["--out", str(tmp_path / "out")]
+    res = CliRunner().invoke(main, args)
+    assert res.exit_code == 2, res.output
+    assert "mo=1e+308" in res.output and "Traceback" not in res.output
+    assert not (tmp_path / "out").exists()  # not even the paper controllers' runs

@@ -6,6 +6,7 @@ pieces that know nothing of YAML.  No control logic lives here.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -134,6 +135,19 @@ def simulate_scenario(scenario: Scenario, plant: Plant, controller: Controller) 
         delay_steps=scenario.sensors.delay_steps,
         actuator_limit=scenario.plant.actuator_limit,
     )
+
+
+def check_buildable(scenario: Scenario, names: Sequence[str]) -> None:
+    """Build the plant and each named controller once and drop them, before any run.
+
+    Values that validate one by one can still make a controller refuse its
+    model (e.g. ``model.params.mo: 1e308`` gives the MPC a QP that OSQP
+    refuses): found here, that is one error before anything is simulated or
+    written, instead of after the other controllers' runs.
+    """
+    build_plant(scenario)
+    for name in names:
+        build_controller(scenario, name)
 
 
 def run_controller(scenario: Scenario, name: str) -> RunResult:
