@@ -297,15 +297,8 @@ class Controller(ABC):
             raise SimulationError(
                 f"{self.type} controller produced a non-finite command {u!r} at step {self._k}, t = {t:.6g} s"
             )
-        if finite:  # model-predicted contact forces one period ahead: NextForces in scalars
-            f = self._next_forces_flat
-            fe = self._pull_force() if self._estimating else 0.0
-            tau2f = tau2 + fe if fe != 0.0 else tau2  # x_f = x + [0, 0, 0, f] (_pull_force)
-            F1n = f[0] * xo + f[1] * vo + f[2] * tau1 + f[3] * tau2f + f[8] * u1 + f[9] * u2
-            F2n = f[4] * xo + f[5] * vo + f[6] * tau1 + f[7] * tau2f + f[10] * u1 + f[11] * u2
-            if fe != 0.0:
-                F2n -= fe
-            info["pull_demand"] = model.pull_demand(F1n, F2n)
+        if finite:
+            info["pull_demand"] = self._predicted_pull(xo, vo, tau1, tau2, u1, u2)
         else:
             info["pull_demand"] = math.nan
         tau = self._tau
@@ -374,6 +367,22 @@ class Controller(ABC):
         for _, u in self._history:
             x = Ad @ x + Bd @ u
         return float(x[0]), float(x[1])
+
+    def _predicted_pull(self, xo: float, vo: float, tau1: float, tau2: float, u1: float, u2: float) -> float:
+        """The pull the model predicts one period ahead for state ``x`` and move ``u`` [N] (``pull_demand``).
+
+        :class:`~mpc_push.core.model.NextForces` in scalars, with the force of
+        :meth:`_pull_force` while an estimator runs.  The one definition of the
+        logged ``pull_demand`` (the MPC's ``pull_demand_unprojected`` too).
+        """
+        f = self._next_forces_flat
+        fe = self._pull_force() if self._estimating else 0.0
+        tau2f = tau2 + fe if fe != 0.0 else tau2  # x_f = x + [0, 0, 0, f] (_pull_force)
+        F1n = f[0] * xo + f[1] * vo + f[2] * tau1 + f[3] * tau2f + f[8] * u1 + f[9] * u2
+        F2n = f[4] * xo + f[5] * vo + f[6] * tau1 + f[7] * tau2f + f[10] * u1 + f[11] * u2
+        if fe != 0.0:
+            F2n -= fe
+        return model.pull_demand(F1n, F2n)
 
     def _pull_force(self) -> float:
         """The constant force on the object [N] the logged ``pull_demand`` is predicted with.

@@ -45,7 +45,7 @@ from mpc_push.controllers.mpc.settings import MpcSettings
 from mpc_push.controllers.mpc.stats import RunStats
 from mpc_push.controllers.mpc.status import STATUS_NOT_SOLVED, Fallback
 from mpc_push.controllers.paper import PaperController, PaperSettings
-from mpc_push.core.model import Params, pull_demand
+from mpc_push.core.model import Params
 from mpc_push.core.task import Task
 
 # the kinds as plain ints on the per-step path (an IntEnum's arithmetic is slow)
@@ -205,13 +205,7 @@ class MpcBase(Controller, Generic[PlanT]):
         # the base class's pull_demand of the applied move, which step() copies (one prediction)
         self._same_move = applied is u
         if not self._same_move:
-            nf = self.next_forces
-            fe = self._pull_force() if self._estimating else 0.0  # as the base class (_pull_force)
-            if fe != 0.0:
-                x_step = x_step.copy()
-                x_step[3] += fe
-            F1n, F2n = (nf.Fx.dot(x_step) + nf.Fu.dot(u)).tolist()
-            info["pull_demand_unprojected"] = pull_demand(F1n, F2n - fe)
+            info["pull_demand_unprojected"] = self._predicted_pull(*x_step.tolist(), *u.tolist())
         return applied, info
 
     def _on_bad_measurement(self, t: float, measurement: Measurement) -> tuple[Array, dict[str, float]]:
