@@ -10,7 +10,7 @@ import sys
 import time
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import click
 from mpc_push_cli.common import UserError, check_out, check_out_file, user_errors
@@ -18,6 +18,9 @@ from mpc_push_cli.sweep import sweep
 
 from mpc_push.errors import MpcPushError
 from mpc_push.metrics.registry import RUN_SUMMARY, spec
+
+if TYPE_CHECKING:
+    from mpc_push.controllers.base import Controller
 
 #: Rows of ``run``'s summary table: key and label with unit, from the metric registry.
 SUMMARY_KEYS: tuple[tuple[str, str], ...] = tuple((key, spec(key).title) for key in RUN_SUMMARY)
@@ -137,11 +140,11 @@ def run(file: Path, controllers: Sequence[str], out: Path, overrides: Sequence[s
             raise UserError(
                 f"{file}: no controller named {name!r} (scenario has: {', '.join(sc.controllers)})"
             )
-    check_buildable(sc, names)  # a controller that refuses its model: before any run
+    built = check_buildable(sc, names)  # a controller that refuses its model: before any run
     check_out(out)  # before any simulation
     results = []
     for name in names:
-        res = run_controller(sc, name)
+        res = run_controller(sc, name, built.pop(name, None))
         path = write_run(res, out, {"scenario_file": str(file), "overrides": list(overrides)})
         results.append(res)
         if res.log.failure:
@@ -200,6 +203,7 @@ def compare(
     wanted = [c.strip() for c in controllers.split(",") if c.strip()]
     scenarios = [(f, load_scenario(f, overrides)) for f in files]  # all validated up front
     seen: dict[str, Path] = {}
+    built: dict[Path, dict[str, Controller]] = {}  # each controller built once, checked before any run
     for f, sc in scenarios:
         if sc.name in seen:
             raise UserError(f"{f}: scenario name {sc.name!r} is also used by {seen[sc.name]}")
@@ -210,7 +214,7 @@ def compare(
                 f"{f}: no controller named {', '.join(map(repr, missing))} "
                 f"(scenario has: {', '.join(sc.controllers)})"
             )
-        check_buildable(sc, wanted or list(sc.controllers))  # before any run
+        built[f] = check_buildable(sc, wanted or list(sc.controllers))  # before any run
     check_out(out)  # before any simulation
     t_all = time.perf_counter()
     failed_names: list[str] = []  # scenarios in which no controller finished
@@ -227,7 +231,7 @@ def compare(
                     click.echo(
                         f"[file {i}/{len(scenarios)}] {sc.name}: running {name} ({j}/{len(names)})", err=True
                     )
-                res = run_controller(sc, name)
+                res = run_controller(sc, name, built[f].pop(name, None))
                 if res.log.failure:
                     click.echo(f"{sc.name}/{name}: run failed: {res.log.failure}", err=True)
                 results.append(res)

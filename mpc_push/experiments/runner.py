@@ -137,31 +137,33 @@ def simulate_scenario(scenario: Scenario, plant: Plant, controller: Controller) 
     )
 
 
-def check_buildable(scenario: Scenario, names: Sequence[str]) -> None:
-    """Build the plant and each named controller once and drop them, before any run.
+def check_buildable(scenario: Scenario, names: Sequence[str]) -> dict[str, Controller]:
+    """Build the plant and each named controller before any run; return the controllers.
 
     Values that validate one by one can still make a controller refuse its
     model (e.g. ``model.params.mo: 1e308`` gives the MPC a QP that OSQP
     refuses): found here, that is one error before anything is simulated or
-    written, instead of after the other controllers' runs.
+    written, instead of after the other controllers' runs.  The controllers
+    are not used yet (``simulate`` resets them), so :func:`run_controller`
+    takes them instead of building each twice.
     """
     build_plant(scenario)
-    for name in names:
-        build_controller(scenario, name)
+    return {name: build_controller(scenario, name) for name in names}
 
 
-def run_controller(scenario: Scenario, name: str) -> RunResult:
+def run_controller(scenario: Scenario, name: str, controller: Controller | None = None) -> RunResult:
     """Run one controller of ``scenario`` on its plant; same seed, same noise for every controller.
 
     The plant gets the scenario's disturbances and actuator limit, the
     controller its delayed, noisy measurements; the controller is told
-    neither the disturbances nor the limit.
+    neither the disturbances nor the limit.  ``controller``: that controller
+    already built for ``scenario`` and not run yet (:func:`check_buildable`).
     """
     if name not in scenario.controllers:
         known = ", ".join(scenario.controllers)
         raise ConfigError(f"no controller named {name!r} (scenario has: {known})", key="controllers")
     plant = build_plant(scenario)
-    ctrl = build_controller(scenario, name)
+    ctrl = controller if controller is not None else build_controller(scenario, name)
     log = simulate_scenario(scenario, plant, ctrl)
     metrics = compute_metrics(
         log,
