@@ -569,12 +569,12 @@ CONTROLLER_METRICS: tuple[MetricPattern, ...] = (
     MetricPattern(
         rf"controller\.(?P<solver>[a-z0-9]+)_(?:run|solve)_time_us_{_STAT}",
         MetricSpec(
-            "controller.<solver>_run_time_us_<stat>",  # osqp_run_time_us_*, cvxpy_solve_time_us_*
+            "controller.<solver>_run_time_us_<stat>",  # osqp_/daqp_run_time_us_*, cvxpy_solve_time_us_*
             "{solver} solve time {stat}",
             "us",
             _L,
-            "{stat} over the run of the time per QP solve: OSQP's own run_time (osqp), the whole "
-            "Problem.solve call (cvxpy)",
+            "{stat} over the run of the time per QP solve: OSQP's own run_time (osqp), DAQP's own "
+            "solve_time (daqp), the whole Problem.solve call (cvxpy)",
             timing=True,
         ),
     ),

@@ -1,4 +1,4 @@
-"""MPC on OSQP with the push-only constraints hard (YAML ``type: mpc``; docs/design.md §3).
+"""MPC on OSQP (or DAQP) with the push-only constraints hard (YAML ``type: mpc``; docs/design.md §3).
 
 The controller composes one object per concept:
 
@@ -7,7 +7,8 @@ The controller composes one object per concept:
   rows); :mod:`.layout`: the scales and where each variable and row sits;
 * :mod:`.preview`: the reference preview and the bound table of a block of steps;
 * :mod:`.solver`: the OSQP session (update, solve, warm start, classification
-  by :mod:`.status`);
+  by :mod:`.status`); :mod:`.daqp_solver`: the same interface on DAQP, on the
+  condensed QP (``solver.backend: daqp``);
 * :mod:`.policy`: the step around the QP, shared with the cvxpy controller:
   the failure policy and its fallback chain, the first-move projection
   (:mod:`.projection`), the statistics (:mod:`.stats`).
@@ -48,6 +49,7 @@ from mpc_push.controllers.mpc.adaptive import (
     start_interval,
 )
 from mpc_push.controllers.mpc.adaptive_settings import adaptive_settings
+from mpc_push.controllers.mpc.daqp_solver import DaqpSession
 from mpc_push.controllers.mpc.policy import MpcBase
 from mpc_push.controllers.mpc.preview import Preview, ReferenceTable
 from mpc_push.controllers.mpc.problem import MpcProblem, QpSolution, SolutionReader
@@ -86,8 +88,8 @@ class MpcController(MpcBase[tuple[Array, Array]]):
         The QP.
     reference : ReferenceTable
         The bound table of the current block of control steps.
-    solver : OsqpSession
-        The OSQP problem and its warm-start state.
+    solver : OsqpSession or DaqpSession
+        The QP solver session (``solver.backend``) and its warm-start state.
     reader : SolutionReader
         Maps a scaled solution to natural units.
     adaptation : Adaptation or None
@@ -98,7 +100,7 @@ class MpcController(MpcBase[tuple[Array, Array]]):
 
     def __init__(self, params: Params, task: Task, dt: float, settings: MpcSettings | None = None) -> None:
         s = settings or MpcSettings()
-        super().__init__(params, task, dt, s, solve_time_key="osqp_run_time_us")
+        super().__init__(params, task, dt, s, solve_time_key=f"{s.solver.backend}_run_time_us")
         ad = adaptive_settings(s)
         self.adaptation: Adaptation | None = None
         if ad.enabled:
@@ -116,7 +118,9 @@ class MpcController(MpcBase[tuple[Array, Array]]):
         else:
             self.problem = MpcProblem(params, dt, s)
         self.reference = ReferenceTable(self.problem, task, steps=max(1000, 10 * s.horizon))
-        self.solver = OsqpSession(self.problem)
+        self.solver: OsqpSession | DaqpSession = (
+            DaqpSession(self.problem) if s.solver.backend == "daqp" else OsqpSession(self.problem)
+        )
         self.reader = SolutionReader.of(self.problem, GRIP_SLACK_REPORT)
         #: accepted plans not yet read into the statistics (read in blocks)
         self.plans = PlanBuffer(self.problem.layout.n, self.problem.rows.m, 2 * self.problem.N)

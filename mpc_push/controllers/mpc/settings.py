@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, model_validator
+from pydantic import BaseModel, ConfigDict, Field, ValidationInfo, field_validator, model_validator
 
 from mpc_push.controllers.mpc.adaptive_settings import AdaptiveSettings
 from mpc_push.estimation.settings import EstimatorSettings
@@ -85,9 +85,33 @@ class MpcConstraints(_Frozen):
     )
 
 
-class MpcSolverSettings(_Frozen):
-    """OSQP settings (tolerances are in the QP's scaled units, see MpcWeights)."""
+#: Keys of ``solver`` that are OSQP's own: refused with ``backend: daqp``.
+OSQP_ONLY_KEYS = (
+    "eps_abs",
+    "eps_rel",
+    "polish",
+    "rho",
+    "adaptive_rho",
+    "check_termination",
+    "accept_inaccurate",
+)
 
+
+class MpcSolverSettings(_Frozen):
+    """QP solver settings (tolerances are in the QP's scaled units, see MpcWeights).
+
+    ``backend`` picks the solver: ``osqp`` (the default; ADMM on the sparse QP,
+    :mod:`mpc_push.controllers.mpc.solver`) or ``daqp`` (a dual active-set
+    solver on the condensed dense QP, exact, hot-started from the previous
+    working set: :mod:`mpc_push.controllers.mpc.daqp_solver`).  With ``daqp``
+    the OSQP-only keys (:data:`OSQP_ONLY_KEYS`) are refused; ``max_iter`` is
+    its iteration limit (active-set changes), ``time_limit`` and
+    ``warm_start`` keep their meaning.
+    """
+
+    backend: Literal["osqp", "daqp"] = Field(
+        "osqp", description="QP solver: osqp (ADMM, sparse) or daqp (active set, condensed, exact)"
+    )
     eps_abs: PositiveFloat = Field(1e-3, description="absolute tolerance [scaled units]")
     eps_rel: NonNegativeFloat = Field(1e-3, description="relative tolerance [-]")
     max_iter: int = Field(200, ge=1, description="iteration limit per solve [-]")
@@ -104,6 +128,15 @@ class MpcSolverSettings(_Frozen):
     accept_inaccurate: bool = Field(
         True, description="apply a 'solved inaccurate' result (first move still projected)"
     )
+
+    @field_validator(*OSQP_ONLY_KEYS)
+    @classmethod
+    def _osqp_keys_with_osqp(cls, value: Any, info: ValidationInfo) -> Any:
+        # runs only on keys given (``backend`` is declared first, so it is in ``info.data``)
+        backend = info.data.get("backend", "osqp")
+        if backend != "osqp":
+            raise ValueError(f"OSQP's setting, not used by backend {backend}; remove it")
+        return value
 
 
 class MpcSettings(_Frozen):
@@ -131,7 +164,8 @@ class MpcSettings(_Frozen):
               mass_uncertainty: 0.0    # [kg] robust rows for m_o +- this; 0 = trust the model
               terminal: none           # none | rest (docs/mpc_guarantees.md)
             solver:
-              eps_abs: 1.0e-3          # scaled units
+              backend: osqp            # osqp | daqp (active set, condensed, exact)
+              eps_abs: 1.0e-3          # scaled units (osqp only, like the next five)
               eps_rel: 1.0e-3
               max_iter: 200
               polish: false
@@ -151,7 +185,9 @@ class MpcSettings(_Frozen):
     horizon: int = Field(20, ge=1, description="prediction horizon N [control steps]")
     weights: MpcWeights = Field(default_factory=MpcWeights, description="cost weights")
     constraints: MpcConstraints = Field(default_factory=MpcConstraints, description="hard constraints")
-    solver: MpcSolverSettings = Field(default_factory=MpcSolverSettings, description="OSQP settings")
+    solver: MpcSolverSettings = Field(
+        default_factory=MpcSolverSettings, description="QP solver (osqp or daqp) and its settings"
+    )
     plan_fresh_steps: int = Field(
         5,
         ge=0,

@@ -1,0 +1,430 @@
+"""The DAQP session of a run (``solver.backend: daqp``): the same QP, condensed, solved exactly.
+
+:class:`DaqpSession` has the interface of :class:`~.solver.OsqpSession`
+(``setup``, ``solve``, ``solve_raw``, ``update_matrices``, ``forget_checked``,
+``warm``), so the controller, the policy and the statistics do not know which
+backend runs.  It hands DAQP (a dual active-set solver for small dense QPs,
+``daqp`` on PyPI) the *condensed* form of :class:`~.problem.MpcProblem`.
+
+Condensing
+----------
+The QP in OSQP's form is ``min 1/2 z'Pz + q'z`` subject to ``l <= A z <= u``
+with ``z = [e~ | w~ | s~]``.  The dynamics rows (``dyn0``, ``dyn``) are
+equalities ``A_eq z = b`` with ``b = l_eq = u_eq``, and their block on the
+state errors, ``A_ee`` (``4N x 4N``, block lower-bidiagonal with identity
+blocks on the diagonal), is invertible.  So with ``y = [w~ | s~]``::
+
+    z = T y + S b,    T = [-A_ee^-1 A_ey ; I],    S = [A_ee^-1 ; 0]
+
+and the QP in ``y`` alone is
+
+    min 1/2 y'H y + f'y,    H = T'PT,    f = T'q + T'PS b
+    l_in - A_in S b  <=  A_in T y  <=  u_in - A_in S b
+
+(``A_in`` the other rows).  ``H`` and ``A_in T`` are fixed (set up once,
+factorised by DAQP once); per step only ``f`` and the bounds move, all
+linear in ``b`` and hence in the table row of the step and ``Mx x``.  The
+first is tabulated once per bound block (:meth:`DaqpSession._table`), the
+second is one ``(.. x 4)`` product per step.  The full ``z`` (which the
+reader, the plan statistics and the shifted-plan fallback read) is
+``e~ = -A_ee^-1 A_ey y + A_ee^-1 b``, also tabulated per block in its ``b``
+part.
+
+What differs from OSQP
+----------------------
+* The solution is exact (an active set, up to DAQP's ``primal_tol`` of
+  1e-6 in scaled units on the rows), where OSQP stops at ``eps_abs`` /
+  ``eps_rel`` (1e-3): first moves differ by what OSQP's tolerance allows.
+  ``tests/test_mpc_daqp.py`` checks both against each other at OSQP's
+  tight tolerances, and measures the gap at the defaults.
+* Warm start is DAQP's hot start: the previous solve's working set.  After a
+  failure, a fresh setup or with ``warm_start: false`` it starts cold (empty
+  working set), as OSQP restarts from zero error.
+* Duals: ``y`` holds DAQP's multipliers on the inequality rows (sign as
+  OSQP's: ``> 0`` on an active upper bound, ``< 0`` on an active lower
+  bound; what the grip-dual statistics read); on the dynamics rows the
+  per-step path leaves them 0 (nothing reads them) and :meth:`solve_raw`
+  computes them from stationarity.
+* A matrix update (the adaptive MPC) condenses afresh and sets DAQP up
+  again (new factorisation), keeping the working set: no refactorisation in
+  place as OSQP does, measured in ``benchmarks/bench_mpc.py``.
+* OSQP's own settings (``eps_abs``, ``eps_rel``, ``rho``, ``adaptive_rho``,
+  ``check_termination``, ``polish``) do not apply and are refused when set
+  (:class:`~.settings.MpcSolverSettings`); ``max_iter`` is DAQP's
+  ``iter_limit`` (active-set changes), ``time_limit`` its ``time_limit``.
+
+Status codes are mapped onto OSQP's (:data:`DAQP_STATUS`), so both backends
+count alike in the metrics.
+"""
+
+from __future__ import annotations
+
+import math
+from types import SimpleNamespace
+from typing import Any
+
+import numpy as np
+
+from mpc_push.controllers.base import Array
+from mpc_push.controllers.mpc.preview import BoundBlock
+from mpc_push.controllers.mpc.problem import MpcProblem
+from mpc_push.controllers.mpc.solver import (
+    _MAX_BOUND_SQ,
+    MAX_BOUND,
+    OSQP_INFTY,
+    OsqpMessages,
+    _model_text,
+    bounds_valid,
+)
+from mpc_push.controllers.mpc.stats import RunStats
+from mpc_push.controllers.mpc.status import (
+    _S,
+    SOLVED,
+    STATUS_INVALID_SOLUTION,
+    STATUS_SOLVER_ERROR,
+    valid_solution,
+)
+from mpc_push.errors import ParameterError
+
+#: DAQP's exit flags on the status codes (:mod:`.status`); any other flag is a solver error.
+DAQP_STATUS: dict[int, int] = {
+    1: SOLVED,  # optimal
+    -1: int(_S.OSQP_PRIMAL_INFEASIBLE),  # infeasible
+    -3: int(_S.OSQP_DUAL_INFEASIBLE),  # unbounded
+    -4: int(_S.OSQP_MAX_ITER_REACHED),  # iteration limit
+    -5: int(_S.OSQP_NON_CVX),  # non-convex
+    -7: int(_S.OSQP_TIME_LIMIT_REACHED),  # time limit
+}
+
+
+def import_daqp() -> Any:
+    """The ``daqp`` module, or a :class:`~mpc_push.errors.ParameterError` saying how to get it."""
+    try:
+        import daqp
+    except ImportError:  # pragma: no cover - daqp is a dependency; a broken install
+        raise ParameterError(
+            "solver.backend: daqp needs the 'daqp' package (pip install daqp); "
+            "use solver.backend: osqp without it"
+        ) from None
+    return daqp
+
+
+class Condensed:
+    """The condensed QP of a :class:`~.problem.MpcProblem` (see the module notes).
+
+    Attributes
+    ----------
+    eq, ineq : ndarray of int
+        The dynamics rows and the other rows of ``A``.
+    ne, ny : int
+        Number of state errors (``4N``) and of condensed variables (``3N``).
+    H : ndarray, shape (ny, ny)
+        ``T'PT``.
+    C : ndarray, shape (len(ineq), ny)
+        ``A_in T``.
+    f0 : ndarray, shape (ny,)
+        ``T'q``.
+    Tt : ndarray, shape (ny, n)
+        ``T'`` (a per-step ``q``: ``f = T'q + ...``).
+    Mb : ndarray, shape (ny + len(ineq), len(eq))
+        ``[T'PS ; A_in S]``: ``f`` and the bound shift of ``b``.
+    Ey : ndarray, shape (ne, ny)
+        ``-A_ee^-1 A_ey``.
+    Aee_inv : ndarray, shape (ne, len(eq))
+        ``A_ee^-1``.
+    """
+
+    def __init__(self, problem: MpcProblem) -> None:
+        rows, L = problem.rows, problem.layout
+        m, n = rows.m, L.n
+        eq = np.r_[np.arange(m)[rows.dyn0], np.arange(m)[rows.dyn]]
+        ineq = np.setdiff1d(np.arange(m), eq)
+        ne = L.e.stop - L.e.start
+        if L.e.start != 0 or len(eq) != ne:
+            raise RuntimeError("Condensed: the dynamics rows do not determine the state errors")  # a check
+        A = problem.A.toarray()
+        Pu = problem.P.toarray()
+        P = Pu + Pu.T - np.diag(np.diag(Pu))
+        Aee, Aey = A[eq, :ne], A[eq, ne:]
+        Aee_inv = np.linalg.solve(Aee, np.eye(ne))
+        Ey = -Aee_inv @ Aey
+        ny = n - ne
+        T = np.vstack([Ey, np.eye(ny)])
+        S = np.vstack([Aee_inv, np.zeros((ny, ne))])
+        H = T.T @ P @ T
+        self.H = 0.5 * (H + H.T)
+        Ain = A[ineq]
+        self.C = np.ascontiguousarray(Ain @ T)
+        self.f0 = T.T @ problem.q
+        self.Tt = np.ascontiguousarray(T.T)
+        self.Mb = np.vstack([T.T @ P @ S, Ain @ S])
+        self.Ey, self.Aee_inv = Ey, Aee_inv
+        self.eq, self.ineq, self.ne, self.ny = eq, ineq, ne, ny
+        self.P = P
+        self.A = A
+
+
+class DaqpSession:
+    """One DAQP workspace for the condensed QP, and what a step does with it.
+
+    The interface of :class:`~.solver.OsqpSession` (see the module notes for
+    what differs).
+
+    Parameters
+    ----------
+    problem : MpcProblem
+        The QP.
+
+    Attributes
+    ----------
+    prob : daqp.Model
+        The DAQP workspace.
+    warm : bool
+        Whether the last solve left a working set to start from.
+    messages : OsqpMessages
+        Kept for the interface (DAQP prints nothing).
+    """
+
+    __slots__ = (
+        "_Ex",
+        "_Gx",
+        "_accepted",
+        "_buf",
+        "_checked",
+        "_cold",
+        "_f",
+        "_g2",
+        "_lam",
+        "_lo",
+        "_hi",
+        "_sol",
+        "_tmp",
+        "_warm_start",
+        "_y",
+        "cond",
+        "messages",
+        "prob",
+        "problem",
+        "warm",
+    )
+
+    def __init__(self, problem: MpcProblem) -> None:
+        self.problem = problem
+        s = problem.settings.solver
+        self._warm_start = s.warm_start
+        self._accepted = frozenset((SOLVED,))
+        self.messages = OsqpMessages()
+        self._checked: tuple[BoundBlock | None, tuple[Array, Array] | None] = (None, None)
+        self.prob: Any = None
+        self.setup()
+
+    # -- setup ------------------------------------------------------------------
+    def setup(self) -> None:
+        """Condense and set DAQP up afresh (a new run, or after new matrices): a cold start.
+
+        Raises
+        ------
+        ParameterError
+            If the QP's data are not finite or DAQP refuses the setup.
+        """
+        self._setup(None)
+
+    def _setup(self, sense: np.ndarray | None) -> None:
+        qp = self.problem
+        for name, vals in (("P", qp.P.data), ("A", qp.A.data), ("q", qp.q)):
+            big = float(np.abs(vals).max()) if vals.size else 0.0
+            if not big < MAX_BOUND:  # NaN compares False
+                raise ParameterError(
+                    f"mpc: the QP's {name} has non-finite or huge entries (max |.| {big:.3g}) "
+                    f"on the model {_model_text(qp)}: check the model parameters"
+                )
+        daqp = import_daqp()
+        c = self.cond = Condensed(qp)
+        ni, ny = len(c.ineq), c.ny
+        rows = qp.rows
+        # the state part of the x0 rows: Mx x on dyn0 (the first entries of b) and, with a rate
+        # limit, on the rate0 rows (inequalities: both of their bounds move)
+        n_x0 = rows.x0.stop - rows.x0.start
+        G = np.zeros((ny + 2 * ni, n_x0))
+        nd = rows.dyn0.stop - rows.dyn0.start
+        Mb = c.Mb[:, :nd]  # dyn0 are the first rows of eq
+        G[:ny, :nd] = Mb[:ny]
+        G[ny : ny + ni, :nd] = -Mb[ny:]
+        G[ny + ni :, :nd] = -Mb[ny:]
+        pos = {int(r): j for j, r in enumerate(c.ineq)}
+        for k, r in enumerate(range(rows.rate0.start, rows.rate0.stop)):
+            G[ny + pos[r], nd + k] = 1.0
+            G[ny + ni + pos[r], nd + k] = 1.0
+        self._Gx = G @ qp.Mx
+        self._Ex = c.Aee_inv[:, :nd] @ qp.Mx[:nd]
+        self._buf = np.zeros(ny + 2 * ni)  # [f | bu | bl] of the step
+        self._tmp = np.zeros(ny + 2 * ni)
+        self._f = self._buf[:ny]
+        self._hi = self._buf[ny : ny + ni]
+        self._lo = self._buf[ny + ni :]
+        self._g2 = np.searchsorted(c.ineq, np.arange(qp.rows.m)[rows.grip2])
+        self._sol = np.zeros(qp.layout.n)
+        self._y = np.zeros(rows.m)
+        self._lam = np.zeros(ni)
+        self._cold = np.zeros(ni, dtype=np.int32)
+        s = qp.settings.solver
+        model = daqp.Model()
+        model.settings = {"iter_limit": int(s.max_iter), "time_limit": float(s.time_limit)}
+        lo = np.full(ni, -OSQP_INFTY)
+        hi = np.full(ni, OSQP_INFTY)
+        args = (c.H, c.f0.copy(), c.C, hi, lo) if sense is None else (c.H, c.f0.copy(), c.C, hi, lo, sense)
+        try:
+            flag, _ = model.setup(*args)
+        except (ValueError, RuntimeError, TypeError) as exc:
+            raise ParameterError(
+                f"mpc: DAQP could not set up the QP on the model {_model_text(qp)} ({exc}): "
+                "check the model parameters"
+            ) from None
+        if flag < 0:
+            raise ParameterError(
+                f"mpc: DAQP could not set up the QP on the model {_model_text(qp)} "
+                f"(exit flag {flag}): check the model parameters"
+            )
+        self.prob = model
+        self._checked = (None, None)
+        self.warm = sense is not None
+
+    def forget_checked(self) -> None:
+        """The current bound block changed in place (the adaptive MPC): tabulate it again."""
+        self._checked = (None, None)
+
+    def update_matrices(self, Px: Array | None, Ax: Array) -> int:
+        """New values of ``P`` and ``A`` (already in :attr:`problem`): condense and set up again.
+
+        The working set of the last solve is kept as the start.  Returns 0, or
+        -1 if DAQP refused (the caller then calls :meth:`setup`).  The values
+        are checked as :meth:`~.solver.OsqpSession.update_matrices` does.
+        """
+        qp = self.problem
+        for name, vals, M in (("Px", Px, qp.P), ("Ax", Ax, qp.A)):
+            if vals is None:
+                continue
+            if vals.shape != (M.nnz,) or not np.all(np.isfinite(vals)):
+                raise ParameterError(
+                    f"update_matrices: {name} must hold {M.nnz} finite values, got shape {vals.shape}"
+                )
+        lam = self._lam
+        sense = ((lam != 0.0) * 1 + (lam < 0.0) * 2).astype(np.int32) if self.warm else None
+        try:
+            self._setup(sense)
+        except ParameterError:
+            return -1
+        return 0
+
+    # -- per block ----------------------------------------------------------------
+    def _table(self, block: BoundBlock) -> tuple[Array, Array] | None:
+        """``block``'s ``[f | bu | bl]`` and ``A_ee^-1 b`` per step (None: invalid data).
+
+        The reference parts, without ``Mx x``; built and validated once per
+        block (:func:`~.solver.bounds_valid`).
+        """
+        checked, table = self._checked
+        if checked is not block:
+            table = None
+            if bounds_valid(block.lower, block.upper):
+                c = self.cond
+                lo = np.clip(block.lower, -OSQP_INFTY, OSQP_INFTY)
+                hi = np.clip(block.upper, -OSQP_INFTY, OSQP_INFTY)
+                b = lo[:, c.eq]
+                r = b @ c.Mb.T
+                tab = np.hstack(
+                    [c.f0[None, :] + r[:, : c.ny], hi[:, c.ineq] - r[:, c.ny :], lo[:, c.ineq] - r[:, c.ny :]]
+                )
+                table = (tab, b @ c.Aee_inv.T)
+            self._checked = (block, table)
+        return table
+
+    # -- per step ------------------------------------------------------------------
+    def solve(
+        self,
+        block: BoundBlock,
+        i: int,
+        x: Array,
+        stats: RunStats,
+        force: float = 0.0,
+        q: Array | None = None,
+    ) -> tuple[int, Array | None, Array | None]:
+        """Solve step ``i`` of ``block`` at the model state ``x`` (as :meth:`~.solver.OsqpSession.solve`)."""
+        checked, table = self._checked
+        if checked is not block:
+            table = self._table(block)
+        if table is None:
+            return self._failed(stats)
+        tmp = self._tmp
+        np.dot(self._Gx, x, out=tmp)
+        if not tmp.dot(tmp) < _MAX_BOUND_SQ:  # NaN compares False
+            return self._failed(stats)
+        tab, etab = table
+        np.add(tab[i], tmp, out=self._buf)
+        if force != 0.0:
+            if not abs(force) < MAX_BOUND:
+                return self._failed(stats)
+            g2 = self._g2
+            self._lo[g2] -= force / self.problem.scales.slack
+        if q is not None:
+            if not q.dot(q) < _MAX_BOUND_SQ:
+                return self._failed(stats)
+            self._f += self.cond.Tt @ (q - self.problem.q)
+        model = self.prob
+        try:
+            if not self.warm or not self._warm_start:
+                model.update(f=self._f, bupper=self._hi, blower=self._lo, sense=self._cold)
+            else:
+                model.update(f=self._f, bupper=self._hi, blower=self._lo)
+            yv, _, flag, info = model.solve()
+        except (ValueError, RuntimeError):
+            return self._failed(stats)
+        status = DAQP_STATUS.get(int(flag), STATUS_SOLVER_ERROR)
+        ok = status == SOLVED
+        if ok:
+            c = self.cond
+            sol, y = self._sol, self._y
+            ne = c.ne
+            sol[ne:] = yv
+            e = sol[:ne]
+            np.dot(c.Ey, yv, out=e)
+            e += etab[i]
+            e += self._Ex @ x
+            lam = info["lam"]
+            self._lam = lam
+            y[c.ineq] = lam
+            if not valid_solution(sol, y):
+                status, ok = STATUS_INVALID_SOLUTION, False
+        stats.record_solve(info["solve_time"], info["iterations"], status)
+        self.warm = ok
+        return (status, self._sol, self._y) if ok else (status, None, None)
+
+    def _failed(self, stats: RunStats) -> tuple[int, None, None]:
+        stats.count_status(STATUS_SOLVER_ERROR)
+        self.warm = False
+        return STATUS_SOLVER_ERROR, None, None
+
+    def solve_raw(
+        self, block: BoundBlock, i: int, x: Array, force: float = 0.0, q: Array | None = None
+    ) -> Any:
+        """Solve step ``i`` of ``block`` at ``x`` once, nothing counted; the dynamics duals filled in.
+
+        Returns a namespace like osqp-python's result: ``x``, ``y`` (copies)
+        and ``info`` with ``status_val``, ``iter``, ``run_time``.
+        """
+        stats = RunStats(1.0, "daqp_run_time_us")
+        status, sol, y = self.solve(block, i, x, stats, force, q)
+        it = stats.iterations[-1] if len(stats.iterations) else 0
+        rt = stats.solve_us[-1] * 1e-6 if len(stats.solve_us) else math.nan
+        if sol is None or y is None:
+            n, m = self.problem.layout.n, self.problem.rows.m
+            sol, y = np.full(n, math.nan), np.full(m, math.nan)
+        else:
+            sol, y = sol.copy(), y.copy()
+            c = self.cond
+            # stationarity P z + q' + A'y = 0 on the state errors: A_ee' y_eq = -(P z + q' + A_in' y_in)_e
+            qq = self.problem.q if q is None else q
+            g = c.P @ sol + qq + c.A[c.ineq].T @ y[c.ineq]
+            y[c.eq] = np.linalg.solve(c.A[c.eq][:, : c.ne].T, -g[: c.ne])
+        info = SimpleNamespace(status_val=status, iter=int(it), run_time=rt)
+        return SimpleNamespace(x=sol, y=y, info=info)
