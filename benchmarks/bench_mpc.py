@@ -106,13 +106,22 @@ def summary(a) -> dict[str, float]:
     }
 
 
-def closed_loop(ctrl, steps: int, time_compute: bool = True) -> dict[str, list]:
+#: the hard loop's plant and sensors (the headline sweep's conditions, configs/sweeps/mass_mismatch.yaml):
+#: the object weighs 2 kg where the controllers believe 1 kg, measured with noise
+HARD_PLANT = Params(mo=2.0)
+HARD_NOISE = (1e-4, 1e-3)  # m, m/s
+
+
+def closed_loop(ctrl, steps: int, time_compute: bool = True, hard: bool = False) -> dict[str, list]:
     """Run ``ctrl`` on the in-contact x-model; time ``step`` (and ``_compute`` if ``time_compute``).
 
     The ``_compute`` timer runs inside the step and adds its own cost to it: the step rows of
-    the table come from loops without it (``time_compute=False``).
+    the table come from loops without it (``time_compute=False``).  ``hard``: the plant's
+    object is :data:`HARD_PLANT`'s and the measurements carry :data:`HARD_NOISE` (seeded).
     """
-    Ad, Bd = model.discrete_x_model(P, DT)
+    plant = HARD_PLANT if hard else P
+    rng = np.random.default_rng(0)
+    Ad, Bd = model.discrete_x_model(plant, DT)
     ref = TASK.reference(0.0)
     x0, v0 = float(ref.x) + DX, float(ref.v) + DV
     tau0 = model.rest_actuator_forces(x0, v0, P)
@@ -134,7 +143,11 @@ def closed_loop(ctrl, steps: int, time_compute: bool = True) -> dict[str, list]:
     try:
         for k in range(steps):
             t = k * DT
-            meas = Measurement(x[0], x[1])
+            if hard:
+                nx, nv = rng.standard_normal(2)
+                meas = Measurement(x[0] + HARD_NOISE[0] * nx, x[1] + HARD_NOISE[1] * nv)
+            else:
+                meas = Measurement(x[0], x[1])
             states.append((t, x.copy()))
             c0 = cpu()
             t0 = wall()
@@ -234,6 +247,11 @@ def main(argv: list[str] | None = None) -> int:
     ctrls = {f"mpc_N{N}": mpc(horizon=N) for N in (10, 20, 50)}
     ctrls["mpc_N20_public"] = public_api(mpc(horizon=20))
     ctrls["mpc_N20_est"] = mpc(horizon=20, estimator={"noise": NOISE})
+    ctrls["mpc_N20_daqp"] = mpc(horizon=20, solver={"backend": "daqp"})
+    ctrls["mpc_N50_daqp"] = mpc(horizon=50, solver={"backend": "daqp"})
+    ctrls["mpc_N20_daqp_est"] = mpc(horizon=20, solver={"backend": "daqp"}, estimator={"noise": NOISE})
+    ctrls["mpc_N20_hard"] = mpc(horizon=20)
+    ctrls["mpc_N20_daqp_hard"] = mpc(horizon=20, solver={"backend": "daqp"})
     ctrls["paper"] = PaperController(P, TASK, DT)
     est_ctrl = ctrls["mpc_N20_est"]
     est_ctrl.reset(0.0, Measurement(0.0, 0.0), [0.0, 0.0])  # builds its estimator
@@ -250,13 +268,16 @@ def main(argv: list[str] | None = None) -> int:
         for name, c in ctrls.items():
             est_us: list[float] = []
             part_us: dict[str, list[float]] = {k: [] for k in est_parts}
-            run = closed_loop(c, args.steps, time_compute=False)  # the step rows: nothing inside timed
+            hard = name.endswith("_hard")
+            run = closed_loop(
+                c, args.steps, time_compute=False, hard=hard
+            )  # the step rows: nothing timed inside
             m = c.metrics()
             if c is est_ctrl:  # the estimator's update (and its parts) timed apart, in the second loop
                 c.estimator.update = timed_call(est_update, est_us)
                 for key, (obj, attr) in est_parts.items():
                     setattr(obj, attr, timed_call(getattr(obj, attr), part_us[key]))
-            timed_run = closed_loop(c, args.steps)  # the same loop again, its _compute timed
+            timed_run = closed_loop(c, args.steps, hard=hard)  # the same loop again, its _compute timed
             if c is est_ctrl:
                 del c.estimator.update
                 for obj, attr in est_parts.values():
@@ -270,7 +291,9 @@ def main(argv: list[str] | None = None) -> int:
                 rec["estimator_update"] = summary(est_us)
                 rec.update({key: summary(v) for key, v in part_us.items()})
             if name != "paper":
-                rec["osqp"] = {q: m[f"osqp_run_time_us_{q}"] for q in ("p50", "p90", "p99", "max")}
+                backend = c.settings.solver.backend
+                # "osqp": the solver's own time under the key earlier runs (--before) used
+                rec["osqp"] = {q: m[f"{backend}_run_time_us_{q}"] for q in ("p50", "p90", "p99", "max")}
                 rec["iterations"] = {"p50": m["iterations_p50"], "max": m["iterations_max"]}
                 rec["fallbacks"] = m["fallback_total"]
                 rec["pull_demand_max_N"] = m["pull_demand_max_N"]
@@ -395,10 +418,11 @@ def main(argv: list[str] | None = None) -> int:
         "cvxpy_clarabel_over_mpc_N20_step": cvx["cvxpy_clarabel"]["p50"] / n20["step"]["p50"],
         "cvxpy_osqp_over_mpc_N20_step": cvx["cvxpy_osqp"]["p50"] / n20["step"]["p50"],
     }
-    for name in ("mpc_N10", "mpc_N50", "mpc_N20_public", "mpc_N20_est"):
+    mpc_rows = [k for k in table if k != "paper"]
+    for name in mpc_rows:
         ratios[f"{name}_step_over_paper_step"] = table[name]["step"]["p50"] / base
-    for name in ("mpc_N10", "mpc_N20", "mpc_N50", "mpc_N20_public", "mpc_N20_est"):
-        ratios[f"{name}_step_over_osqp_run_time"] = table[name]["step"]["p50"] / table[name]["osqp"]["p50"]
+        ratios[f"{name}_step_over_solver_run_time"] = table[name]["step"]["p50"] / table[name]["osqp"]["p50"]
+    d20 = table["mpc_N20_daqp"]
     targets = {
         "median_le_50us_at_N20": n20["step"]["p50"] <= TARGET_MEDIAN_US,
         "p99_le_300us_at_N20": n20["step"]["p99"] <= TARGET_P99_US,
@@ -409,6 +433,10 @@ def main(argv: list[str] | None = None) -> int:
         "issue15_p99_le_80us_at_N20": n20["step"]["p99"] <= GOAL_P99_US,
         "issue15_estimator_median_le_30us_at_N20": table["mpc_N20_est"]["step"]["p50"] <= GOAL_EST_MEDIAN_US,
         "issue15_paper_step_le_4us": base <= GOAL_PAPER_US,
+        "issue15_daqp_median_le_25us_at_N20": d20["step"]["p50"] <= GOAL_MEDIAN_US,
+        "issue15_daqp_p99_le_80us_at_N20": d20["step"]["p99"] <= GOAL_P99_US,
+        "issue15_daqp_estimator_median_le_30us_at_N20": table["mpc_N20_daqp_est"]["step"]["p50"]
+        <= GOAL_EST_MEDIAN_US,
     }
     env = environment(load_before, time.perf_counter() - started, args)
     doc = {
@@ -476,6 +504,10 @@ BEFORE_AFTER_ROWS = (
     ("mpc_N20", "MPC N=20"),
     ("mpc_N50", "MPC N=50"),
     ("mpc_N20_est", "MPC N=20, estimator on"),
+    ("mpc_N20_daqp", "MPC N=20, backend daqp"),
+    ("mpc_N20_daqp_est", "MPC N=20, backend daqp, estimator on"),
+    ("mpc_N20_hard", "MPC N=20, hard loop"),
+    ("mpc_N20_daqp_hard", "MPC N=20, backend daqp, hard loop"),
 )
 
 
@@ -490,7 +522,7 @@ def before_after(doc: dict) -> list[str]:
         f"{env['loadavg_before'][0]:.2f} -> {env['loadavg_after'][0]:.2f})",
         "",
         "| step of | before median µs | after median µs | before p99 µs | after p99 µs "
-        "| before / paper step | after / paper step | before / OSQP run_time | after / OSQP run_time |",
+        "| before / paper step | after / paper step | before / solver time | after / solver time |",
         "|---|---:|---:|---:|---:|---:|---:|---:|---:|",
     ]
     for key, label in BEFORE_AFTER_ROWS:
@@ -523,7 +555,7 @@ def markdown(doc: dict) -> str:
         "machine adds; the medians of both agree when the machine is quiet).",
         "",
         "| what | median µs | p90 µs | p99 µs | max µs | best rep median µs | best rep p99 µs "
-        "| median / paper step | median / OSQP run_time |",
+        "| median / paper step | median / solver time |",
         "|---|---:|---:|---:|---:|---:|---:|---:|---:|",
     ]
 
@@ -543,12 +575,19 @@ def markdown(doc: dict) -> str:
         ("mpc_N50", "MPC N=50"),
         ("mpc_N20_public", "MPC N=20 via osqp-python's public update/solve (before issue 15)"),
         ("mpc_N20_est", "MPC N=20 on the Kalman estimate (estimator: on)"),
+        ("mpc_N20_daqp", "MPC N=20, backend daqp"),
+        ("mpc_N50_daqp", "MPC N=50, backend daqp"),
+        ("mpc_N20_daqp_est", "MPC N=20, backend daqp, estimator on"),
+        ("mpc_N20_hard", "MPC N=20, hard loop (2 kg object, noise)"),
+        ("mpc_N20_daqp_hard", "MPC N=20, backend daqp, hard loop (2 kg object, noise)"),
     ):
+        if k not in t:
+            continue
         o = t[k]["osqp"]
         row(f"{what}, step (whole Controller.step)", t[k]["step"], o)
         row(f"{what}, step, CPU time (no preemption)", t[k]["step_cpu"], o)
         row(f"{what}, compute (update+solve+map to u)", t[k]["compute"], o)
-        row(f"{what}, OSQP info.run_time", o, o)
+        row(f"{what}, the solver's own time (OSQP info.run_time / DAQP solve_time)", o, o)
         if "estimator_update" in t[k]:
             row(f"{what}, of it Estimator.update", t[k]["estimator_update"], o)
             row(f"{what}, of that the Kalman filter step", t[k]["estimator_filter"], o)
@@ -579,10 +618,11 @@ def markdown(doc: dict) -> str:
         "Targets at N = 20: "
         + ", ".join(f"{k}: {'yes' if v else 'NO'}" for k, v in doc["targets_met"].items()),
         "",
-        "Iterations (median / max over the run): "
+        "Iterations (median / max over the run; OSQP: ADMM iterations, DAQP: active-set changes): "
         + ", ".join(
-            f"N={N}: {t[f'mpc_N{N}']['iterations']['p50']:.0f} / {t[f'mpc_N{N}']['iterations']['max']:.0f}"
-            for N in (10, 20, 50)
+            f"{k}: {t[k]['iterations']['p50']:.0f} / {t[k]['iterations']['max']:.0f}"
+            for k in t
+            if k != "paper"
         )
         + "; fallbacks: "
         + ", ".join(f"N={N}: {t[f'mpc_N{N}']['fallbacks']:.0f}" for N in (10, 20, 50))

@@ -162,3 +162,20 @@ def test_osqp_only_keys_are_refused_with_daqp_naming_file_and_line(tmp_path: Pat
         load_scenario(path)
     text = str(info.value)
     assert f"bad.yaml:{line}" in text and key in text and "daqp" in text
+
+
+def test_a_rejected_daqp_solution_leaves_the_kept_plan_as_it_was(monkeypatch) -> None:
+    """The shifted-plan fallback reads the last accepted plan: a later rejected solve must not touch it."""
+    from mpc_push.controllers.mpc import daqp_solver
+
+    ctrl = MpcController(P, TASK, DT, MpcSettings.model_validate({"solver": {"backend": "daqp"}}))
+    ref = TASK.reference(0.0)
+    tau0 = model.rest_actuator_forces(float(ref.x), float(ref.v), P)
+    ctrl.reset(0.0, Measurement(float(ref.x), float(ref.v)), tau0)
+    ctrl.step(0.0, Measurement(float(ref.x), float(ref.v)))
+    kept = ctrl.memory.plan[0].copy()
+    monkeypatch.setattr(daqp_solver, "valid_solution", lambda sol, y: False)
+    cmd = ctrl.step(DT, Measurement(float(ref.x) + 0.01, float(ref.v)))
+    assert cmd.info["fallback_kind"] == 1.0  # the shifted plan
+    np.testing.assert_array_equal(ctrl.memory.plan[0], kept)
+    assert ctrl.metrics()["status_invalid_solution"] == 1

@@ -156,6 +156,12 @@ class Condensed:
         Ain = A[ineq]
         self.C = np.ascontiguousarray(Ain @ T)
         self.f0 = T.T @ problem.q
+        # without rate rows the inequality rows are one contiguous block: a slice (a view) then
+        self.ineq_index: slice | np.ndarray = (
+            slice(int(ineq[0]), int(ineq[-1]) + 1)
+            if np.array_equal(ineq, np.arange(ineq[0], ineq[-1] + 1))
+            else ineq
+        )
         self.Tt = np.ascontiguousarray(T.T)
         self.Mb = np.vstack([T.T @ P @ S, Ain @ S])
         self.Ey, self.Aee_inv = Ey, Aee_inv
@@ -192,12 +198,14 @@ class DaqpSession:
         "_buf",
         "_checked",
         "_cold",
+        "_ex",
         "_f",
         "_g2",
         "_lam",
         "_lo",
         "_hi",
         "_sol",
+        "_spare",
         "_tmp",
         "_warm_start",
         "_y",
@@ -263,7 +271,9 @@ class DaqpSession:
         self._hi = self._buf[ny : ny + ni]
         self._lo = self._buf[ny + ni :]
         self._g2 = np.searchsorted(c.ineq, np.arange(qp.rows.m)[rows.grip2])
-        self._sol = np.zeros(qp.layout.n)
+        self._sol = np.zeros(qp.layout.n)  # the last accepted solution
+        self._spare = np.zeros(qp.layout.n)  # where the next one is written
+        self._ex = np.zeros(c.ne)
         self._y = np.zeros(rows.m)
         self._lam = np.zeros(ni)
         self._cold = np.zeros(ni, dtype=np.int32)
@@ -382,18 +392,24 @@ class DaqpSession:
         status = DAQP_STATUS.get(int(flag), STATUS_SOLVER_ERROR)
         ok = status == SOLVED
         if ok:
+            # written into the spare buffer, swapped in when accepted: the plan the controller keeps
+            # (the last accepted one, for the shifted-plan fallback) is never overwritten by a
+            # solve that is not accepted
             c = self.cond
-            sol, y = self._sol, self._y
+            sol, y = self._spare, self._y
             ne = c.ne
             sol[ne:] = yv
             e = sol[:ne]
             np.dot(c.Ey, yv, out=e)
             e += etab[i]
-            e += self._Ex @ x
+            np.dot(self._Ex, x, out=self._ex)
+            e += self._ex
             lam = info["lam"]
-            self._lam = lam
-            y[c.ineq] = lam
-            if not valid_solution(sol, y):
+            y[c.ineq_index] = lam
+            if valid_solution(sol, y):
+                self._lam = lam
+                self._spare, self._sol = self._sol, sol
+            else:
                 status, ok = STATUS_INVALID_SOLUTION, False
         stats.record_solve(info["solve_time"], info["iterations"], status)
         self.warm = ok
