@@ -21,6 +21,13 @@ def _early_exit(signum: int, _frame: object) -> None:
 # Only as the command itself (the console script, ``python -m mpc_push``): a program that
 # imports the package, a test runner or a worker that ignores SIGINT, keeps its handlers.
 if os.path.basename(sys.argv[0] if sys.argv else "") in ("mpc-push", "__main__.py"):
+    # One BLAS thread, as in the sweep workers (mpc_push/experiments/executors.py), unless the
+    # user set otherwise: every matrix here is small (at most a few hundred rows), so threads only
+    # add their synchronisation, which on a busy machine costs milliseconds per call (measured: a
+    # run of the DAQP adaptive MPC in mass_error_adaptive.yaml 2.2 s with OpenBLAS threads, 0.74 s
+    # without, load ~2.5 on 2 cores). Set before numpy is imported.
+    for _name in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+        os.environ.setdefault(_name, "1")
     if signal.getsignal(signal.SIGINT) is signal.default_int_handler:
         signal.signal(signal.SIGINT, _early_exit)
     if signal.getsignal(signal.SIGTERM) is signal.SIG_DFL:
