@@ -80,3 +80,19 @@ controllers:
                                    # moving F1 target cost ADMM iterations (at 200, 2.4 % of the steps
                                    # of the noisy grid fell back to the shifted plan; at 1000 none)
     estimator: {identification: {mass_prior_std: 1.0}}
+  # The same adaptive MPC on the DAQP backend (solver.backend: daqp; the QP condensed and solved
+  # exactly by a hot-started active set, mpc_push/controllers/mpc/daqp_solver.py): the steps that
+  # cost OSQP tens of ADMM iterations here are one or two active-set changes.
+  mpc-adaptive-daqp:
+    type: mpc
+    weights: {position: 1.0e6, velocity: 7.5e3, acceleration: 18.75, force: 1.0, input: [1.5625e-2, 4.0e-4]}
+    adaptive:
+      mass: true
+      mass_update_fraction: 0.005
+      mass_update_stds: 1.0
+      robust: true
+      robust_grip: 0.5
+      disturbance: filter
+      force_objective: least_squeeze
+    solver: {backend: daqp, max_iter: 1000}
+    estimator: {identification: {mass_prior_std: 1.0}}

@@ -60,7 +60,7 @@ CONTROLLER_TYPES: tuple[ControllerType, ...] = (
         MpcSettings,
         "mpc_push.controllers.mpc.controller",
         "MpcController",
-        "MPC on the decoupled model, OSQP, push-only constraints hard",
+        "MPC on the decoupled model, push-only constraints hard; QP by OSQP (or DAQP: solver.backend)",
     ),
     ControllerType(
         "mpc-cvxpy",
