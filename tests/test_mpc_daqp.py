@@ -179,3 +179,28 @@ def test_a_rejected_daqp_solution_leaves_the_kept_plan_as_it_was(monkeypatch) ->
     assert cmd.info["fallback_kind"] == 1.0  # the shifted plan
     np.testing.assert_array_equal(ctrl.memory.plan[0], kept)
     assert ctrl.metrics()["status_invalid_solution"] == 1
+
+
+def shipped_mpcs() -> list[tuple[Path, str]]:
+    out = []
+    for config in sorted((ROOT / "configs").glob("*.yaml")):
+        sc = load_scenario(config)
+        if sc.plant.type != "rigid":
+            continue
+        out += [(config, name) for name, s in sc.controllers.items() if getattr(s, "type", None) == "mpc"]
+    return out
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("config,name", shipped_mpcs(), ids=lambda v: getattr(v, "stem", v))
+def test_every_shipped_mpc_on_daqp_behaves_as_on_osqp(config: Path, name: str, shipped_run) -> None:
+    """Same outcome on every shipped rigid-plant scenario: contact kept or lost alike, no new fallback,
+    the same tracking to what OSQP's tolerance allows."""
+    a = dict(shipped_run(config, name).metrics)
+    sc = load_scenario(config, [f"controllers.{name}.solver.backend=daqp"])
+    b = dict(run_controller(sc, name).metrics)
+    assert (b["separation_time"] > 0.0) == (a["separation_time"] > 0.0)
+    assert b["separation_time"] == pytest.approx(a["separation_time"], abs=0.01)
+    assert b["fallback_share"] <= a["fallback_share"]
+    assert b["max_pull_demand"] <= a["max_pull_demand"] + 1e-9
+    assert b["rms_position_error"] == pytest.approx(a["rms_position_error"], rel=0.02, abs=1e-6)
