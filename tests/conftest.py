@@ -8,14 +8,23 @@ simulation.
 
 from __future__ import annotations
 
-import dataclasses
-from collections.abc import Callable
-from pathlib import Path
+import os
 
-import pytest
+# One BLAS thread, as the CLI and the sweep workers use (cli/__init__.py): the tests' matrices are
+# small and two xdist workers with OpenBLAS threads each oversubscribe two cores (measured on a busy
+# 2-core machine: tests/test_mpc_adaptive.py + tests/test_estimation.py 26.6 s -> 16.7 s). Before
+# numpy is imported; a value the user set is kept.
+for _name in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_name, "1")
 
-from mpc_push.config.scenario import load_scenario
-from mpc_push.experiments.runner import RunResult, run_controller
+import dataclasses  # noqa: E402
+from collections.abc import Callable  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+import pytest  # noqa: E402
+
+from mpc_push.config.scenario import load_scenario  # noqa: E402
+from mpc_push.experiments.runner import RunResult, run_controller  # noqa: E402
 
 ShippedRun = Callable[[Path, str], RunResult]
 
