@@ -25,7 +25,9 @@ if os.path.basename(sys.argv[0] if sys.argv else "") in ("mpc-push", "__main__.p
     # user set otherwise: every matrix here is small (at most a few hundred rows), so threads only
     # add their synchronisation, which on a busy machine costs milliseconds per call (measured: a
     # run of the DAQP adaptive MPC in mass_error_adaptive.yaml 2.2 s with OpenBLAS threads, 0.74 s
-    # without, load ~2.5 on 2 cores). Set before numpy is imported.
+    # without, load ~2.5 on 2 cores). Set before numpy is imported by the console script; under
+    # ``python -m mpc_push`` the package (and numpy) is imported first, so there it takes effect only
+    # in the processes the command starts (sweep workers set it themselves).
     for _name in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
         os.environ.setdefault(_name, "1")
     if signal.getsignal(signal.SIGINT) is signal.default_int_handler:
