@@ -204,3 +204,34 @@ def test_every_shipped_mpc_on_daqp_behaves_as_on_osqp(config: Path, name: str, s
     assert b["fallback_share"] <= a["fallback_share"]
     assert b["max_pull_demand"] <= a["max_pull_demand"] + 1e-9
     assert b["rms_position_error"] == pytest.approx(a["rms_position_error"], rel=0.02, abs=1e-6)
+
+
+def test_an_iteration_limit_is_not_repeated_on_every_step() -> None:
+    """A cold start of a long horizon needs more active-set changes than the default limit: the
+    working set the limit left is kept, so the next steps go on from it and solve."""
+    settings = MpcSettings.model_validate(
+        {"horizon": 50, "constraints": {"tau_max": 30.0}, "solver": {"backend": "daqp"}}
+    )
+    ctrl = MpcController(P, TASK, DT, settings)
+    ctrl.reset(0.0, Measurement(0.0, 0.0), np.zeros(2))
+    kinds = [ctrl.step(k * DT, Measurement(0.0, 0.0)).info["fallback"] for k in range(20)]
+    m = ctrl.metrics()
+    assert m["status_max_iter_reached"] >= 1  # the case this is about: the first cold start
+    assert m["status_solved"] >= 15 and kinds[-5:] == [0.0] * 5
+
+
+def test_daqp_settings_written_out_read_back() -> None:
+    """The resolved scenario spells every key out, OSQP's at their defaults: it must read back."""
+    from mpc_push.config.scenario import parse_scenario
+
+    sc = load_scenario(ROOT / "configs" / "mass_error_adaptive.yaml")
+    assert sc.controllers["mpc-adaptive-daqp"].solver.backend == "daqp"
+    again = parse_scenario(sc.to_yaml())
+    assert again == sc
+
+
+def test_cvxpy_mpc_refuses_the_daqp_backend() -> None:
+    from mpc_push.controllers.mpc.settings import MpcCvxpySettings
+
+    with pytest.raises(ValueError, match="type mpc-cvxpy always solves with Clarabel"):
+        MpcCvxpySettings.model_validate({"type": "mpc-cvxpy", "solver": {"backend": "daqp"}})

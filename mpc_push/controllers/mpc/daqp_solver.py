@@ -36,20 +36,28 @@ What differs from OSQP
   1e-6 in scaled units on the rows), where OSQP stops at ``eps_abs`` /
   ``eps_rel`` (1e-3): first moves differ by what OSQP's tolerance allows.
   ``tests/test_mpc_daqp.py`` checks both against each other at OSQP's
-  tight tolerances, and measures the gap at the defaults.
-* Warm start is DAQP's hot start: the previous solve's working set.  After a
+  tight tolerances, and the closed loops of every shipped scenario.
+* Warm start is DAQP's hot start: the previous solve's working set, also
+  after an iteration or time limit (that working set is progress: starting
+  cold again would hit the same limit on every step, e.g. a cold start at
+  N = 150 needs more than the default ``max_iter`` of 200).  After any other
   failure, a fresh setup or with ``warm_start: false`` it starts cold (empty
   working set), as OSQP restarts from zero error.
 * Duals: ``y`` holds DAQP's multipliers on the inequality rows (sign as
   OSQP's: ``> 0`` on an active upper bound, ``< 0`` on an active lower
   bound; what the grip-dual statistics read); on the dynamics rows the
   per-step path leaves them 0 (nothing reads them) and :meth:`solve_raw`
-  computes them from stationarity.
-* A matrix update (the adaptive MPC) condenses afresh and sets DAQP up
-  again (new factorisation), keeping the working set: no refactorisation in
-  place as OSQP does, measured in ``benchmarks/bench_mpc.py``.
+  computes them from stationarity.  Where the active rows are dependent
+  (the robust mass rows can be) the multipliers are not unique: DAQP's are
+  valid ones but need not be OSQP's, so the ``grip_dual_*`` metrics may
+  differ between the backends there.
+* A matrix update (the adaptive MPC) condenses afresh in numpy and sets
+  DAQP up again (new factorisation), keeping the working set: slower than
+  OSQP's refactorisation in place (the run's ``adaptive_update_us_*``
+  metrics say by how much; it happens a few times a run).
 * OSQP's own settings (``eps_abs``, ``eps_rel``, ``rho``, ``adaptive_rho``,
-  ``check_termination``, ``polish``) do not apply and are refused when set
+  ``check_termination``, ``polish``, ``accept_inaccurate``) do not apply and
+  are refused when set to other than their defaults
   (:class:`~.settings.MpcSolverSettings`); ``max_iter`` is DAQP's
   ``iter_limit`` (active-set changes), ``time_limit`` its ``time_limit``.
 
@@ -95,6 +103,10 @@ DAQP_STATUS: dict[int, int] = {
     -5: int(_S.OSQP_NON_CVX),  # non-convex
     -7: int(_S.OSQP_TIME_LIMIT_REACHED),  # time limit
 }
+
+
+#: The statuses after which the next solve starts from DAQP's working set as it is.
+_KEEP_WORKING_SET = frozenset((int(_S.OSQP_MAX_ITER_REACHED), int(_S.OSQP_TIME_LIMIT_REACHED)))
 
 
 def import_daqp() -> Any:
@@ -412,7 +424,9 @@ class DaqpSession:
             else:
                 status, ok = STATUS_INVALID_SOLUTION, False
         stats.record_solve(info["solve_time"], info["iterations"], status)
-        self.warm = ok
+        # an iteration or time limit leaves a working set that is progress, not garbage: the next
+        # solve goes on from it (a cold restart would hit the same limit again, step after step)
+        self.warm = ok or status in _KEEP_WORKING_SET
         return (status, self._sol, self._y) if ok else (status, None, None)
 
     def _failed(self, stats: RunStats) -> tuple[int, None, None]:

@@ -104,8 +104,11 @@ class MpcSolverSettings(_Frozen):
     :mod:`mpc_push.controllers.mpc.solver`) or ``daqp`` (a dual active-set
     solver on the condensed dense QP, exact, hot-started from the previous
     working set: :mod:`mpc_push.controllers.mpc.daqp_solver`).  With ``daqp``
-    the OSQP-only keys (:data:`OSQP_ONLY_KEYS`) are refused; ``max_iter`` is
-    its iteration limit (active-set changes), ``time_limit`` and
+    the OSQP-only keys (:data:`OSQP_ONLY_KEYS`) are refused when set to
+    anything but their default (the resolved scenario a run writes spells
+    every key out, with the defaults, and must read back); ``max_iter`` is its
+    iteration limit (active-set changes: a cold start needs a few per horizon
+    step with active rows, so raise it for long horizons), ``time_limit`` and
     ``warm_start`` keep their meaning.
     """
 
@@ -132,9 +135,11 @@ class MpcSolverSettings(_Frozen):
     @field_validator(*OSQP_ONLY_KEYS)
     @classmethod
     def _osqp_keys_with_osqp(cls, value: Any, info: ValidationInfo) -> Any:
-        # runs only on keys given (``backend`` is declared first, so it is in ``info.data``)
+        # runs only on keys given (``backend`` is declared first, so it is in ``info.data``);
+        # a key at its default is what a written-out scenario holds: accepted
         backend = info.data.get("backend", "osqp")
-        if backend != "osqp":
+        name = info.field_name
+        if backend != "osqp" and name is not None and value != cls.model_fields[name].default:
             raise ValueError(f"OSQP's setting, not used by backend {backend}; remove it")
         return value
 
@@ -165,7 +170,8 @@ class MpcSettings(_Frozen):
               terminal: none           # none | rest (docs/mpc_guarantees.md)
             solver:
               backend: osqp            # osqp | daqp (active set, condensed, exact)
-              eps_abs: 1.0e-3          # scaled units (osqp only, like the next five)
+              eps_abs: 1.0e-3          # scaled units (osqp only, as eps_rel, polish, rho,
+                                       # adaptive_rho, check_termination, accept_inaccurate)
               eps_rel: 1.0e-3
               max_iter: 200
               polish: false
@@ -246,9 +252,19 @@ class MpcCvxpySettings(MpcSettings):
     The same QP written readably in cvxpy and solved by Clarabel each step
     (:mod:`mpc_push.controllers.mpc.cvxpy_reference`): slow, for prototyping
     a change to the QP.  Of ``solver``, only ``accept_inaccurate`` applies;
-    the other keys are OSQP's and are ignored.
+    the other keys are OSQP's and are ignored; ``backend`` must stay ``osqp``
+    (the solver here is Clarabel, whatever it says).
     """
 
     type: Literal["mpc-cvxpy"] = Field(  # type: ignore[assignment]
         "mpc-cvxpy", description="controller kind: the MPC's QP in cvxpy (slow, readable)"
     )
+
+    @field_validator("solver")
+    @classmethod
+    def _no_backend(cls, value: MpcSolverSettings) -> MpcSolverSettings:
+        if value.backend != "osqp":
+            raise ValueError(
+                f"backend: {value.backend} is for type mpc; type mpc-cvxpy always solves with Clarabel"
+            )
+        return value
