@@ -72,6 +72,7 @@ from types import SimpleNamespace
 from typing import Any
 
 import numpy as np
+import scipy.linalg
 
 from mpc_push.controllers.base import Array
 from mpc_push.controllers.mpc.preview import BoundBlock
@@ -154,16 +155,22 @@ class Condensed:
         ne = L.e.stop - L.e.start
         if L.e.start != 0 or len(eq) != ne:
             raise RuntimeError("Condensed: the dynamics rows do not determine the state errors")  # a check
-        A = problem.A.toarray()
+        A = problem.A.toarray()  # 140 x 140 at N = 20: dense products beat scipy.sparse's overheads
         Pu = problem.P.toarray()
-        P = Pu + Pu.T - np.diag(np.diag(Pu))
-        Aee, Aey = A[eq, :ne], A[eq, ne:]
-        Aee_inv = np.linalg.solve(Aee, np.eye(ne))
-        Ey = -Aee_inv @ Aey
+        P = Pu + Pu.T
+        P[np.diag_indices_from(P)] = np.diag(Pu)
+        Aeq = A[eq]
+        # A_ee is lower triangular (e~_{k+1} - A~ e~_k - ...: each row's last state-error entry is
+        # its own e~ with coefficient 1): a triangular solve
+        Aee = Aeq[:, :ne]
+        if np.any(np.triu(Aee, 1)) or not np.all(np.diag(Aee)):
+            raise RuntimeError("Condensed: the dynamics block is not lower triangular")  # a check
+        Aee_inv = scipy.linalg.solve_triangular(Aee, np.eye(ne), lower=True, check_finite=False)
+        Ey = -Aee_inv @ Aeq[:, ne:]
         ny = n - ne
         T = np.vstack([Ey, np.eye(ny)])
-        S = np.vstack([Aee_inv, np.zeros((ny, ne))])
-        H = T.T @ P @ T
+        PT = P @ T
+        H = T.T @ PT
         self.H = 0.5 * (H + H.T)
         Ain = A[ineq]
         self.C = np.ascontiguousarray(Ain @ T)
@@ -175,10 +182,11 @@ class Condensed:
             else ineq
         )
         self.Tt = np.ascontiguousarray(T.T)
-        self.Mb = np.vstack([T.T @ P @ S, Ain @ S])
+        # S = [A_ee^-1 ; 0]: T'PS = (PT)'S and A_in S use the state-error columns only
+        self.Mb = np.vstack([PT[:ne].T @ Aee_inv, Ain[:, :ne] @ Aee_inv])
         self.Ey, self.Aee_inv = Ey, Aee_inv
         self.eq, self.ineq, self.ne, self.ny = eq, ineq, ne, ny
-        self.P = P
+        self.P = P  # symmetric (for solve_raw's stationarity)
         self.A = A
 
 
