@@ -34,13 +34,13 @@ from abc import ABC, abstractmethod
 from collections import deque
 from dataclasses import dataclass, field
 from math import isfinite
-from typing import TYPE_CHECKING, ClassVar
+from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from mpc_push.core import model
-from mpc_push.core.model import Params
+from mpc_push.core.model import Params, pull_demand
 from mpc_push.core.task import Task
 from mpc_push.errors import ParameterError, SimulationError
 
@@ -73,6 +73,17 @@ class Measurement:
     F1: float = math.nan
     F2: float = math.nan
 
+    @classmethod
+    def of(cls, x_o: float, v_o: float, F1: float = math.nan, F2: float = math.nan) -> Measurement:
+        """The measurement of these values, built without the dataclass's per-field ``__setattr__``.
+
+        Frozen like one made by the constructor, and equal to it; no check of
+        the values (the closed loop's per-step constructor).
+        """
+        m = _new(cls)
+        m.__dict__.update(x_o=x_o, v_o=v_o, F1=F1, F2=F2)
+        return m
+
 
 @dataclass(frozen=True)
 class Command:
@@ -91,6 +102,29 @@ class Command:
     tau: Array
     u: Array
     info: dict[str, float] = field(default_factory=dict)
+
+    @classmethod
+    def of(cls, tau: Array, u: Array, info: dict[str, float]) -> Command:
+        """The command of these values, built without the dataclass's per-field ``__setattr__``.
+
+        Frozen like one made by the constructor, and equal to it; no check of
+        the values (:meth:`Controller.step`'s per-step constructor).
+        """
+        cmd = _new(cls)
+        d = cmd.__dict__
+        d["tau"] = tau
+        d["u"] = u
+        d["info"] = info
+        return cmd
+
+
+_new = object.__new__
+_empty = np.empty
+
+
+def _defined_in(cls: type, name: str) -> type:
+    """The class of ``cls``'s MRO whose body defines ``name``."""
+    return next(k for k in cls.__mro__ if name in k.__dict__)
 
 
 @dataclass(frozen=True, slots=True)
@@ -121,9 +155,25 @@ class NextForces:
 
 
 class Controller(ABC):
-    """Base class of every controller; subclasses implement :meth:`_compute`."""
+    """Base class of every controller; subclasses implement :meth:`_compute`.
+
+    A subclass whose law works on floats may also implement
+    :meth:`_compute_floats` (the paper controller does); :meth:`step` then
+    calls that for a finite state, unless a subclass below it overrides
+    :meth:`_compute` or ``_compute`` is replaced on the instance.
+    """
 
     type: ClassVar[str]
+    #: :meth:`step` calls :meth:`_compute_floats` instead of :meth:`_compute` (set per class)
+    _on_floats: ClassVar[bool] = False
+
+    def __init_subclass__(cls, **kwargs: Any) -> None:
+        super().__init_subclass__(**kwargs)
+        # The float law stands in for _compute only where it is defined at or below the
+        # _compute in force: a subclass that overrides _compute alone gets its _compute.
+        # (the MRO, not issubclass: ABCMeta has not registered cls yet while this runs)
+        floats, compute = _defined_in(cls, "_compute_floats"), _defined_in(cls, "_compute")
+        cls._on_floats = floats is not Controller and compute in floats.__mro__
 
     def __init__(self, params: Params, task: Task, dt: float) -> None:
         if not (dt > 0.0 and math.isfinite(dt)):
@@ -268,11 +318,12 @@ class Controller(ABC):
         tau1, tau2 = self._tau.tolist()
         est = self.estimator
         if est is None:
-            xo, vo = measurement.x_o, measurement.v_o
+            # floats, whatever number type the caller measured in (numpy scalars cost per operation)
+            xo, vo = float(measurement.x_o), float(measurement.v_o)
             finite = isfinite(xo) and isfinite(vo)
             if finite and self._delay:
                 xo, vo = self._predict_delayed(xo, vo)
-                measurement = Measurement(xo, vo, measurement.F1, measurement.F2)
+                measurement = Measurement.of(xo, vo, measurement.F1, measurement.F2)
         else:
             if self._estimating:
                 if self._k:
@@ -285,14 +336,19 @@ class Controller(ABC):
             if e is not None and finite:
                 xo, vo = e.x_o, e.v_o
                 measurement = e.measurement()
-        if finite:
-            x = np.array((xo, vo, tau1, tau2))
-            u, info = self._compute(t, x, measurement)
+        if finite and self._on_floats and "_compute" not in self.__dict__:  # (not wrapped on the instance)
+            u1, u2, info = self._compute_floats(t, xo, vo, tau1, tau2, measurement)
+            u = _empty(2)  # np.array((u1, u2)), a little faster
+            u[0] = u1
+            u[1] = u2
         else:
-            u, info = self._on_bad_measurement(t, measurement)
-        if type(u) is not np.ndarray or u.dtype != np.float64:  # the laws' own arrays pass as they are
-            u = np.asarray(u, dtype=float)
-        u1, u2 = u.tolist() if u.shape == (2,) else (math.nan, math.nan)
+            if finite:
+                u, info = self._compute(t, np.array((xo, vo, tau1, tau2)), measurement)
+            else:
+                u, info = self._on_bad_measurement(t, measurement)
+            if type(u) is not np.ndarray or u.dtype != np.float64:  # the laws' own arrays pass as they are
+                u = np.asarray(u, dtype=float)
+            u1, u2 = u.tolist() if u.shape == (2,) else (math.nan, math.nan)
         if not (isfinite(u1) and isfinite(u2)):
             raise SimulationError(
                 f"{self.type} controller produced a non-finite command {u!r} at step {self._k}, t = {t:.6g} s"
@@ -303,12 +359,14 @@ class Controller(ABC):
             info["pull_demand"] = math.nan
         tau = self._tau
         dt = self.dt
-        self._tau = np.array((tau1 + u1 * dt, tau2 + u2 * dt))
+        self._tau = tau_next = _empty(2)
+        tau_next[0] = tau1 + u1 * dt
+        tau_next[1] = tau2 + u2 * dt
         self._u_prev = u
         self._k += 1
         if self._delay:
             self._history.append((tau, u))
-        return Command(tau, u, info)
+        return Command.of(tau, u, info)
 
     def model_params_now(self) -> Params:
         """The parameters believed now: :attr:`params` with ``m_o`` the identified mass.
@@ -375,14 +433,15 @@ class Controller(ABC):
         :meth:`_pull_force` while an estimator runs.  The one definition of the
         logged ``pull_demand`` (the MPC's ``pull_demand_unprojected`` too).
         """
-        f = self._next_forces_flat
-        fe = self._pull_force() if self._estimating else 0.0
-        tau2f = tau2 + fe if fe != 0.0 else tau2  # x_f = x + [0, 0, 0, f] (_pull_force)
-        F1n = f[0] * xo + f[1] * vo + f[2] * tau1 + f[3] * tau2f + f[8] * u1 + f[9] * u2
-        F2n = f[4] * xo + f[5] * vo + f[6] * tau1 + f[7] * tau2f + f[10] * u1 + f[11] * u2
-        if fe != 0.0:
-            F2n -= fe
-        return model.pull_demand(F1n, F2n)
+        a0, a1, a2, a3, b0, b1, b2, b3, c0, c1, d0, d1 = self._next_forces_flat
+        if self._estimating and (fe := self._pull_force()) != 0.0:
+            tau2 += fe  # x_f = x + [0, 0, 0, f] (_pull_force)
+            F1n = a0 * xo + a1 * vo + a2 * tau1 + a3 * tau2 + c0 * u1 + c1 * u2
+            F2n = b0 * xo + b1 * vo + b2 * tau1 + b3 * tau2 + d0 * u1 + d1 * u2
+            return pull_demand(F1n, F2n - fe)
+        F1n = a0 * xo + a1 * vo + a2 * tau1 + a3 * tau2 + c0 * u1 + c1 * u2
+        F2n = b0 * xo + b1 * vo + b2 * tau1 + b3 * tau2 + d0 * u1 + d1 * u2
+        return pull_demand(F1n, F2n)
 
     def _pull_force(self) -> float:
         """The constant force on the object [N] the logged ``pull_demand`` is predicted with.
@@ -413,6 +472,17 @@ class Controller(ABC):
     @abstractmethod
     def _compute(self, t: float, x: Array, measurement: Measurement) -> tuple[Array, dict[str, float]]:
         """Return ``(u, info)`` for the model state ``x = [x_o, v_o, tau1, tau2]``."""
+
+    def _compute_floats(
+        self, t: float, xo: float, vo: float, tau1: float, tau2: float, measurement: Measurement
+    ) -> tuple[float, float, dict[str, float]]:
+        """Optional: :meth:`_compute` on the floats of ``x``, returning ``(u1, u2, info)``.
+
+        A subclass whose law works on floats defines it (the same law as its
+        :meth:`_compute`); :meth:`step` then calls it for a finite state, so
+        no state array is built and no returned array checked.
+        """
+        raise NotImplementedError
 
     def _on_bad_measurement(self, t: float, measurement: Measurement) -> tuple[Array, dict[str, float]]:
         raise SimulationError(

@@ -72,6 +72,8 @@ from mpc_push.core.task import Task
 from mpc_push.estimation.settings import EstimatorSettings
 
 NegativeFloat = Annotated[float, Field(lt=0.0, allow_inf_nan=False)]
+#: The ``acceleration`` argument of :meth:`PaperController.law` that means "the model's".
+_NO_ACCELERATION = (math.nan, math.nan)
 
 
 class PaperSettings(BaseModel):
@@ -193,9 +195,17 @@ class PaperController(Controller):
 
     def __init__(self, params: Params, task: Task, dt: float, settings: PaperSettings | None = None) -> None:
         super().__init__(params, task, dt)
-        self.settings = settings or PaperSettings()
-        self._k0, self._k1, self._k2 = motion_gains(self.settings.motion_poles)
-        self._kf = -self.settings.force_pole
+        self.settings = s = settings or PaperSettings()
+        self._k0, self._k1, self._k2 = motion_gains(s.motion_poles)
+        self._kf = -s.force_pole
+        # the frozen settings' switches and the task's samplers, looked up once for the law
+        self._desired = s.planner == "desired"
+        self._feedforward = s.feedforward
+        self._measured_force = s.force_feedback == "measured"
+        self._reference_at = task.trajectory.sampler()  # Task.reference_at, its constants taken once
+        self._force_reference_at = task.force_reference_at
+        # Task.force_reference_at of a task without a schedule, looked up once
+        self._constant_force = None if task.schedule else task.force_reference_at(0.0)
         self.set_delay_compensation(self.settings.delay_compensation)
         #: the measured acceleration (``acceleration: measured``; None with the model's)
         self.sampled_acceleration: SampledAcceleration | None = None
@@ -238,42 +248,64 @@ class PaperController(Controller):
             ``F1_d`` (the planner's force [N]), ``F_I_d`` [N], and the
             decoupled inputs ``v1`` [m/s^3], ``v2`` [N/s].
         """
-        s = self.settings
+        x1, x2, x3, x4 = x.tolist()
+        u1, u2, info = self._law(t, x1, x2, x3, x4, measurement, acceleration)
+        return np.array((u1, u2)), info
+
+    def _law(
+        self,
+        t: float,
+        x1: float,
+        x2: float,
+        x3: float,
+        x4: float,
+        measurement: Measurement,
+        acceleration: tuple[float, float],
+    ) -> tuple[float, float, dict[str, float]]:
+        """:meth:`law` on the floats of ``x``: ``(u1, u2, info)``."""
         mo = self.model_in_use.mo
         # z = T* x and u = K x + beta v in plain floats (4x4 numpy products cost more than the law)
-        x1, x2, x3, x4 = x.tolist()
         T = self._T_flat
         z1 = T[0] * x1 + T[1] * x2 + T[2] * x3 + T[3] * x4
         z2 = T[4] * x1 + T[5] * x2 + T[6] * x3 + T[7] * x4
         z3 = T[8] * x1 + T[9] * x2 + T[10] * x3 + T[11] * x4
         z4 = T[12] * x1 + T[13] * x2 + T[14] * x3 + T[15] * x4
-        xd, vd, ad, jd = self.task.reference_at(t)
-        FId, dFId = self.task.force_reference_at(t)
+        xd, vd, ad, jd = self._reference_at(t)
+        constant = self._constant_force
+        FId, dFId = constant if constant is not None else self._force_reference_at(t)
 
         v1 = jd + self._k2 * (ad - z3) + self._k1 * (vd - z2) + self._k0 * (xd - z1)
-        if s.planner == "desired":
-            plan = plan_F1(ad, jd, FId, dFId, mo, self.dt)
+        if self._desired:
+            F1_d, dF1_d = plan_F1(ad, jd, FId, dFId, mo, self.dt)
         else:  # the measured acceleration where given, else the model state's z3 and its commanded rate v1
             a, rate = acceleration
             a = z3 if math.isnan(a) else a
-            plan = plan_F1(a, v1 if math.isnan(rate) else rate, FId, dFId, mo, self.dt)
+            F1_d, dF1_d = plan_F1(a, v1 if math.isnan(rate) else rate, FId, dFId, mo, self.dt)
         F1 = z4
-        if s.force_feedback == "measured" and math.isfinite(measurement.F1):
-            F1 = measurement.F1
-        v2 = (plan.dF1_d if s.feedforward else 0.0) + self._kf * (plan.F1_d - F1)
+        if self._measured_force and math.isfinite(measurement.F1):
+            F1 = float(measurement.F1)
+        v2 = (dF1_d if self._feedforward else 0.0) + self._kf * (F1_d - F1)
         K, B = self._K_flat, self._beta_flat
         u1 = (K[0] * x1 + K[1] * x2 + K[2] * x3 + K[3] * x4) + (B[0] * v1 + B[1] * v2)
         u2 = (K[4] * x1 + K[5] * x2 + K[6] * x3 + K[7] * x4) + (B[2] * v1 + B[3] * v2)
-        return np.array((u1, u2)), {"F1_d": plan.F1_d, "F_I_d": FId, "v1": v1, "v2": v2}
+        return u1, u2, {"F1_d": F1_d, "F_I_d": FId, "v1": v1, "v2": v2}
 
     def _compute(self, t: float, x: Array, measurement: Measurement) -> tuple[Array, dict[str, float]]:
-        mo = self.mass_to_adopt(t)  # None without an estimator that identifies the mass
-        if mo is not None:
-            self.adopt_mass(t, mo)
+        xo, vo, tau1, tau2 = x.tolist()
+        u1, u2, info = self._compute_floats(t, xo, vo, tau1, tau2, measurement)
+        return np.array((u1, u2)), info
+
+    def _compute_floats(
+        self, t: float, xo: float, vo: float, tau1: float, tau2: float, measurement: Measurement
+    ) -> tuple[float, float, dict[str, float]]:
+        """This step's law on floats: adopt an identified mass if due, sample the acceleration, _law."""
+        if self.estimator is not None:
+            mo = self.mass_to_adopt(t)  # None without an identified mass to adopt
+            if mo is not None:
+                self.adopt_mass(t, mo)
         sampled = self.sampled_acceleration
-        if sampled is None:
-            return self.law(t, x, measurement)
-        return self.law(t, x, measurement, sampled.update(float(x[1])))
+        acceleration = _NO_ACCELERATION if sampled is None else sampled.update(vo)
+        return self._law(t, xo, vo, tau1, tau2, measurement, acceleration)
 
     def _reset(self, t0: float, measurement: Measurement) -> None:
         if self.sampled_acceleration is not None:

@@ -52,14 +52,19 @@ def plan_F1(a: float, jerk: float, F_I_d: float, dF_I_d: float, mo: float, dt: f
     rounding-level ``a`` would pick the branch), and equals ``m_o jerk [a > 0]``
     away from it.
     """
-    F1_d = 0.5 * mo * (a + abs(a)) + F_I_d
+    push = a + abs(a)
+    F1_d = 0.5 * mo * push + F_I_d
     if dt > 0.0:
         a_next = a + jerk * dt
-        dF1_d = 0.5 * mo * ((a_next + abs(a_next)) - (a + abs(a))) / dt + dF_I_d
+        dF1_d = 0.5 * mo * ((a_next + abs(a_next)) - push) / dt + dF_I_d
     else:
         pushing = a > 0.0 or (a == 0.0 and jerk > 0.0)
         dF1_d = (mo * jerk if pushing else 0.0) + dF_I_d
-    return ForcePlan(F1_d, dF1_d)
+    return _new_plan(ForcePlan, (F1_d, dF1_d))
+
+
+#: ``ForcePlan(F1_d, dF1_d)`` without the Python-level ``__new__`` of a NamedTuple (the same tuple).
+_new_plan = tuple.__new__
 
 
 def planned_F2(a: float, F1_d: float, mo: float) -> float:

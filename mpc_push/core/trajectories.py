@@ -8,6 +8,8 @@ arrays of times and returns a :class:`Reference`.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
+from functools import partial
 from typing import Annotated, Literal, NamedTuple, Union
 
 import numpy as np
@@ -24,6 +26,10 @@ class Reference(NamedTuple):
     v: NDArray[np.float64]
     a: NDArray[np.float64]
     j: NDArray[np.float64]
+
+
+#: ``t -> (x_d, v_d, a_d, j_d)`` as floats (:meth:`SineTrajectory.sampler`).
+Sampler = Callable[[float], tuple[float, float, float, float]]
 
 
 class _Strict(BaseModel):
@@ -49,11 +55,18 @@ class SineTrajectory(_Strict):
 
     def sample_at(self, t: float) -> tuple[float, float, float, float]:
         """:meth:`sample` at one time, as plain floats (the controllers' fast path)."""
+        return self.sampler()(t)
+
+    def sampler(self) -> Sampler:
+        """:meth:`sample_at` as a function with the constants taken once (for many samples).
+
+        The same floats as :meth:`sample`: its products are evaluated left to
+        right, so their constant heads (``A w``, ``-A w w``, ``-A w^3``) can be
+        taken first.  The trajectory is frozen, so the function stays right.
+        """
         w = 2.0 * math.pi * self.frequency
-        s = math.sin(w * t + self.phase)
-        c = math.cos(w * t + self.phase)
         A = self.amplitude
-        return self.offset + A * s, A * w * c, -A * w * w * s, -A * w**3 * c
+        return partial(_sine_at, w, self.phase, self.offset, A, A * w, -A * w * w, -A * w**3)
 
     @property
     def scale(self) -> float:
@@ -89,19 +102,40 @@ class MinJerkTrajectory(_Strict):
 
     def sample_at(self, t: float) -> tuple[float, float, float, float]:
         """:meth:`sample` at one time, as plain floats (the controllers' fast path)."""
+        return self.sampler()(t)
+
+    def sampler(self) -> Sampler:
+        """:meth:`sample_at` as a function with the constants (``d / T``, ``d / T^2``, ``d / T^3``)
+        taken once, for many samples; the trajectory is frozen, so the function stays right."""
         T = self.duration
-        tau = t - self.t_start
-        s = min(max(tau / T, 0.0), 1.0)
         d = self.goal - self.start
-        x = self.start + d * (10 * s**3 - 15 * s**4 + 6 * s**5)
-        v = d / T * (30 * s**2 - 60 * s**3 + 30 * s**4)
-        a = d / T**2 * (60 * s - 180 * s**2 + 120 * s**3)
-        j = d / T**3 * (60 - 360 * s + 360 * s**2) if 0.0 < tau < T else 0.0
-        return x, v, a, j
+        return partial(_min_jerk_at, T, self.t_start, self.start, d, d / T, d / T**2, d / T**3)
 
     @property
     def scale(self) -> float:
         return abs(self.goal - self.start)
+
+
+def _sine_at(
+    w: float, phase: float, offset: float, A: float, Aw: float, mAww: float, mAw3: float, t: float
+) -> tuple[float, float, float, float]:
+    """:meth:`SineTrajectory.sample_at` with its constants given (:meth:`SineTrajectory.sampler`)."""
+    s = math.sin(w * t + phase)
+    c = math.cos(w * t + phase)
+    return offset + A * s, Aw * c, mAww * s, mAw3 * c
+
+
+def _min_jerk_at(
+    T: float, t_start: float, start: float, d: float, dT: float, dT2: float, dT3: float, t: float
+) -> tuple[float, float, float, float]:
+    """:meth:`MinJerkTrajectory.sample_at` with its constants given (:meth:`MinJerkTrajectory.sampler`)."""
+    tau = t - t_start
+    s = min(max(tau / T, 0.0), 1.0)
+    x = start + d * (10 * s**3 - 15 * s**4 + 6 * s**5)
+    v = dT * (30 * s**2 - 60 * s**3 + 30 * s**4)
+    a = dT2 * (60 * s - 180 * s**2 + 120 * s**3)
+    j = dT3 * (60 - 360 * s + 360 * s**2) if 0.0 < tau < T else 0.0
+    return x, v, a, j
 
 
 Trajectory = Annotated[Union[SineTrajectory, MinJerkTrajectory], Field(discriminator="type")]  # noqa: UP007
