@@ -64,6 +64,50 @@ class Observation:
     contact2: bool
     z_o: float = 0.0  # m, object height relative to its start (plants with gravity; else 0)
 
+    @classmethod
+    def of(
+        cls,
+        t: float,
+        x_o: float,
+        v_o: float,
+        a_o: float,
+        x1: float,
+        v1: float,
+        x2: float,
+        v2: float,
+        F1: float,
+        F2: float,
+        gap1: float,
+        gap2: float,
+        contact1: bool,
+        contact2: bool,
+        z_o: float = 0.0,
+    ) -> Observation:
+        """The observation of these values, built without the dataclass's per-field ``__setattr__``.
+
+        Frozen like one made by the constructor, and equal to it; no check of
+        the values (a plant's per-step constructor).
+        """
+        obs = _new(cls)
+        obs.__dict__.update(
+            t=t,
+            x_o=x_o,
+            v_o=v_o,
+            a_o=a_o,
+            x1=x1,
+            v1=v1,
+            x2=x2,
+            v2=v2,
+            F1=F1,
+            F2=F2,
+            gap1=gap1,
+            gap2=gap2,
+            contact1=contact1,
+            contact2=contact2,
+            z_o=z_o,
+        )
+        return obs
+
 
 @dataclass(frozen=True)
 class StepReport:
@@ -75,6 +119,35 @@ class StepReport:
     min_F1: float  # N, smallest palm-1 contact force over the substeps
     max_F2: float  # N, largest palm-2 contact force over the substeps
     dropped: bool = False  # the object fell out of the grip (plants with gravity); the run ends
+
+    @classmethod
+    def of(
+        cls,
+        separated_time: float,
+        max_gap: float,
+        impacts: int,
+        min_F1: float,
+        max_F2: float,
+        dropped: bool = False,
+    ) -> StepReport:
+        """The report of these values, built without the dataclass's per-field ``__setattr__``.
+
+        Frozen like one made by the constructor, and equal to it; no check of
+        the values (a plant's per-step constructor).
+        """
+        rep = _new(cls)
+        rep.__dict__.update(
+            separated_time=separated_time,
+            max_gap=max_gap,
+            impacts=impacts,
+            min_F1=min_F1,
+            max_F2=max_F2,
+            dropped=dropped,
+        )
+        return rep
+
+
+_new = object.__new__
 
 
 class Plant(ABC):

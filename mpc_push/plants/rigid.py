@@ -32,7 +32,10 @@ control period.  The first point
 where the mode is no longer valid (an active contact force of the wrong sign,
 or an open gap below zero = impact) is located; everything before it is
 accepted, the event is handled at that grid point, and integration continues
-from there with the remaining substeps.
+from there with the remaining substeps.  A call that fits one segment and has
+no event (the usual control period) takes a shortcut on floats that gives the
+same numbers as that loop, bit for bit (:attr:`RigidPlant._fast_paths`;
+``tests/test_loop_speed_paths.py``).
 
 Event handling at a grid point:
 
@@ -65,6 +68,7 @@ share position and velocity bit for bit).
 from __future__ import annotations
 
 import math
+from math import isfinite
 from typing import cast
 
 import numpy as np
@@ -231,6 +235,9 @@ class RigidPlant(Plant):
     """
 
     type = "rigid"
+    #: Take the float fast paths of :meth:`observe` and :meth:`advance` where they apply (the
+    #: same numbers as the general code, which ``False`` forces: for the tests that say so).
+    _fast_paths = True
 
     def __init__(self, params: Params, timestep: float = 1e-4) -> None:
         if not isinstance(params, Params):
@@ -242,6 +249,9 @@ class RigidPlant(Plant):
             raise ParameterError(f"timestep: must be finite and > 0 s, got {timestep!r}")
         self.params = params
         self.timestep = timestep
+        p = params
+        # what _forces_at reads: m1, m2, mo, b1, b2, c1, c2, m, m1 + mo, m2 + mo [kg, N s/m, N/m]
+        self._constants = (p.m1, p.m2, p.mo, p.b1, p.b2, p.c1, p.c2, p.m, p.m1 + p.mo, p.m2 + p.mo)
         self._maps = []
         for mode in range(4):
             A, B, C = _mode_system(params, mode)
@@ -253,6 +263,8 @@ class RigidPlant(Plant):
         self._t0 = 0.0
         self._k = 0  # substeps since reset
         self._ready = False
+        self._duration, self._duration_steps = math.nan, 0  # the last advance() duration, in substeps
+        self._segment_steps, self._segment = 0, [np.empty((0, _NZ))] * 4  # (_segment_maps)
 
     # ------------------------------------------------------------------ state
 
@@ -305,12 +317,20 @@ class RigidPlant(Plant):
         instant.  The mode is chosen by the LCP at this instant (the plant is
         not changed).
         """
-        self._require_reset()
+        if not self._ready:
+            self._require_reset()
         tau1, tau2 = self._pair(tau, "tau")
-        f = self._force(f_ext)
-        closed1, closed2 = self._closed(self._s, self._mode)
-        mode = self._select_mode(self._s, tau1, tau2, closed1, closed2, f)
-        return self._observation(mode, tau1, tau2, f)
+        f = f_ext if type(f_ext) is float and isfinite(f_ext) else self._force(f_ext)
+        st = self._s.tolist()
+        x1, v1, xo, vo, x2, v2 = st
+        if self._mode == BOTH and self._fast_paths:  # both closed: the LCP keeps both if forces are valid
+            F1, F2, a_o = self._forces_at(BOTH, xo, vo, tau1, tau2, f)
+            if F1 >= -FORCE_TOLERANCE and F2 <= FORCE_TOLERANCE:
+                return self._observed(BOTH, x1, v1, xo, vo, x2, v2, F1, F2, a_o)
+        closed1, closed2 = self._closed(st, self._mode)
+        mode = self._select_mode(st, tau1, tau2, closed1, closed2, f)
+        F1, F2, a_o = self._forces_at(mode, xo, vo, tau1, tau2, f)
+        return self._observed(mode, x1, v1, xo, vo, x2, v2, F1, F2, a_o)
 
     def advance(self, tau0: ArrayLike, u: ArrayLike, duration: float, f_ext: float = 0.0) -> StepReport:
         """Integrate over ``duration`` [s] with ``tau(t) = tau0 + u (t - t_now)`` [N, N/s].
@@ -321,17 +341,45 @@ class RigidPlant(Plant):
         gaps in the report are taken at the substep points (``min_F1``/``max_F2``
         include the start point with ``tau0``).
         """
-        self._require_reset()
+        if not self._ready:
+            self._require_reset()
         t1, t2 = self._pair(tau0, "tau0")
         u1, u2 = self._pair(u, "u")
-        f = self._force(f_ext)
-        n = self._substeps(duration)
+        f = f_ext if type(f_ext) is float and isfinite(f_ext) else self._force(f_ext)
+        if duration == self._duration and type(duration) is float:  # the loop's period, every call
+            n = self._duration_steps
+        else:
+            n = self._substeps(duration)
+            self._duration, self._duration_steps = duration, n
         h = self.timestep
         z = self._z
         s = self._s
         z[6], z[7], z[8], z[9], z[10] = t1, t2, u1, u2, f
         maps = self._maps
         ftol = -FORCE_TOLERANCE
+
+        mode = self._mode
+        if n <= MAX_SEGMENT and self._fast_paths:
+            # The usual period: no event in one segment.  The general loop below gives the same
+            # numbers then (one segment, j = 0); checked and accumulated here on floats.
+            if mode == BOTH:  # both palms on: the gap rows are zero (finite z: a finite end state)
+                segment = self._segment if n == self._segment_steps else self._segment_maps(n)
+                r = (segment[BOTH] @ z).tolist()
+                end = 4 * (n + 1)
+                min_f1 = min(r[0:end:4])
+                min_nf2 = min(r[1:end:4])
+                if min_f1 >= ftol and min_nf2 >= ftol and isfinite(r[-1]):
+                    xo, vo = r[-5], r[-4]  # the glued palms share the object's state exactly
+                    s[0] = s[2] = s[4] = xo
+                    s[1] = s[3] = s[5] = vo
+                    self._k += n  # (z's inputs are set afresh by the next call)
+                    return StepReport.of(
+                        0.0, 0.0, 0, min_f1 if min_f1 > 0.0 else 0.0, -min_nf2 if min_nf2 > 0.0 else 0.0
+                    )
+            elif not self._touching_open(s.tolist(), mode):
+                rep = self._advance_open(mode, n)
+                if rep is not None:
+                    return rep
 
         min_f1 = math.inf  # smallest F1 [N]
         min_nf2 = math.inf  # smallest -F2 [N]
@@ -341,7 +389,6 @@ class RigidPlant(Plant):
         done = 0
         first = True  # the start point is still to be checked
 
-        mode = self._mode
         if mode != BOTH and self._touching_open(s, mode):
             # A palm left touching (gap 0, not separating) by the last event
             # may re-close or hit with the new tau0: resolve afresh.
@@ -413,13 +460,75 @@ class RigidPlant(Plant):
                 max_gap = max(max_gap, gm)
 
         self._k += n
-        return StepReport(
-            separated_time=n_sep * h,
-            max_gap=max_gap,
-            impacts=impacts,
-            min_F1=min_f1 if min_f1 > 0.0 else 0.0,  # within FORCE_TOLERANCE of 0: 0.0
-            max_F2=-min_nf2 if min_nf2 > 0.0 else 0.0,
+        return StepReport.of(
+            n_sep * h,
+            max_gap,
+            impacts,
+            min_f1 if min_f1 > 0.0 else 0.0,  # within FORCE_TOLERANCE of 0: 0.0
+            -min_nf2 if min_nf2 > 0.0 else 0.0,
         )
+
+    def _advance_open(self, mode: int, n: int) -> StepReport | None:
+        """:meth:`advance` over ``n <= MAX_SEGMENT`` substeps in ``mode`` (not ``both``) without an event.
+
+        The numbers of the general loop of :meth:`advance` for its one segment without an
+        event, on floats; ``None`` (nothing changed) when there is an event, for that loop.
+        A column the mode keeps at zero (the force of an open contact, the gap of a closed
+        one: a zero row of ``C``) is exactly +-0.0 for a finite ``z`` (a finite end state),
+        so it is not scanned: it passes every check and adds nothing to the report.
+        """
+        r = (self._segment_maps(n)[mode] @ self._z).tolist()
+        end = 4 * (n + 1)
+        ftol = -FORCE_TOLERANCE
+        c1, c2 = _FLAGS[mode]
+        min_f1 = min(r[0:end:4]) if c1 else 0.0
+        min_nf2 = min(r[1:end:4]) if c2 else 0.0
+        if not (min_f1 >= ftol and min_nf2 >= ftol and isfinite(r[-1])):
+            return None
+        if c1 or c2:  # one palm on: the other one's gap
+            col = 3 if c1 else 2
+            min_g = min(r[col:end:4])
+            if not min_g >= 0.0:
+                return None
+            g = r[col + 4 : end : 4]  # at the points 1 .. n
+            gmx = max(g)
+            max_gap = gmx if gmx > 0.0 else 0.0
+            n_sep = 0
+            if gmx > GAP_TOLERANCE:
+                n_sep = n if min_g > GAP_TOLERANCE else sum(1 for a in g if a > GAP_TOLERANCE)
+        else:  # both palms off
+            min_g1, min_g2 = min(r[2:end:4]), min(r[3:end:4])
+            if not (min_g1 >= 0.0 and min_g2 >= 0.0):
+                return None
+            g1, g2 = r[6:end:4], r[7:end:4]  # at the points 1 .. n
+            gmx1, gmx2 = max(g1), max(g2)
+            max_gap = max(gmx1, gmx2) if gmx1 > 0.0 or gmx2 > 0.0 else 0.0
+            n_sep = 0
+            if gmx1 > GAP_TOLERANCE or gmx2 > GAP_TOLERANCE:
+                if min_g1 > GAP_TOLERANCE or min_g2 > GAP_TOLERANCE:  # one gap open throughout
+                    n_sep = n
+                else:
+                    n_sep = sum(1 for a, b in zip(g1, g2, strict=True) if max(a, b) > GAP_TOLERANCE)
+        st = r[-7:-1]
+        if c1:  # glued palms share the object's state exactly (_glue)
+            st[0], st[1] = st[2], st[3]
+        if c2:
+            st[4], st[5] = st[2], st[3]
+        self._s[:] = st
+        self._k += n  # (z's inputs are set afresh by the next call)
+        return StepReport.of(
+            n_sep * self.timestep,
+            max_gap,
+            0,
+            min_f1 if min_f1 > 0.0 else 0.0,
+            -min_nf2 if min_nf2 > 0.0 else 0.0,
+        )
+
+    def _segment_maps(self, n: int) -> list[Array]:
+        """The stacked maps of the four modes over ``n`` substeps (kept for the last ``n``)."""
+        if n != self._segment_steps:
+            self._segment_steps, self._segment = n, [m.combined(n) for m in self._maps]
+        return self._segment
 
     # ---------------------------------------------------------------- helpers
 
@@ -428,7 +537,16 @@ class RigidPlant(Plant):
             raise SimulationError("rigid plant: call reset() before observe()/advance()")
 
     def _pair(self, value: ArrayLike, name: str) -> tuple[float, float]:
-        return finite_pair(value, name, "rigid", self.t)
+        """``finite_pair`` of ``value``, without its general conversion for a float array or tuple."""
+        if type(value) is np.ndarray and value.shape == (2,) and value.dtype == np.float64:
+            a, b = value.tolist()
+        elif type(value) is tuple and len(value) == 2 and type(value[0]) is float and type(value[1]) is float:
+            a, b = value
+        else:
+            return finite_pair(value, name, "rigid", self.t)
+        if isfinite(a) and isfinite(b):
+            return a, b
+        return finite_pair(value, name, "rigid", self.t)  # raises, naming the time
 
     def _force(self, value: float) -> float:
         try:
@@ -464,7 +582,7 @@ class RigidPlant(Plant):
             s[_V2] = s[_VO]
 
     @staticmethod
-    def _closed(s: Array, mode: int) -> tuple[bool, bool]:
+    def _closed(s: Array | list[float], mode: int) -> tuple[bool, bool]:
         """Closed contacts: in the mode, or touching with zero relative velocity."""
         c1, c2 = _FLAGS[mode]
         if not c1:
@@ -474,7 +592,7 @@ class RigidPlant(Plant):
         return bool(c1), bool(c2)
 
     @staticmethod
-    def _touching_open(s: Array, mode: int) -> bool:
+    def _touching_open(s: Array | list[float], mode: int) -> bool:
         """An open contact with gap <= 0 that is not separating."""
         if not mode & 2 and s[_XO] - s[_X1] <= 0.0 and s[_VO] - s[_V1] <= 0.0:
             return True
@@ -482,29 +600,38 @@ class RigidPlant(Plant):
             return True
         return False
 
-    def _forces(self, mode: int, s: Array, tau1: float, tau2: float, f: float) -> tuple[float, float, float]:
+    def _forces(
+        self, mode: int, s: Array | list[float], tau1: float, tau2: float, f: float
+    ) -> tuple[float, float, float]:
         """``(F1, F2, a_o)`` in a mode [N, N, m/s^2], unclipped; ``f`` the external force [N]."""
-        p = self.params
-        xo, vo = float(s[_XO]), float(s[_VO])
-        if mode == BOTH:
-            f1 = tau1 - p.b1 * vo - p.c1 * xo
-            f2 = tau2 - p.b2 * vo - p.c2 * xo
-            a = (f1 + f2 + f) / p.m
-            return f1 - p.m1 * a, f2 - p.m2 * a, a
-        if mode == ONLY1:
-            a = (tau1 - p.b1 * vo - p.c1 * xo + f) / (p.m1 + p.mo)
-            return p.mo * a - f, 0.0, a
-        if mode == ONLY2:
-            a = (tau2 - p.b2 * vo - p.c2 * xo + f) / (p.m2 + p.mo)
-            return 0.0, p.mo * a - f, a
-        return 0.0, 0.0, f / p.mo
+        return self._forces_at(mode, float(s[_XO]), float(s[_VO]), tau1, tau2, f)
 
-    def _select_mode(self, s: Array, tau1: float, tau2: float, closed1: bool, closed2: bool, f: float) -> int:
+    def _forces_at(
+        self, mode: int, xo: float, vo: float, tau1: float, tau2: float, f: float
+    ) -> tuple[float, float, float]:
+        """:meth:`_forces` with the object at ``xo`` [m], moving at ``vo`` [m/s]."""
+        m1, m2, mo, b1, b2, c1, c2, m, m1o, m2o = self._constants
+        if mode == BOTH:
+            f1 = tau1 - b1 * vo - c1 * xo
+            f2 = tau2 - b2 * vo - c2 * xo
+            a = (f1 + f2 + f) / m
+            return f1 - m1 * a, f2 - m2 * a, a
+        if mode == ONLY1:
+            a = (tau1 - b1 * vo - c1 * xo + f) / m1o
+            return mo * a - f, 0.0, a
+        if mode == ONLY2:
+            a = (tau2 - b2 * vo - c2 * xo + f) / m2o
+            return 0.0, mo * a - f, a
+        return 0.0, 0.0, f / mo
+
+    def _select_mode(
+        self, s: Array | list[float], tau1: float, tau2: float, closed1: bool, closed2: bool, f: float
+    ) -> int:
         """Acceleration-level LCP over the closed contacts, by enumeration.
 
-        ``f`` is the external force on the object [N].  Preference ``both,
-        only1, only2, none`` decides ties within :data:`FORCE_TOLERANCE` (the
-        exact LCP solution is unique).
+        ``s`` is the state (the array or its floats), ``f`` the external force
+        on the object [N].  Preference ``both, only1, only2, none`` decides ties
+        within :data:`FORCE_TOLERANCE` (the exact LCP solution is unique).
         """
         p = self.params
         tol = FORCE_TOLERANCE
@@ -530,7 +657,7 @@ class RigidPlant(Plant):
             return NONE
         raise SimulationError(  # unreachable for positive masses
             f"rigid plant: no consistent contact mode at t = {self.t:.9g} s "
-            f"(state {s.tolist()}, tau [{tau1}, {tau2}], f_ext {f})"
+            f"(state {[float(v) for v in s]}, tau [{tau1}, {tau2}], f_ext {f})"
         )
 
     def _resolve(self, s: Array, tau1: float, tau2: float, f: float) -> int:
@@ -602,23 +729,38 @@ class RigidPlant(Plant):
         return impacts
 
     def _observation(self, mode: int, tau1: float, tau2: float, f: float) -> Observation:
-        s = self._s
-        F1, F2, a_o = self._forces(mode, s, tau1, tau2, f)
+        x1, v1, xo, vo, x2, v2 = self._s.tolist()
+        F1, F2, a_o = self._forces_at(mode, xo, vo, tau1, tau2, f)
+        return self._observed(mode, x1, v1, xo, vo, x2, v2, F1, F2, a_o)
+
+    def _observed(
+        self,
+        mode: int,
+        x1: float,
+        v1: float,
+        xo: float,
+        vo: float,
+        x2: float,
+        v2: float,
+        F1: float,
+        F2: float,
+        a_o: float,
+    ) -> Observation:
+        """The observation of the state ``s`` in ``mode`` with the unclipped forces of :meth:`_forces`."""
         c1, c2 = _FLAGS[mode]
-        x1, v1, xo, vo, x2, v2 = (float(v) for v in s)
-        return Observation(
-            t=self.t,
-            x_o=xo,
-            v_o=vo,
-            a_o=a_o,
-            x1=x1,
-            v1=v1,
-            x2=x2,
-            v2=v2,
-            F1=F1 if c1 and F1 > 0.0 else 0.0,  # within FORCE_TOLERANCE of 0: 0.0
-            F2=F2 if c2 and F2 < 0.0 else 0.0,
-            gap1=xo - x1,
-            gap2=x2 - xo,
-            contact1=c1,
-            contact2=c2,
+        return Observation.of(
+            self._t0 + self._k * self.timestep,  # self.t
+            xo,
+            vo,
+            a_o,
+            x1,
+            v1,
+            x2,
+            v2,
+            F1 if c1 and F1 > 0.0 else 0.0,  # within FORCE_TOLERANCE of 0: 0.0
+            F2 if c2 and F2 < 0.0 else 0.0,
+            xo - x1,
+            x2 - xo,
+            c1,
+            c2,
         )

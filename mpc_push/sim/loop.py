@@ -178,7 +178,8 @@ def simulate(
     m = fill(0)
     c_t, c_f = buf[index["t"]], buf[index["f_ext"]]
 
-    tau = np.asarray(tau0, dtype=float).reshape(2).copy()  # the controller's, for the log
+    # the controller's actuator forces (for the log) and the plant's, as floats
+    tau = tuple(np.asarray(tau0, dtype=float).reshape(2).tolist())
     applied = clip_pair(tau[0], tau[1], limit) if limit is not None else tau
     obs = plant.reset(0.0, x0, v0, applied)
     if external:
@@ -248,21 +249,23 @@ def simulate(
                     if e is not None:
                         buf[est_block, j] = est_of(e)
                 u = cmd.u
+                # the period's end in floats: the same numbers as cmd.tau + u * dt, elementwise
+                (k1, k2), (u1, u2) = cmd.tau.tolist(), u.tolist()
+                tau = (k1 + u1 * dt, k2 + u2 * dt)
                 if limit is None:
                     rep = advance(cmd.tau, u, dt, f_ext=f) if external else advance(cmd.tau, u, dt)
-                    tau = applied = cmd.tau + u * dt
+                    applied = tau
                 else:
-                    tau = cmd.tau + u * dt
                     if not isfinite(tau[0] + tau[1]):
-                        raise SimulationError(f"non-finite actuator force {tau.tolist()}")
-                    s1, r1, e1 = ramp(cmd.tau[0], u[0], tau[0], limit, dt)
-                    s2, r2, e2 = ramp(cmd.tau[1], u[1], tau[1], limit, dt)
+                        raise SimulationError(f"non-finite actuator force {list(tau)}")
+                    s1, r1, e1 = ramp(k1, u1, tau[0], limit, dt)
+                    s2, r2, e2 = ramp(k2, u2, tau[1], limit, dt)
                     applied = (e1, e2)
                     if external:
                         rep = advance((s1, s2), (r1, r2), dt, f_ext=f)
                     else:
                         rep = advance((s1, s2), (r1, r2), dt)
-                c_u1[j], c_u2[j] = u[0], u[1]
+                c_u1[j], c_u2[j] = u1, u2
                 info = cmd.info
                 c_F1d[j] = info.get("F1_d", nan)
                 c_pull[j] = pull = info.get("pull_demand", nan)

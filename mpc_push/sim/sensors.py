@@ -58,6 +58,10 @@ NO_NOISE = SensorNoise()
 
 
 def measure(obs: Observation, draw: Sequence[float], has_force: bool) -> Measurement:
+    """What the sensors report of ``obs`` with the noise ``draw`` (position, velocity, F1, F2).
+
+    Without force sensors (``has_force`` false) the forces read ``nan``.
+    """
     if has_force:
-        return Measurement(obs.x_o + draw[0], obs.v_o + draw[1], obs.F1 + draw[2], obs.F2 + draw[3])
-    return Measurement(obs.x_o + draw[0], obs.v_o + draw[1])
+        return Measurement.of(obs.x_o + draw[0], obs.v_o + draw[1], obs.F1 + draw[2], obs.F2 + draw[3])
+    return Measurement.of(obs.x_o + draw[0], obs.v_o + draw[1])
