@@ -84,6 +84,8 @@ from mpc_push.controllers.mpc.solver import (
     OsqpMessages,
     _model_text,
     bounds_valid,
+    check_matrix_values,
+    check_qp_data,
 )
 from mpc_push.controllers.mpc.stats import RunStats
 from mpc_push.controllers.mpc.status import (
@@ -259,13 +261,7 @@ class DaqpSession:
 
     def _setup(self, sense: np.ndarray | None) -> None:
         qp = self.problem
-        for name, vals in (("P", qp.P.data), ("A", qp.A.data), ("q", qp.q)):
-            big = float(np.abs(vals).max()) if vals.size else 0.0
-            if not big < MAX_BOUND:  # NaN compares False
-                raise ParameterError(
-                    f"mpc: the QP's {name} has non-finite or huge entries (max |.| {big:.3g}) "
-                    f"on the model {_model_text(qp)}: check the model parameters"
-                )
+        check_qp_data(qp)
         daqp = import_daqp()
         c = self.cond = Condensed(qp)
         ni, ny = len(c.ineq), c.ny
@@ -331,13 +327,7 @@ class DaqpSession:
         are checked as :meth:`~.solver.OsqpSession.update_matrices` does.
         """
         qp = self.problem
-        for name, vals, M in (("Px", Px, qp.P), ("Ax", Ax, qp.A)):
-            if vals is None:
-                continue
-            if vals.shape != (M.nnz,) or not np.all(np.isfinite(vals)):
-                raise ParameterError(
-                    f"update_matrices: {name} must hold {M.nnz} finite values, got shape {vals.shape}"
-                )
+        check_matrix_values(qp, Px, Ax)
         lam = self._lam
         sense = ((lam != 0.0) * 1 + (lam < 0.0) * 2).astype(np.int32) if self.warm else None
         try:

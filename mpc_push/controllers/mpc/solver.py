@@ -155,6 +155,40 @@ def bounds_valid(lower: Array, upper: Array) -> bool:
     return bool(np.all(lower <= upper))
 
 
+def check_qp_data(qp: MpcProblem) -> None:
+    """Refuse a QP whose ``P``, ``A`` or ``q`` hold non-finite or huge entries (before any solver sees it).
+
+    Raises
+    ------
+    ParameterError
+        Naming the matrix, its largest entry and the model (both backends' setups).
+    """
+    for name, vals in (("P", qp.P.data), ("A", qp.A.data), ("q", qp.q)):
+        big = float(np.abs(vals).max()) if vals.size else 0.0
+        if not big < MAX_BOUND:  # NaN compares False
+            raise ParameterError(
+                f"mpc: the QP's {name} has non-finite or huge entries (max |.| {big:.3g}) "
+                f"on the model {_model_text(qp)}: check the model parameters"
+            )
+
+
+def check_matrix_values(qp: MpcProblem, Px: Array | None, Ax: Array | None) -> None:
+    """New values of ``P`` / ``A`` on the setup's pattern: one per stored entry, all finite.
+
+    Raises
+    ------
+    ParameterError
+        Otherwise: a programming error, not a solver state.
+    """
+    for name, vals, M in (("Px", Px, qp.P), ("Ax", Ax, qp.A)):
+        if vals is None:
+            continue
+        if vals.shape != (M.nnz,) or not np.all(np.isfinite(vals)):
+            raise ParameterError(
+                f"update_matrices: {name} must hold {M.nnz} finite values, got shape {vals.shape}"
+            )
+
+
 def _direct(prob: Any) -> Any:
     """The extension object behind ``prob`` when the session may drive it directly, else None."""
     if type(prob) is not osqp.OSQP:
@@ -237,13 +271,7 @@ class OsqpSession:
         hi = np.full(rows.m, np.inf)
         lo[rows.dyn0] = hi[rows.dyn0] = 0.0
         lo[rows.dyn] = hi[rows.dyn] = 0.0
-        for name, vals in (("P", qp.P.data), ("A", qp.A.data), ("q", qp.q)):
-            big = float(np.abs(vals).max()) if vals.size else 0.0
-            if not big < MAX_BOUND:  # NaN compares False
-                raise ParameterError(
-                    f"mpc: the QP's {name} has non-finite or huge entries (max |.| {big:.3g}) "
-                    f"on the model {_model_text(qp)}: check the model parameters"
-                )
+        check_qp_data(qp)
         self._checked = (None, None)
         self.messages.mark()
         saved, sys.stdout = sys.stdout, self.messages
@@ -319,13 +347,7 @@ class OsqpSession:
         all finite (else ``ParameterError``: a programming error, not a solver state).
         """
         qp = self.problem
-        for name, vals, M in (("Px", Px, qp.P), ("Ax", Ax, qp.A)):
-            if vals is None:
-                continue
-            if vals.shape != (M.nnz,) or not np.all(np.isfinite(vals)):
-                raise ParameterError(
-                    f"update_matrices: {name} must hold {M.nnz} finite values, got shape {vals.shape}"
-                )
+        check_matrix_values(qp, Px, Ax)
         solver = getattr(self.prob, "_solver", None)
         update = getattr(solver, "update_data_mat", None)
         saved, sys.stdout = sys.stdout, self.messages
