@@ -194,6 +194,20 @@ def markdown(doc: dict) -> str:
                 f"| {c} | {who} | {v['contact_share']:.0%} | {v['peak_squeeze_p50']:.3f} "
                 f"| {v['wall_time_p50_s']:.3f} | {v['wall_time_sum_s']:.1f} |"
             )
+    if "committed" in doc and doc["runs"] and doc["runs"][0]["backend"] == "osqp":
+        lines += [
+            "",
+            "Run time per controller against the committed runs.csv (the code it was made with, "
+            "see README; median of the runs' closed-loop wall time):",
+            "",
+            "| controller | committed run p50 [s] | osqp now p50 [s] | now / committed |",
+            "|---|---:|---:|---:|",
+        ]
+        now = doc["runs"][0]["controllers"]
+        for c, v in doc["committed"]["controllers"].items():
+            if c in now:
+                a, b = v["wall_time_p50_s"], now[c]["wall_time_p50_s"]
+                lines.append(f"| {c} | {a:.3f} | {b:.3f} | {b / a:.2f} |")
     if "osqp_vs_committed" in doc:
         c = doc["osqp_vs_committed"]
         lines += [
@@ -236,8 +250,13 @@ def main(argv: list[str] | None = None) -> int:
         },
     }
     osqp_runs = [r for r in runs if r["backend"] == "osqp"]
-    if osqp_runs and COMMITTED.exists():
-        doc["osqp_vs_committed"] = compare(osqp_runs[0]["_rows"], read_runs(COMMITTED))
+    if COMMITTED.exists():
+        committed = read_runs(COMMITTED)
+        # the committed sweep's own run times: the code before this change, on the machine it
+        # was regenerated on (the README says which), per controller
+        doc["committed"] = {"controllers": headline(committed), "runs": len(committed)}
+        if osqp_runs:
+            doc["osqp_vs_committed"] = compare(osqp_runs[0]["_rows"], committed)
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "headline_bench.json").write_text(json.dumps(doc, indent=2) + "\n")
     md = markdown(doc)

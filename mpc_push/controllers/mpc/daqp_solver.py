@@ -24,8 +24,9 @@ and the QP in ``y`` alone is
 (``A_in`` the other rows).  ``H`` and ``A_in T`` are fixed (set up once,
 factorised by DAQP once); per step only ``f`` and the bounds move, all
 linear in ``b`` and hence in the table row of the step and ``Mx x``.  The
-first is tabulated once per bound block (:meth:`DaqpSession._table`), the
-second is one ``(.. x 4)`` product per step.  The full ``z`` (which the
+first is tabulated once per bound block (:meth:`DaqpSession._chunk`, a
+chunk of :data:`CHUNK` steps when a step first needs it), the second is one
+``(.. x 4)`` product per step.  The full ``z`` (which the
 reader, the plan statistics and the shifted-plan fallback read) is
 ``e~ = -A_ee^-1 A_ey y + A_ee^-1 b``, also tabulated per block in its ``b``
 part.
@@ -69,7 +70,7 @@ from __future__ import annotations
 
 import math
 from types import SimpleNamespace
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 import scipy.linalg
@@ -106,6 +107,19 @@ DAQP_STATUS: dict[int, int] = {
     -5: int(_S.OSQP_NON_CVX),  # non-convex
     -7: int(_S.OSQP_TIME_LIMIT_REACHED),  # time limit
 }
+
+
+#: Control steps of a bound block tabulated (and validated) at once.
+CHUNK = 64
+_PENDING, _VALID, _INVALID = 0, 1, 2
+
+
+class _BlockTable(NamedTuple):
+    """A bound block's per-step tables, filled chunk by chunk (``state``: pending / valid / invalid)."""
+
+    tab: Array  # (steps, ny + 2 ni): [f | bu | bl] without the Mx x part
+    etab: Array  # (steps, ne): A_ee^-1 b without the Mx x part
+    state: bytearray  # per chunk of CHUNK steps
 
 
 #: The statuses after which the next solve starts from DAQP's working set as it is.
@@ -244,7 +258,7 @@ class DaqpSession:
         self._warm_start = s.warm_start
         self._accepted = frozenset((SOLVED,))
         self.messages = OsqpMessages()
-        self._checked: tuple[BoundBlock | None, tuple[Array, Array] | None] = (None, None)
+        self._checked: tuple[BoundBlock | None, _BlockTable | None] = (None, None)
         self.prob: Any = None
         self.setup()
 
@@ -337,27 +351,47 @@ class DaqpSession:
         return 0
 
     # -- per block ----------------------------------------------------------------
-    def _table(self, block: BoundBlock) -> tuple[Array, Array] | None:
-        """``block``'s ``[f | bu | bl]`` and ``A_ee^-1 b`` per step (None: invalid data).
-
-        The reference parts, without ``Mx x``; built and validated once per
-        block (:func:`~.solver.bounds_valid`).
-        """
+    def _table(self, block: BoundBlock) -> _BlockTable:
+        """The (empty) tables of ``block``, filled a chunk of steps at a time by :meth:`_chunk`."""
         checked, table = self._checked
-        if checked is not block:
-            table = None
-            if bounds_valid(block.lower, block.upper):
-                c = self.cond
-                lo = np.clip(block.lower, -OSQP_INFTY, OSQP_INFTY)
-                hi = np.clip(block.upper, -OSQP_INFTY, OSQP_INFTY)
-                b = lo[:, c.eq]
-                r = b @ c.Mb.T
-                tab = np.hstack(
-                    [c.f0[None, :] + r[:, : c.ny], hi[:, c.ineq] - r[:, c.ny :], lo[:, c.ineq] - r[:, c.ny :]]
-                )
-                table = (tab, b @ c.Aee_inv.T)
+        if checked is not block or table is None:
+            c = self.cond
+            steps = block.steps
+            width = c.ny + 2 * len(c.ineq)
+            table = _BlockTable(
+                np.empty((steps, width)), np.empty((steps, c.ne)), bytearray(-(-steps // CHUNK))
+            )
             self._checked = (block, table)
         return table
+
+    def _chunk(self, block: BoundBlock, table: _BlockTable, k: int) -> bool:
+        """Fill chunk ``k`` of ``block``'s tables: ``[f | bu | bl]`` and ``A_ee^-1 b`` per step.
+
+        The reference parts, without ``Mx x``; each chunk validated once
+        (:func:`~.solver.bounds_valid`).  Returns whether its data are valid.
+        Chunks, not the whole block: after the adaptive MPC rewrites the
+        current block's bounds in place (:meth:`forget_checked`), only the
+        steps still ahead are tabulated again.
+        """
+        rows = slice(k * CHUNK, min((k + 1) * CHUNK, block.steps))
+        lower, upper = block.lower[rows], block.upper[rows]
+        if not bounds_valid(lower, upper):
+            table.state[k] = _INVALID
+            return False
+        c = self.cond
+        lo = np.clip(lower, -OSQP_INFTY, OSQP_INFTY)
+        hi = np.clip(upper, -OSQP_INFTY, OSQP_INFTY)
+        b = lo[:, c.eq]
+        r = b @ c.Mb.T
+        shift = r[:, c.ny :]
+        tab = table.tab[rows]
+        tab[:, : c.ny] = c.f0[None, :] + r[:, : c.ny]
+        ni = len(c.ineq)
+        np.subtract(hi[:, c.ineq], shift, out=tab[:, c.ny : c.ny + ni])
+        np.subtract(lo[:, c.ineq], shift, out=tab[:, c.ny + ni :])
+        np.dot(b, c.Aee_inv.T, out=table.etab[rows])
+        table.state[k] = _VALID
+        return True
 
     # -- per step ------------------------------------------------------------------
     def solve(
@@ -371,16 +405,17 @@ class DaqpSession:
     ) -> tuple[int, Array | None, Array | None]:
         """Solve step ``i`` of ``block`` at the model state ``x`` (as :meth:`~.solver.OsqpSession.solve`)."""
         checked, table = self._checked
-        if checked is not block:
+        if checked is not block or table is None:
             table = self._table(block)
-        if table is None:
+        state = table.state[i // CHUNK]
+        if state != _VALID and (state == _INVALID or not self._chunk(block, table, i // CHUNK)):
             return self._failed(stats)
         tmp = self._tmp
         np.dot(self._Gx, x, out=tmp)
         if not tmp.dot(tmp) < _MAX_BOUND_SQ:  # NaN compares False
             return self._failed(stats)
-        tab, etab = table
-        np.add(tab[i], tmp, out=self._buf)
+        etab = table.etab
+        np.add(table.tab[i], tmp, out=self._buf)
         if force != 0.0:
             if not abs(force) < MAX_BOUND:
                 return self._failed(stats)
