@@ -197,13 +197,11 @@ def compare(
     (as `run` does). See docs/outputs.md.
     """
     from mpc_push.config.scenario import load_scenario
-    from mpc_push.experiments.runner import check_buildable, run_controller
-    from mpc_push.reporting.compare import FigurePool, write_comparison
+    from mpc_push.reporting.compare_figures import FigurePool
 
     wanted = [c.strip() for c in controllers.split(",") if c.strip()]
     scenarios = [(f, load_scenario(f, overrides)) for f in files]  # all validated up front
     seen: dict[str, Path] = {}
-    built: dict[Path, dict[str, Controller]] = {}  # each controller built once, checked before any run
     for f, sc in scenarios:
         if sc.name in seen:
             raise UserError(f"{f}: scenario name {sc.name!r} is also used by {seen[sc.name]}")
@@ -214,6 +212,26 @@ def compare(
                 f"{f}: no controller named {', '.join(map(repr, missing))} "
                 f"(scenario has: {', '.join(sc.controllers)})"
             )
+    # The figure workers start now and load matplotlib while this process builds the
+    # controllers; they render each run's figures while the next one simulates. On an error
+    # (or Ctrl-C) leaving the block stops them at once.
+    with FigurePool() as figures:
+        _compare(scenarios, wanted, out, animate, overrides, figures)
+
+
+def _compare(
+    scenarios: Sequence[tuple[Path, Any]],
+    wanted: Sequence[str],
+    out: Path,
+    animate: bool,
+    overrides: Sequence[str],
+    figures: Any,
+) -> None:
+    from mpc_push.experiments.runner import check_buildable, run_controller
+    from mpc_push.reporting.compare import write_comparison
+
+    built: dict[Path, dict[str, Controller]] = {}  # each controller built once, checked before any run
+    for f, sc in scenarios:
         built[f] = check_buildable(sc, wanted or list(sc.controllers))  # before any run
     check_out(out)  # before any simulation
     t_all = time.perf_counter()
@@ -225,22 +243,21 @@ def compare(
         note = _short_run_note(sc)
         if note:
             click.echo(f"{sc.name}: note: {note}", err=True)
-        with FigurePool() as figures:  # each run's figures render while the next one simulates
-            for j, name in enumerate(names, 1):
-                if len(scenarios) > 1 or len(names) > 1:
-                    click.echo(
-                        f"[file {i}/{len(scenarios)}] {sc.name}: running {name} ({j}/{len(names)})", err=True
-                    )
-                res = run_controller(sc, name, built[f].pop(name, None))
-                if res.log.failure:
-                    click.echo(f"{sc.name}/{name}: run failed: {res.log.failure}", err=True)
-                results.append(res)
-                figures.submit(res)
-            sim_wall = time.perf_counter() - t0
-            click.echo(f"[file {i}/{len(scenarios)}] {sc.name}: writing report", err=True)
-            path, cmp = write_comparison(
-                results, out, figures, {"scenario_file": str(f), "overrides": list(overrides)}
-            )
+        for j, name in enumerate(names, 1):
+            if len(scenarios) > 1 or len(names) > 1:
+                click.echo(
+                    f"[file {i}/{len(scenarios)}] {sc.name}: running {name} ({j}/{len(names)})", err=True
+                )
+            res = run_controller(sc, name, built[f].pop(name, None))
+            if res.log.failure:
+                click.echo(f"{sc.name}/{name}: run failed: {res.log.failure}", err=True)
+            results.append(res)
+            figures.submit(res)  # renders while the next run simulates
+        sim_wall = time.perf_counter() - t0
+        click.echo(f"[file {i}/{len(scenarios)}] {sc.name}: writing report", err=True)
+        path, cmp = write_comparison(
+            results, out, figures, {"scenario_file": str(f), "overrides": list(overrides)}
+        )
         if animate:
             from mpc_push.reporting.animation import animate_columns
 

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import datetime as _dt
 import errno as _errno
+import functools
 import json
 import math
 import os
@@ -355,8 +356,17 @@ def format_csv(columns: Mapping[str, np.ndarray]) -> str:
 
 
 def git_commit(path: Path | None = None) -> str | None:
-    """The git commit of the source tree (with ``-dirty``), or ``None``."""
-    here = path or Path(__file__).resolve().parent
+    """The git commit of the source tree (with ``-dirty``), or ``None``.
+
+    Asked of git once per folder and process (a ``compare`` writes a manifest
+    per run, each naming the commit): the code a process runs is the code it
+    imported, whatever is committed meanwhile.
+    """
+    return _git_commit((path or Path(__file__).resolve().parent).resolve())
+
+
+@functools.lru_cache(maxsize=8)
+def _git_commit(here: Path) -> str | None:
     try:
         out = subprocess.run(
             ["git", "rev-parse", "HEAD"], cwd=here, capture_output=True, text=True, timeout=5, check=True

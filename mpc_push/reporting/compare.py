@@ -3,7 +3,8 @@
 One Markdown text per scenario (``report.md``, through
 :mod:`mpc_push.reporting.markdown`), the HTML page rendered from it
 (``report.html``, figures embedded), the tidy ``metrics.csv`` and the figures
-(PNG and SVG, :mod:`mpc_push.reporting.figures`).  The report reads top-down:
+(PNG and SVG, drawn by :mod:`mpc_push.reporting.compare_figures`, which also
+renders them in worker processes while the runs simulate).  The report reads top-down:
 what the run shows, the overlay of every controller, what each controller
 is, the key metrics with what each one means, then the per-controller
 figures, provenance and the resolved scenario.
@@ -18,15 +19,11 @@ number comes from :mod:`mpc_push.metrics` and the logs.
 from __future__ import annotations
 
 import math
-import multiprocessing as mp
 import os
 from collections.abc import Mapping, Sequence
-from concurrent.futures import Future, ProcessPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
-
-import numpy as np
 
 from mpc_push.experiments.outputs import (
     atomic_dir,
@@ -37,7 +34,6 @@ from mpc_push.experiments.outputs import (
     package_versions,
     write_text_atomic,
 )
-from mpc_push.experiments.processes import worker_initializer
 from mpc_push.experiments.runner import RunResult, transient_of
 from mpc_push.metrics.compute import degradation, error_bound_excess
 from mpc_push.metrics.registry import (
@@ -48,22 +44,24 @@ from mpc_push.metrics.registry import (
     is_registered,
     spec,
 )
-from mpc_push.reporting.figures import (
-    COLUMN_WIDTH_IN,
-    clip_off_scale,
-    legend_outside,
-    pyplot,
-    render,
-    save,
-    series_range,
+from mpc_push.reporting import compare_figures
+from mpc_push.reporting.compare_figures import (
+    FIGURE_WORKERS,
+    RUN_FIGURES,
+    FigureError,
+    FigurePool,
+    curves_of,
 )
 from mpc_push.reporting.layout import WRITTEN_KEY, carry_over, write_controller_folders
 from mpc_push.reporting.markdown import code, escape, fmt, image, metric_text, render_html, round_off, table
 
 __all__ = [
+    "FIGURE_WORKERS",
     "NA_NOTE",
+    "RUN_FIGURES",
     "TABLE",
     "Comparison",
+    "FigureError",
     "FigurePool",
     "augment_metrics",
     "best_marks",
@@ -131,92 +129,49 @@ def best_marks(values: Sequence[float | None], better: Better, key: str | None =
 # ---------------------------------------------------------------------------
 
 
-def _forces_figure(result: RunResult) -> Any:
-    """Fig. 3/5 style: F1, F2 (left) and F_I with F_I_d (right)."""
-    plt = pyplot()
-    c = result.log.columns
-    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(2 * COLUMN_WIDTH_IN, 2.0), layout="constrained")
-    ax1.plot(c["t"], c["F1"], label="$F_1$ (palm 1)")
-    ax1.plot(c["t"], c["F2"], label="$F_2$ (palm 2)")
-    ax1.axhline(0.0, color="k", lw=0.5)
-    ax1.set(xlabel="t [s]", ylabel="contact force [N]", title=f"{result.controller}: contact forces")
-    legend_outside(ax1)
-    ax2.plot(c["t"], c["F_I"], label="$F_I$")
-    ax2.plot(c["t"], c["F_I_d"], "k--", lw=0.7, label="$F_I^d$")
-    ax2.set(xlabel="t [s]", ylabel="interaction force [N]", title=f"{result.controller}: interaction force")
-    legend_outside(ax2)
-    return fig
-
-
-def _errors_figure(result: RunResult) -> Any:
-    """Fig. 4/6 style: position error (left) and velocity error (right)."""
-    plt = pyplot()
-    c = result.log.columns
-    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(2 * COLUMN_WIDTH_IN, 2.0), layout="constrained")
-    ax1.plot(c["t"], c["x_d"] - c["x_o"])
-    ax1.set(xlabel="t [s]", ylabel="$e_x = x_d - x_o$ [m]", title=f"{result.controller}: position error")
-    ax2.plot(c["t"], c["v_d"] - c["v_o"])
-    ax2.set(xlabel="t [s]", ylabel="$e_v = v_d - v_o$ [m/s]", title=f"{result.controller}: velocity error")
-    for ax in (ax1, ax2):
-        ax.axhline(0.0, color="k", lw=0.5)
-    return fig
-
-
 def fig_forces(result: RunResult, path: Path) -> list[Path]:
-    """Write the forces figure as ``path`` (PNG) and its SVG; return both paths."""
-    return save(_forces_figure(result), path)
+    """Write the forces figure as ``path`` (PNG) and its SVG, the report's bytes; return both paths."""
+    return _write(render_run_figure(result, "forces"), path)
 
 
 def fig_errors(result: RunResult, path: Path) -> list[Path]:
-    """Write the errors figure as ``path`` (PNG) and its SVG; return both paths."""
-    return save(_errors_figure(result), path)
+    """Write the errors figure as ``path`` (PNG) and its SVG, the report's bytes; return both paths."""
+    return _write(render_run_figure(result, "errors"), path)
 
 
 def fig_overlay(results: Sequence[RunResult], path: Path) -> list[Path]:
-    """All controllers on shared axes: F1 and F2, F_I, e_x, the larger gap; PNG and SVG.
+    """Write the overlay of every run (PNG and SVG, the report's bytes); return both paths.
 
-    A run far off the others' scale (a diverged loop) is clipped and named on
-    the panel (:func:`mpc_push.reporting.figures.clip_off_scale`).
+    :func:`mpc_push.reporting.compare_figures.overlay_figure` draws it.
     """
-    return save(_overlay_figure(results), path)
+    return _write(render_overlay(results), path)
+
+
+def _write(files: Mapping[str, bytes], png: Path) -> list[Path]:
+    paths = []
+    for name, data in files.items():
+        p = png.with_suffix(Path(name).suffix)
+        p.write_bytes(data)
+        paths.append(p)
+    return paths
 
 
 def render_overlay(results: Sequence[RunResult]) -> dict[str, bytes]:
-    """:func:`fig_overlay`'s figure as ``{overlay.png: bytes, overlay.svg: bytes}``."""
-    return render(_overlay_figure(results), "overlay")
+    """The overlay figure as ``{overlay.png: bytes, overlay.svg: bytes}``."""
+    return compare_figures.render_overlay([curves_of(r) for r in results])
 
 
-def _overlay_figure(results: Sequence[RunResult]) -> Any:
-    plt = pyplot()
-    fig, axes = plt.subplots(2, 2, figsize=(2 * COLUMN_WIDTH_IN, 3.8), layout="constrained")
-    (a1, a2), (a3, a4) = axes
-    signals = {
-        a1: ("N", lambda c: np.concatenate([c["F1"], c["F2"]])),
-        a2: ("N", lambda c: c["F_I"]),
-        a3: ("m", lambda c: c["x_d"] - c["x_o"]),
-    }
-    for i, r in enumerate(results):
-        c = r.log.columns
-        col = f"C{i}"
-        a1.plot(c["t"], c["F1"], color=col, label=r.controller)
-        a1.plot(c["t"], c["F2"], color=col, ls="--")  # the title says which line is which
-        a2.plot(c["t"], c["F_I"], color=col, label=r.controller)
-        a3.plot(c["t"], c["x_d"] - c["x_o"], color=col, label=r.controller)
-        a4.plot(c["t"], np.maximum(c["gap1"], c["gap2"]), color=col, label=r.controller)
-    if results:
-        c0 = results[0].log.columns
-        a2.plot(c0["t"], c0["F_I_d"], "k:", lw=0.7, label="$F_I^d$")
-    for ax, (unit, signal) in signals.items():
-        ranges = {r.controller: series_range(signal(r.log.columns)) for r in results}
-        clip_off_scale(ax, {k: v[1] for k, v in ranges.items()}, {k: v[0] for k, v in ranges.items()}, unit)
-    a1.axhline(0.0, color="k", lw=0.5)
-    a1.set(xlabel="t [s]", ylabel="contact force [N]", title="$F_1$ (solid), $F_2$ (dashed)")
-    a2.set(xlabel="t [s]", ylabel="$F_I$ [N]", title="interaction force")
-    a3.set(xlabel="t [s]", ylabel="$e_x$ [m]", title="position error")
-    a4.set(xlabel="t [s]", ylabel="max gap [m]", title="palm-object gap (separation)")
-    handles, labels = a2.get_legend_handles_labels()
-    fig.legend(handles, labels, loc="outside lower center", ncols=min(len(labels), 6), frameon=False)
-    return fig
+def render_run_figure(result: RunResult, which: str) -> dict[str, bytes]:
+    """One per-run figure (``which`` of :data:`RUN_FIGURES`) as PNG and SVG, file name -> bytes."""
+    return compare_figures.render_run_figure(curves_of(result), which)
+
+
+def render_run_figures(result: RunResult) -> dict[str, bytes]:
+    """The per-controller figures (Fig. 3/5 and 4/6 style) as PNG and SVG, file name -> bytes."""
+    out: dict[str, bytes] = {}
+    for which in RUN_FIGURES:
+        out.update(render_run_figure(result, which))
+    return out
 
 
 # ---------------------------------------------------------------------------
@@ -574,91 +529,6 @@ def tidy_csv(cmp: Comparison) -> str:
     return "\n".join(lines) + "\n"
 
 
-#: The per-run figures (file stem prefixes), in the order their files are listed.
-RUN_FIGURES: tuple[str, ...] = ("forces", "errors")
-
-
-def render_run_figure(result: RunResult, which: str) -> dict[str, bytes]:
-    """One per-run figure (``which`` of :data:`RUN_FIGURES`) as PNG and SVG, file name -> bytes."""
-    build = {"forces": _forces_figure, "errors": _errors_figure}[which]
-    return render(build(result), f"{which}_{result.controller}")
-
-
-def render_run_figures(result: RunResult) -> dict[str, bytes]:
-    """The per-controller figures (Fig. 3/5 and 4/6 style) as PNG and SVG, file name -> bytes."""
-    out: dict[str, bytes] = {}
-    for which in RUN_FIGURES:
-        out.update(render_run_figure(result, which))
-    return out
-
-
-#: Processes a :class:`FigurePool` renders in (at most; never more than the machine's cores).
-FIGURE_WORKERS = 2
-
-
-class FigurePool:
-    """Renders the figures in worker processes while the runs simulate.
-
-    Each run's two figures are two jobs, and the overlay of all runs a third
-    kind (:meth:`submit_overlay`, once the last run is in): with two workers
-    the figures of one run render side by side, and the overlay renders
-    while the other workers finish.  matplotlib is imported before the
-    workers are forked, so each starts warm.  Where ``fork`` is not
-    available, figures are rendered in this process when collected.  Use as
-    a context manager; :meth:`submit` each finished run, then pass the pool
-    to :func:`write_comparison`.
-    """
-
-    def __init__(self, workers: int = FIGURE_WORKERS) -> None:
-        self._futures: dict[str, list[Future[dict[str, bytes]]]] = {}
-        self._overlay: Future[dict[str, bytes]] | None = None
-        self._pool: ProcessPoolExecutor | None = None
-        workers = max(1, min(workers, os.cpu_count() or 1))
-        if "fork" in mp.get_all_start_methods():
-            pyplot()  # import matplotlib before forking
-            self._pool = ProcessPoolExecutor(
-                max_workers=workers,
-                mp_context=mp.get_context("fork"),
-                initializer=worker_initializer,
-                initargs=(os.getpid(),),
-            )
-
-    def __enter__(self) -> FigurePool:
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        if self._pool is not None:
-            self._pool.shutdown(wait=True, cancel_futures=True)
-
-    def submit(self, result: RunResult) -> None:
-        """Start rendering ``result``'s figures (nothing happens here without ``fork``)."""
-        if self._pool is not None:
-            pool = self._pool
-            self._futures[result.controller] = [
-                pool.submit(render_run_figure, result, which) for which in RUN_FIGURES
-            ]
-
-    def submit_overlay(self, results: Sequence[RunResult]) -> None:
-        """Start rendering the overlay of all ``results`` (after the last :meth:`submit`)."""
-        if self._pool is not None:
-            self._overlay = self._pool.submit(render_overlay, list(results))
-
-    def collect(self, result: RunResult) -> dict[str, bytes]:
-        """``result``'s figures, file name -> bytes (rendered here if they were not submitted)."""
-        jobs = self._futures.pop(result.controller, None)
-        if jobs is None:
-            return render_run_figures(result)
-        out: dict[str, bytes] = {}
-        for job in jobs:
-            out.update(job.result())
-        return out
-
-    def collect_overlay(self, results: Sequence[RunResult]) -> dict[str, bytes]:
-        """The overlay figure's files (rendered here if it was not submitted)."""
-        job, self._overlay = self._overlay, None
-        return job.result() if job is not None else render_overlay(results)
-
-
 def write_comparison(
     results: Sequence[RunResult],
     out_root: Path,
@@ -672,12 +542,14 @@ def write_comparison(
     Each run also gets its folder ``<scenario>/<controller>/`` as ``run`` writes
     it (``run_manifest``: extra keys of its manifest.json); what the old folder
     holds that compare did not write is kept (:mod:`mpc_push.reporting.layout`).
+    A figure that cannot be rendered raises :class:`FigureError` naming it and
+    ``out_root/<scenario>/``, which is then left as it was.
     """
     results = list(results)
     sc = results[0].scenario
     target = inside(Path(out_root), sc.name)
-    if figures is not None:
-        figures.submit_overlay(results)  # renders while the per-run figures finish
+    pool = figures if figures is not None else FigurePool(workers=0)  # 0: render here, when collected
+    pool.submit_overlay(results)  # renders while the per-run figures finish
     cmp = Comparison(sc.name, results, {r.controller: augment_metrics(r) for r in results})
     commit = git_commit()
     with atomic_dir(target) as tmp:
@@ -686,15 +558,16 @@ def write_comparison(
         write_text_atomic(tmp / "scenario.yaml", sc.to_yaml())
         write_controller_folders(results, tmp, run_manifest)
         pngs: list[str] = []
-        for r in results:
-            rendered = figures.collect(r) if figures is not None else render_run_figures(r)
-            for name, data in rendered.items():
+        try:
+            for r in results:
+                for name, data in pool.collect(r).items():
+                    (tmp / name).write_bytes(data)
+                    if name.endswith(".png"):
+                        pngs.append(name)
+            for name, data in pool.collect_overlay(results).items():
                 (tmp / name).write_bytes(data)
-                if name.endswith(".png"):
-                    pngs.append(name)
-        overlay = figures.collect_overlay(results) if figures is not None else render_overlay(results)
-        for name, data in overlay.items():
-            (tmp / name).write_bytes(data)
+        except FigureError as exc:
+            raise exc.at(target) from exc
         pngs.insert(0, "overlay.png")
         md_text = markdown(cmp, pngs, commit)
         write_text_atomic(tmp / "report.md", md_text)

@@ -7,7 +7,8 @@ Conventions every figure follows (display only; no physics here):
   clipped and named on the panel, so one diverged run does not flatten the
   rest: :func:`clip_off_scale`.
 * Every figure is saved as PNG (embedded in the HTML report) and SVG next to
-  it (vector, for papers): :func:`save`.
+  it (vector, for papers): :func:`save`; compare's figures with their layout
+  computed once and the page at the figure's size: :func:`render_laid_out`.
 * Units are SI (lengths in m), as in the metric registry.
 * Sweep axes are labelled from the scenario schema's field descriptions
   (name and unit), with the key path: :func:`key_label`.
@@ -75,6 +76,28 @@ def render(fig: Any, stem: str) -> dict[str, bytes]:
         )
         out[f"{stem}.{ext}"] = buf.getvalue()
     plt.close(fig)
+    return out
+
+
+def render_laid_out(fig: Any, stem: str) -> dict[str, bytes]:
+    """``fig`` (a figure with ``layout="constrained"``) in every format as ``{stem.<ext>: bytes}``; closes it.
+
+    The layout is computed once, in the PNG's draw (the raster renderer at the
+    PNG's resolution), and kept for the SVG.  The page is the figure's size:
+    the constrained layout already keeps titles, labels and legends outside
+    the axes inside it, so no ``bbox_inches="tight"`` (which draws each figure
+    twice more).
+    """
+    plt = pyplot()
+    out = {}
+    try:
+        for ext in FORMATS:  # PNG first: its draw lays the figure out
+            buf = BytesIO()
+            fig.savefig(buf, format=ext, metadata=_metadata(Path(f"x.{ext}")))
+            fig.set_layout_engine("none")  # keep what the first draw laid out
+            out[f"{stem}.{ext}"] = buf.getvalue()
+    finally:
+        plt.close(fig)
     return out
 
 

@@ -1,0 +1,243 @@
+"""compare's figures rendered in worker processes (issue 15): every file there and whole, failures clear.
+
+The figure workers start before the command reads its files and render each
+run's figures while the next one simulates (``mpc_push/reporting/compare_figures.py``).
+What a user relies on: the report has every figure, each a valid PNG (and
+SVG) of the figure's size; a figure that cannot be rendered, or a worker
+that dies, is one line naming the figure, exit code 1, and the previous
+result is left as it was; a refused command leaves no worker behind.  No
+timings here: the speed is measured by ``benchmarks/bench_compare.py``.
+"""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+import os
+import signal
+import sys
+import xml.etree.ElementTree as ET
+from pathlib import Path
+
+import pytest
+from click.testing import CliRunner
+from mpc_push_cli.main import main
+from PIL import Image
+
+from mpc_push.config.scenario import load_scenario
+from mpc_push.experiments.runner import run_controller
+from mpc_push.reporting import compare_figures
+from mpc_push.reporting.compare import FigureError, write_comparison
+
+ROOT = Path(__file__).resolve().parents[1]
+CONFIG = ROOT / "configs" / "paper_initial_error.yaml"
+SHORT = ["--set", "duration=0.2"]
+CONTROLLERS = ("paper-desired", "paper-actual", "mpc")
+FORK = pytest.mark.skipif("fork" not in mp.get_all_start_methods(), reason="figure workers need fork")
+
+
+def compare(args: list[str], cwd: Path) -> tuple[int, str, str]:
+    """``mpc-push compare ARGS`` in ``cwd``: exit code, stdout, stderr."""
+    runner = CliRunner()
+    with pytest.MonkeyPatch.context() as m:
+        m.chdir(cwd)
+        res = runner.invoke(main, ["compare", *map(str, args)], catch_exceptions=False)
+    return res.exit_code, res.stdout, res.stderr
+
+
+def figure_files(controllers: tuple[str, ...] = CONTROLLERS) -> set[str]:
+    stems = ["overlay"] + [f"{kind}_{c}" for c in controllers for kind in compare_figures.RUN_FIGURES]
+    return {f"{s}.{ext}" for s in stems for ext in ("png", "svg")}
+
+
+def snapshot(folder: Path) -> dict[str, bytes]:
+    """Every file below ``folder`` (hidden ones too), relative name -> bytes."""
+    return {str(p.relative_to(folder)): p.read_bytes() for p in sorted(folder.rglob("*")) if p.is_file()}
+
+
+@FORK
+def test_a_compare_writes_every_figure_whole_when_rendered_in_parallel(tmp_path: Path) -> None:
+    code, out, err = compare([CONFIG, "--out", tmp_path / "out", *SHORT], tmp_path)
+    assert code == 0, err
+    folder = tmp_path / "out" / "paper_initial_error"
+    names = {p.name for p in folder.iterdir()}
+    assert figure_files() <= names
+    assert {n for n in names if n.endswith((".png", ".svg"))} == figure_files()  # no stray file
+    for name in sorted(figure_files()):
+        path = folder / name
+        if name.endswith(".png"):
+            with Image.open(path) as im:
+                im.load()  # decodes every row: a truncated file fails here
+                # the figure's size at 200 dpi: 7 x 2 in, the overlay 7 x 3.8 in
+                assert im.size == ((1400, 760) if name.startswith("overlay") else (1400, 400)), name
+        else:
+            root = ET.parse(path).getroot()
+            assert root.tag.endswith("svg"), name
+    md = (folder / "report.md").read_text()
+    for name in figure_files():
+        assert f"({name})" in md, name  # every figure linked from the report
+    html = (folder / "report.html").read_text()
+    assert html.count("data:image/png;base64,") == 7
+    assert not [p for p in tmp_path.joinpath("out").iterdir() if p.name.startswith(".")]  # no leftovers
+
+
+@FORK
+def test_one_pool_serves_several_scenarios_with_the_same_controller_names(tmp_path: Path) -> None:
+    """Two scenarios' runs of the same controllers are told apart: each report gets its own figures."""
+    other = tmp_path / "other.yaml"
+    text = CONFIG.read_text()
+    assert "\nname: paper_initial_error\n" in text
+    other.write_text(text.replace("\nname: paper_initial_error\n", "\nname: other_start\n"))
+    code, _, err = compare(
+        [CONFIG, other, "--out", tmp_path / "out", "--controllers", "mpc", *SHORT], tmp_path
+    )
+    assert code == 0, err
+    a = tmp_path / "out" / "paper_initial_error"
+    b = tmp_path / "out" / "other_start"
+    for d in (a, b):
+        assert figure_files(("mpc",)) <= {p.name for p in d.iterdir()}
+    serial = tmp_path / "serial"
+    for path, d in ((CONFIG, a), (other, b)):
+        sc = load_scenario(path, ["duration=0.2"])
+        written, _ = write_comparison([run_controller(sc, "mpc")], serial)  # rendered here, not pooled
+        for name in figure_files(("mpc",)):
+            assert (d / name).read_bytes() == (written / name).read_bytes(), (d.name, name)
+
+
+def test_a_figure_that_fails_is_one_error_and_nothing_is_written(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Rendered in this process (no pool): FigureError naming the files and the folder left alone."""
+
+    def broken(run: compare_figures.RunCurves) -> None:
+        raise RuntimeError("no font for this glyph")
+
+    sc = load_scenario(CONFIG, ["duration=0.2"])
+    results = [run_controller(sc, "mpc")]
+    monkeypatch.setitem(compare_figures._RUN_FIGURE, "errors", broken)
+    with pytest.raises(FigureError) as err:
+        write_comparison(results, tmp_path / "out")
+    assert str(err.value) == (
+        "cannot render the figure errors_mpc.png, errors_mpc.svg: RuntimeError: no font for this glyph; "
+        f"nothing was written to {tmp_path / 'out' / 'paper_initial_error'} "
+        "(the previous result there is unchanged)"
+    )
+    assert err.value.exit_code == 1
+    assert not any((tmp_path / "out").iterdir())  # not even a hidden staging folder
+
+
+@FORK
+def test_a_figure_that_fails_in_a_worker_exits_1_and_keeps_the_previous_result(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    code, _, err = compare([CONFIG, "--out", tmp_path / "out", *SHORT], tmp_path)
+    assert code == 0, err
+    before = snapshot(tmp_path / "out")
+
+    def broken(run: compare_figures.RunCurves) -> None:
+        raise ValueError(f"cannot draw {run.controller}")
+
+    monkeypatch.setitem(compare_figures._RUN_FIGURE, "forces", broken)  # the workers fork with it
+    code, _, err = compare([CONFIG, "--out", tmp_path / "out", *SHORT], tmp_path)
+    assert code == 1
+    assert "Traceback" not in err
+    assert err.strip().splitlines()[-1:] == [  # after the progress lines
+        "Error: cannot render the figure forces_paper-desired.png, forces_paper-desired.svg: ValueError: "
+        f"cannot draw paper-desired; nothing was written to {tmp_path / 'out' / 'paper_initial_error'} "
+        "(the previous result there is unchanged)"
+    ]
+    assert snapshot(tmp_path / "out") == before  # whole, unchanged, no staging folder left
+    assert mp.active_children() == []
+
+
+@FORK
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="a worker killed by a signal")
+def test_a_figure_worker_that_dies_is_one_error_not_a_hang(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    def killed(run: compare_figures.RunCurves) -> None:
+        os.kill(os.getpid(), signal.SIGKILL)  # e.g. the out-of-memory killer
+
+    # the first run's first figure kills its worker: later runs are submitted to a broken pool
+    monkeypatch.setitem(compare_figures._RUN_FIGURE, "forces", killed)
+    code, _, err = compare([CONFIG, "--out", tmp_path / "out", *SHORT], tmp_path)
+    assert code == 1
+    assert "Traceback" not in err
+    last = err.strip().splitlines()[-1]
+    assert last.startswith(
+        "Error: cannot render the figure forces_paper-desired.png, forces_paper-desired.svg: "
+        "a figure worker process died (killed by SIGKILL)"
+    )
+    assert "nothing was written to" in last
+    assert not (tmp_path / "out").exists() or not any((tmp_path / "out").iterdir())
+    assert mp.active_children() == []
+
+
+@FORK
+def test_a_refused_compare_leaves_no_figure_worker(tmp_path: Path) -> None:
+    """The workers start once the files are read; a refusal after that (--out) stops them at once."""
+    (tmp_path / "file").write_text("not a folder")
+    code, _, err = compare([CONFIG, "--out", tmp_path / "file" / "out"], tmp_path)
+    assert code == 2 and "file" in err and "Traceback" not in err
+    assert mp.active_children() == []
+    assert (tmp_path / "file").read_text() == "not a folder"
+
+
+def test_the_pool_without_workers_renders_the_same_files(tmp_path: Path) -> None:
+    """``workers=0`` (and a platform without fork) renders here, when collected: the same bytes."""
+    sc = load_scenario(CONFIG, ["duration=0.2"])
+    result = run_controller(sc, "paper-actual")
+    with compare_figures.FigurePool(workers=0) as here:
+        assert not here.parallel
+        here.submit(result)
+        mine = {**here.collect(result), **here.collect_overlay([result])}
+    with compare_figures.FigurePool() as pool:
+        pool.submit(result)
+        pool.submit_overlay([result])
+        theirs = {**pool.collect(result), **pool.collect_overlay([result])}
+    assert set(mine) == {n for n in figure_files(("paper-actual",))}
+    assert mine == theirs
+
+
+def _children(pid: int) -> set[int]:
+    out = set()
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except (OSError, IndexError):
+            continue
+        if int(fields[1]) == pid:
+            out.add(int(stat.parent.name))
+    return out
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc, Linux signals")
+@pytest.mark.parametrize(("sig", "code"), [(signal.SIGTERM, 143), (signal.SIGINT, 130)])
+def test_a_signal_to_the_job_while_the_figure_workers_wait_is_one_line(
+    tmp_path: Path, sig: int, code: int
+) -> None:
+    """The whole process group signalled (a terminal, a job control) once the workers are forked:
+    the command says one line and exits 128 + signal; its figure processes end without a word."""
+    import subprocess
+    import time
+
+    cli = [sys.executable, "-c", "from mpc_push_cli.main import main; main()"]
+    args = ["compare", str(CONFIG), "--set", "duration=30", "--out", str(tmp_path / "out")]
+    proc = subprocess.Popen(
+        [*cli, *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True
+    )
+    deadline = time.monotonic() + 60
+    workers: set[int] = set()
+    while time.monotonic() < deadline and not workers and proc.poll() is None:
+        workers = {w for z in _children(proc.pid) for w in _children(z)}  # forked by the zygote
+        time.sleep(0.02)
+    assert workers, "the figure workers never started"
+    os.killpg(proc.pid, sig)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == code, err
+    assert "Traceback" not in err, err
+    assert [line for line in err.splitlines() if not line.startswith("[file ")] == [
+        "mpc-push: "
+        + ("terminated" if sig == signal.SIGTERM else "interrupted")
+        + "; results finished before this point are written whole, nothing half-written is left"
+    ]
