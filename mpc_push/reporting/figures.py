@@ -56,27 +56,16 @@ def pyplot() -> Any:
 
 
 def save(fig: Any, png: Path) -> list[Path]:
-    """Write ``fig`` as ``png`` and as an SVG with the same stem; close it; return both paths."""
-    plt = pyplot()
+    """Write ``fig`` (``layout="constrained"``) as ``png`` and an SVG with the same stem; close it.
+
+    Rendered by :func:`render_laid_out` (laid out once, the figure's own page);
+    returns both paths.
+    """
     paths = [png.with_suffix(f".{ext}") for ext in FORMATS]
+    files = render_laid_out(fig, png.stem)
     for p in paths:
-        fig.savefig(p, bbox_inches="tight", pad_inches=0.03, metadata=_metadata(p))
-    plt.close(fig)
+        p.write_bytes(files[p.name])
     return paths
-
-
-def render(fig: Any, stem: str) -> dict[str, bytes]:
-    """``fig`` in every format as ``{stem.png: bytes, stem.svg: bytes}``; closes it."""
-    plt = pyplot()
-    out = {}
-    for ext in FORMATS:
-        buf = BytesIO()
-        fig.savefig(
-            buf, format=ext, bbox_inches="tight", pad_inches=0.03, metadata=_metadata(Path(f"x.{ext}"))
-        )
-        out[f"{stem}.{ext}"] = buf.getvalue()
-    plt.close(fig)
-    return out
 
 
 def render_laid_out(fig: Any, stem: str) -> dict[str, bytes]:

@@ -138,9 +138,14 @@ def _x_positions(axis: Axis) -> tuple[list[Any], list[float], list[str] | None]:
     return list(axis.values), list(range(len(axis.values))), [_value_text(v) for v in axis.values]
 
 
-def _axis_label(groups: _Groups, axis: Axis) -> str:
-    """The axis's key path with the schema's name and unit (:func:`~mpc_push.reporting.figures.key_label`)."""
-    return key_label(axis.key, groups.tree)
+def _axis_label(groups: _Groups, axis: Axis, wrap: bool = False) -> str:
+    """The axis's key path with the schema's name and unit (:func:`~mpc_push.reporting.figures.key_label`).
+
+    ``wrap``: the key on a second line (a vertical label must fit the figure's height: the page is
+    the figure's size, :func:`~mpc_push.reporting.figures.save`).
+    """
+    label = key_label(axis.key, groups.tree)
+    return label.replace(" (", "\n(", 1) if wrap else label
 
 
 def fig_success(groups: _Groups, i: int, path: Path) -> list[Path]:
@@ -228,7 +233,7 @@ def fig_metric(groups: _Groups, metric: str, i: int, path: Path) -> list[Path]:
         fig.colorbar(
             mpl.cm.ScalarMappable(norm=norm, cmap=cmap),
             ax=axes[0].tolist(),
-            label=_axis_label(groups, sweep.axes[other]),
+            label=_axis_label(groups, sweep.axes[other], wrap=True),
             aspect=30,
             pad=0.01,
         )
@@ -298,7 +303,7 @@ def fig_success_map(groups: _Groups, path: Path) -> list[Path]:
         ax.set_yticks(range(len(a1.values)), [_value_text(v) for v in a1.values])
         ax.set_title(c, fontsize=6.5)
     fig.supxlabel(_axis_label(groups, a0), fontsize=7)
-    fig.supylabel(_axis_label(groups, a1), fontsize=7)
+    fig.supylabel(_axis_label(groups, a1, wrap=True), fontsize=7)
     if image_ is not None:
         fig.colorbar(image_, ax=flat[:n], label="success [%]", aspect=30 * rows, pad=0.01)
     fig.suptitle(f"success rate ({groups.table.rule.short}) over seeds", fontsize=7)
