@@ -85,6 +85,7 @@ controllers:
       mass_uncertainty: 0.0
       terminal: none
     solver:
+      backend: osqp
       eps_abs: 0.001
       eps_rel: 0.001
       max_iter: 200

@@ -120,6 +120,7 @@ controllers:
       mass_uncertainty: 0.0
       terminal: none
     solver:
+      backend: osqp
       eps_abs: 0.001
       eps_rel: 0.001
       max_iter: 200
@@ -165,6 +166,7 @@ controllers:
       mass_uncertainty: 0.5
       terminal: none
     solver:
+      backend: osqp
       eps_abs: 0.001
       eps_rel: 0.001
       max_iter: 200
@@ -210,6 +212,7 @@ controllers:
       mass_uncertainty: 0.0
       terminal: none
     solver:
+      backend: osqp
       eps_abs: 0.001
       eps_rel: 0.001
       max_iter: 200
@@ -255,6 +258,74 @@ controllers:
       mass_uncertainty: 0.0
       terminal: none
     solver:
+      backend: osqp
+      eps_abs: 0.001
+      eps_rel: 0.001
+      max_iter: 1000
+      polish: false
+      time_limit: 0.0
+      rho: null
+      adaptive_rho: true
+      check_termination: 5
+      warm_start: true
+      accept_inaccurate: true
+    plan_fresh_steps: 5
+    delay_compensation: 0
+    estimator:
+      type: kalman
+      gain: steady
+      noise: null
+      delay: null
+      process_force: 0.05
+      disturbance: true
+      disturbance_drift: 0.5
+      disturbance_initial_std: 10.0
+      identification:
+        enabled: true
+        bandwidth: 20.0
+        mass_prior_std: 1.0
+        force_prior_std: 10.0
+        mass_drift: 0.01
+        force_drift: 0.1
+        mass_range: [0.1, 10.0]
+        contact_gate: 0.0
+      monitor:
+        horizon: 0.2
+        window: 1.0
+        false_alarm: 0.0001
+    adaptive:
+      mass: true
+      mass_update_fraction: 0.005
+      mass_update_stds: 1.0
+      robust: true
+      robust_stds: 3.0
+      robust_min: 0.02
+      robust_max: 3.0
+      lightest: 0.1
+      robust_grip: 0.5
+      alarm_widening: 2.0
+      disturbance: filter
+      force_objective: least_squeeze
+  mpc-adaptive-daqp:
+    type: mpc
+    horizon: 20
+    weights:
+      position: 1000000.0
+      velocity: 7500.0
+      acceleration: 18.75
+      force: 1.0
+      input: [0.015625, 0.0004]
+      grip_l1: 500.0
+      grip_quadratic: 0.1
+    constraints:
+      F_min: 0.0
+      back_off: 0.02
+      tau_max: null
+      rate_max: null
+      mass_uncertainty: 0.0
+      terminal: none
+    solver:
+      backend: daqp
       eps_abs: 0.001
       eps_rel: 0.001
       max_iter: 1000
