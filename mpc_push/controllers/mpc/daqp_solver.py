@@ -109,8 +109,10 @@ DAQP_STATUS: dict[int, int] = {
 }
 
 
-#: Control steps of a bound block tabulated (and validated) at once.
-CHUNK = 64
+#: Control steps of a bound block tabulated (and validated) at once: few enough that the adaptive
+#: MPC's in-place rewrites redo little, many enough that the steps paying for a chunk stay rare
+#: (at 64, 1.6 % of the steps did: in the benchmark's p99; at 256, 0.4 %).
+CHUNK = 256
 _PENDING, _VALID, _INVALID = 0, 1, 2
 
 
