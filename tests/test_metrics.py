@@ -174,7 +174,9 @@ def test_every_label_carries_its_unit_and_every_entry_a_definition() -> None:
 def test_timing_detection_matches_the_measured_metrics() -> None:
     timing = {k for k in all_registered_keys() if spec(k).timing}
     assert timing == {"wall_time"} | {
-        f"controller.{n}_us_{s}" for n in ("step_time", "osqp_run_time") for s in ("p50", "p90", "p99", "max")
+        f"controller.{n}_us_{s}"
+        for n in ("step_time", "osqp_run_time", "daqp_run_time")
+        for s in ("p50", "p90", "p99", "max")
     } | {f"controller.adaptive_update_us_{s}" for s in ("p50", "max")}
     pattern = timing_pattern()
     assert {k for k in all_registered_keys() if pattern.search(k)} == timing
