@@ -215,7 +215,8 @@ def fig_metric(groups: _Groups, metric: str, i: int, path: Path) -> list[Path]:
             ax.fill_between(xs, lo, hi, color=color, alpha=0.2, lw=0)
             name = c if other is None else f"{c}, {sweep.axes[other].key}={_value_text(s)}"
             bottoms[name], peaks[name] = series_range([*lo, *hi])
-        ax.set(title=c)
+        # seven or more narrow panels: a smaller title, or neighbouring names run into each other
+        ax.set_title(c, fontsize=None if n < 7 else 5.5)
         if scale is not None:
             ax.set_yscale(scale[0], **scale[1])
         if ticks:
