@@ -306,3 +306,24 @@ def test_loop_logs_the_period_end_forces_of_the_command() -> None:
     u = np.stack([c["u1"], c["u2"]])
     assert np.array_equal(tau[:, 1:], tau[:, :-1] + u[:, :-1] * DT)
     assert np.array_equal(c["tau1_applied"], c["tau1"]) and log.failure is None
+
+
+def test_a_subclass_overriding_law_is_what_step_applies() -> None:
+    """``law()`` is public and documented as what ``step`` applies: an override keeps that."""
+    from mpc_push.controllers.base import Measurement
+    from mpc_push.controllers.paper import PaperController
+    from mpc_push.core.model import Params
+    from mpc_push.core.task import Task
+    from mpc_push.core.trajectories import SineTrajectory
+
+    class Frozen(PaperController):
+        def law(self, t, x, measurement, acceleration=(np.nan, np.nan)):  # type: ignore[no-untyped-def]
+            u, info = super().law(t, x, measurement, acceleration)
+            return np.zeros(2), info
+
+    task = Task(SineTrajectory(amplitude=1.0, frequency=0.5), 5.0)
+    for cls, moves in ((Frozen, False), (PaperController, True)):
+        c = cls(Params(), task, 1e-3)
+        c.reset(0.0, Measurement(-0.1, 0.0), np.zeros(2))
+        u = c.step(0.0, Measurement(-0.1, 0.0)).u
+        assert bool(np.any(u != 0.0)) == moves

@@ -60,7 +60,7 @@ two things change, both through the base class
 from __future__ import annotations
 
 import math
-from typing import Annotated, Literal
+from typing import Annotated, Any, ClassVar, Literal
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, model_validator
@@ -305,7 +305,17 @@ class PaperController(Controller):
                 self.adopt_mass(t, mo)
         sampled = self.sampled_acceleration
         acceleration = _NO_ACCELERATION if sampled is None else sampled.update(vo)
+        if self._law_overridden:  # a subclass's law(): step applies it, as law()'s docstring says
+            u, info = self.law(t, np.array((xo, vo, tau1, tau2)), measurement, acceleration)
+            return float(u[0]), float(u[1]), info
         return self._law(t, xo, vo, tau1, tau2, measurement, acceleration)
+
+    #: Whether the class overrides the public :meth:`law` (then :meth:`step` calls it, not the float law).
+    _law_overridden: ClassVar[bool] = False
+
+    def __init_subclass__(cls, **kwargs: Any) -> None:
+        super().__init_subclass__(**kwargs)
+        cls._law_overridden = cls.law is not PaperController.law
 
     def _reset(self, t0: float, measurement: Measurement) -> None:
         if self.sampled_acceleration is not None:

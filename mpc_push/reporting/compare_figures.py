@@ -322,9 +322,13 @@ class _ForkedWorkers:
 
     The zygote is a child of this process; it imports matplotlib (while this
     process goes on with its own work), forks the workers and then only
-    waits for them, reporting one that dies.  Each worker takes jobs from a
-    queue and sends back what the job returned (or its error) through one
-    pipe, which a thread of this process drains into :meth:`result`'s table.
+    waits for them, reporting one that dies on a pipe of its own.  Each worker
+    takes jobs from a queue and sends back what the job returned (or its
+    error) through one shared pipe, which a thread of this process drains into
+    :meth:`result`'s table; a second thread reads the zygote's reports, so a
+    worker killed in the middle of a send (holding the pipe's lock, its
+    message half-written) still breaks the pool with the reason instead of
+    leaving :meth:`result` waiting.
     The zygote dies with this process and the workers with the zygote
     (``PR_SET_PDEATHSIG``, :mod:`mpc_push.experiments.processes`); they
     ignore Ctrl-C.  A worker or zygote that dies breaks the pool: every job
@@ -335,10 +339,13 @@ class _ForkedWorkers:
         ctx = mp.get_context("fork")
         self._n = n
         self._jobs: Any = ctx.Queue()  # a feeder thread: submit never blocks on a full pipe
-        reader, writer = ctx.Pipe(duplex=False)
+        reader, writer = ctx.Pipe(duplex=False)  # the workers' results (one writer at a time: a lock)
+        # the zygote's own reports (worker pids, a worker that died) on a pipe of its own: a worker
+        # killed while it holds the results pipe's lock must not keep its death from being told
+        control, control_writer = ctx.Pipe(duplex=False)
         self._zygote = ctx.Process(
             target=_zygote_main,
-            args=(self._jobs, writer, ctx.Lock(), n, os.getpid()),
+            args=(self._jobs, writer, ctx.Lock(), control_writer, n, os.getpid()),
             name="mpc-push figure zygote",
             daemon=True,
         )
@@ -350,7 +357,9 @@ class _ForkedWorkers:
         finally:
             signal.pthread_sigmask(signal.SIG_SETMASK, previous)
         writer.close()  # the workers hold it; EOF once they are all gone
+        control_writer.close()
         self._reader = reader
+        self._control = control
         self._cond = threading.Condition()
         self._outcomes: dict[int, tuple[bool, Any]] = {}
         self._broken: str | None = None
@@ -358,6 +367,9 @@ class _ForkedWorkers:
         self._next_job = 0
         self._thread = threading.Thread(target=self._read, name="mpc-push figure results", daemon=True)
         self._thread.start()
+        # a reader blocked on a message a dying worker left half-written does not hide the death
+        self._watcher = threading.Thread(target=self._watch, name="mpc-push figure workers", daemon=True)
+        self._watcher.start()
 
     def submit(self, fn: Callable[..., dict[str, bytes]], *args: Any) -> int:
         """Queue ``fn(*args)``; return the job's number for :meth:`result`."""
@@ -393,7 +405,23 @@ class _ForkedWorkers:
         self._jobs.cancel_join_thread()  # jobs nobody will read do not hold up this process's exit
         self._jobs.close()
         self._thread.join(timeout=5)
+        self._watcher.join(timeout=5)
         self._reader.close()
+        self._control.close()
+
+    def _watch(self) -> None:
+        """Read the zygote's reports until it is gone."""
+        from multiprocessing.connection import wait
+
+        while True:
+            ready = wait([self._control, self._zygote.sentinel])
+            if self._control in ready:
+                try:
+                    self._handle(self._control.recv())
+                except (EOFError, OSError):
+                    return  # the zygote is gone: the results reader tells why
+            elif not self._control.poll():
+                return
 
     def _read(self) -> None:
         from multiprocessing.connection import wait
@@ -446,8 +474,12 @@ def _kill(pid: int) -> None:
         pass
 
 
-def _zygote_main(jobs: Any, results: Any, lock: Any, n: int, parent: int) -> None:
-    """The zygote: import matplotlib, fork ``n`` workers, report any of them that dies."""
+def _zygote_main(jobs: Any, results: Any, lock: Any, control: Any, n: int, parent: int) -> None:
+    """The zygote: import matplotlib, fork ``n`` workers, report any of them that dies.
+
+    The workers send their results on ``results`` (under ``lock``); the zygote reports on
+    ``control``, which only it writes: a worker that dies holding ``lock`` cannot silence it.
+    """
     signal.signal(signal.SIGTERM, signal.SIG_DFL)  # a SIGTERM to the job ends it quietly
     worker_initializer(parent)  # dies with the command, leaves Ctrl-C to it (inherited by the workers)
     signal.pthread_sigmask(signal.SIG_UNBLOCK, _STOP_SIGNALS)
@@ -459,7 +491,7 @@ def _zygote_main(jobs: Any, results: Any, lock: Any, n: int, parent: int) -> Non
     try:
         pyplot()
     except Exception as exc:
-        send(("broken", f"matplotlib could not be loaded: {type(exc).__name__}: {exc}"))
+        control.send(("broken", f"matplotlib could not be loaded: {type(exc).__name__}: {exc}"))
         return
     me = os.getpid()
     pids = []
@@ -469,12 +501,13 @@ def _zygote_main(jobs: Any, results: Any, lock: Any, n: int, parent: int) -> Non
             code = 1
             try:
                 die_with_parent(me)
+                control.close()  # the zygote's alone
                 _serve(jobs, send)
                 code = 0
             finally:
                 os._exit(code)
         pids.append(pid)
-    send(("pids", pids))
+    control.send(("pids", pids))
     alive = set(pids)
     while alive:
         try:
@@ -483,7 +516,7 @@ def _zygote_main(jobs: Any, results: Any, lock: Any, n: int, parent: int) -> Non
             return
         alive.discard(pid)
         if status != 0:
-            send(("died", pid, status))
+            control.send(("died", pid, status))
 
 
 def _serve(jobs: Any, send: Callable[[tuple[Any, ...]], None]) -> None:
