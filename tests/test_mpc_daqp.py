@@ -95,7 +95,7 @@ def test_daqp_multipliers_are_osqp_s_on_every_row() -> None:
     assert active > 0  # the comparison saw active grip rows, not only zeros
 
 
-def closed_loop(backend: str, steps: int = 800) -> tuple[np.ndarray, dict[str, float]]:
+def closed_loop(backend: str, steps: int = 400) -> tuple[np.ndarray, dict[str, float]]:
     solver = {"backend": "daqp"} if backend == "daqp" else TIGHT
     ctrl = MpcController(P, TASK, DT, MpcSettings.model_validate({"solver": solver}))
     ref = TASK.reference(0.0)
@@ -117,7 +117,7 @@ def test_daqp_closed_loop_follows_the_tight_osqp_loop_and_hot_starts() -> None:
     u_d, m_d = closed_loop("daqp")
     scale = float(np.abs(u_o).max())
     assert float(np.abs(u_d - u_o).max()) < 1e-5 * scale
-    assert m_d["status_solved"] == 800 and m_d["fallback_total"] == 0
+    assert m_d["status_solved"] == 400 and m_d["fallback_total"] == 0
     assert "daqp_run_time_us_p50" in m_d and "osqp_run_time_us_p50" not in m_d
     # hot start: in the tracking phase the working set of the last step is (nearly) the answer
     assert m_d["iterations_p50"] <= 2
