@@ -7,7 +7,7 @@
 # reference, which starts moving in +x, the 'desired' planner asks palm 2 to
 # pull; ahead, it does not); the base's initial velocity error is 0, so the
 # position error is all there is. Five starts, not finer: 13 starts (steps of
-# 0.05 m) would be 2.6x the runs (1911), about 12 minutes on two cores.
+# 0.05 m) would be 2.6x the runs (1911), about 9 minutes on two cores (3.5 runs/s here).
 # Small sensor noise makes the three seeds differ (the bands in the plots).
 #
 # The controllers are those of ../mass_error_adaptive.yaml: the paper's law
