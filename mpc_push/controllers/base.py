@@ -434,14 +434,12 @@ class Controller(ABC):
         logged ``pull_demand`` (the MPC's ``pull_demand_unprojected`` too).
         """
         a0, a1, a2, a3, b0, b1, b2, b3, c0, c1, d0, d1 = self._next_forces_flat
-        if self._estimating and (fe := self._pull_force()) != 0.0:
+        fe = self._pull_force() if self._estimating else 0.0
+        if fe != 0.0:
             tau2 += fe  # x_f = x + [0, 0, 0, f] (_pull_force)
-            F1n = a0 * xo + a1 * vo + a2 * tau1 + a3 * tau2 + c0 * u1 + c1 * u2
-            F2n = b0 * xo + b1 * vo + b2 * tau1 + b3 * tau2 + d0 * u1 + d1 * u2
-            return pull_demand(F1n, F2n - fe)
         F1n = a0 * xo + a1 * vo + a2 * tau1 + a3 * tau2 + c0 * u1 + c1 * u2
         F2n = b0 * xo + b1 * vo + b2 * tau1 + b3 * tau2 + d0 * u1 + d1 * u2
-        return pull_demand(F1n, F2n)
+        return pull_demand(F1n, F2n - fe if fe != 0.0 else F2n)
 
     def _pull_force(self) -> float:
         """The constant force on the object [N] the logged ``pull_demand`` is predicted with.

@@ -232,7 +232,6 @@ class DaqpSession:
     __slots__ = (
         "_Ex",
         "_Gx",
-        "_accepted",
         "_buf",
         "_checked",
         "_cold",
@@ -258,7 +257,6 @@ class DaqpSession:
         self.problem = problem
         s = problem.settings.solver
         self._warm_start = s.warm_start
-        self._accepted = frozenset((SOLVED,))
         self.messages = OsqpMessages()
         self._checked: tuple[BoundBlock | None, _BlockTable | None] = (None, None)
         self.prob: Any = None
