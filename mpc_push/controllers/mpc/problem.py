@@ -708,8 +708,9 @@ class MpcProblem:
 class SolutionReader:
     """Reads a scaled solution of :class:`MpcProblem` in natural units.
 
-    The per-step reads (:meth:`first_move`, :meth:`quality`) use precomputed
-    scalars; :meth:`decode` is the whole plan.  Build it with :meth:`of`.
+    The per-step read (:meth:`first_move`) uses precomputed scalars; the
+    plan statistics are read in blocks (:meth:`qualities`); :meth:`decode` is
+    the whole plan.  Build it with :meth:`of`.
 
     Attributes
     ----------
@@ -795,39 +796,32 @@ class SolutionReader:
         """
         return v_ref[k] + sol[self.problem.layout.w_at(k)] * self.problem.scales.input
 
-    def quality(self, sol: Array, y: Array, push_min: Array) -> tuple[float, float, bool]:
-        """How good an accepted plan is, for the run statistics.
+    def qualities(self, sol: Array, y: Array, push_min: Array) -> tuple[Array, Array, np.ndarray]:
+        """How good ``k`` accepted plans are, for the run statistics: rows of ``sol``, ``y``, ``push_min``.
+
+        The MPC collects its plans and reads them in blocks (one matrix
+        product instead of ``k`` small ones, :class:`~.stats.PlanBuffer`).
 
         Parameters
         ----------
-        sol, y : ndarray
-            The scaled primal and the dual solution.
-        push_min : ndarray, shape (2N,)
-            The step's row of :meth:`MpcProblem.push_bounds`.
+        sol, y : ndarray, shape (k, n), (k, m)
+            The scaled primal and the dual solutions.
+        push_min : ndarray, shape (k, 2N)
+            The steps' rows of :meth:`MpcProblem.push_bounds`.
 
         Returns
         -------
-        violation : float
-            The plan's worst raw violation of the hard push rows against
+        violation : ndarray, shape (k,)
+            Each plan's worst raw violation of the hard push rows against
             ``F_min`` (no back-off) [N].
-        grip_dual : float
+        grip_dual : ndarray, shape (k,)
             The largest grip row multiplier, clipped at ``grip_l1`` [1/N].
             OSQP: ``y < 0`` on an active lower bound.  With the push-only bound
             folded into the slack's upper bound, a binding push row adds its own
             multiplier on top; the clip at the L1 price is where the slack is in
             use anyway.
-        slack_used : bool
+        slack_used : ndarray of bool, shape (k,)
             Whether the first grip slack exceeds the report threshold.
-        """
-        v, g, s = self.qualities(sol[None, :], y[None, :], push_min[None, :])
-        return float(v[0]), float(g[0]), bool(s[0])
-
-    def qualities(self, sol: Array, y: Array, push_min: Array) -> tuple[Array, Array, np.ndarray]:
-        """:meth:`quality` of ``k`` accepted plans at once: rows of ``sol``, ``y``, ``push_min``.
-
-        The MPC collects its plans and reads them in blocks (one matrix
-        product instead of ``k`` small ones, :class:`~.stats.PlanBuffer`).
-        Returns the three results of :meth:`quality` as arrays of length ``k``.
         """
         r = push_min - sol[:, self.e] @ self.D.T
         g = -y[:, self.grip].min(axis=1)

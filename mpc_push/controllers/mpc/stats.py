@@ -172,9 +172,9 @@ class RunStats:
 class PlanBuffer:
     """Accepted plans waiting to be read for the statistics, in blocks (:meth:`RunStats.record_plans`).
 
-    Reading one plan (:meth:`~.problem.SolutionReader.quality`) is a few
-    small numpy calls each step; a block of :data:`PLAN_BLOCK` is one matrix
-    product (:meth:`~.problem.SolutionReader.qualities`).  The rows are copies.
+    Reading the plans one at a time would be a few small numpy calls each
+    step; a block of :data:`PLAN_BLOCK` is one matrix product
+    (:meth:`~.problem.SolutionReader.qualities`).  The rows are copies.
     Whoever owns the buffer flushes it before the statistics are read and
     before the reader changes (a new model), and clears it on a new run.
 
