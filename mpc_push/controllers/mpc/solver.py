@@ -327,17 +327,6 @@ class OsqpSession:
             np.subtract(g2, force / self.problem.scales.slack, out=g2)
         return lo, hi
 
-    def _data_ok(self, block: BoundBlock, force: float, q: Array | None) -> bool:
-        """The validation before a solve: the block (:meth:`_table`), ``Mx x``, ``force``, ``q``."""
-        if self._checked[1] is None:
-            return False
-        s = self._shift
-        if not s.dot(s) < _MAX_BOUND_SQ:  # NaN compares False
-            return False
-        if force != 0.0 and not abs(force) < MAX_BOUND:
-            return False
-        return q is None or bool(q.dot(q) < _MAX_BOUND_SQ)
-
     def update_matrices(self, Px: Array | None, Ax: Array) -> int:
         """New values of ``P`` (upper triangle; ``None``: unchanged) and ``A`` on the setup's pattern.
 
@@ -388,7 +377,8 @@ class OsqpSession:
         x, y : ndarray or None
             The scaled primal and dual solution; ``None`` unless accepted.
         """
-        # bounds() and _data_ok() fused: the same arithmetic and checks, without their calls
+        # bounds()'s arithmetic with the data checks in line (no calls on the per-step path): the
+        # block (_table), Mx x, the force and q, each finite and below MAX_BOUND
         shift = self._shift
         np.dot(self.problem.Mx, x, out=shift)
         checked, table = self._checked
