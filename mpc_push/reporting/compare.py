@@ -129,16 +129,6 @@ def best_marks(values: Sequence[float | None], better: Better, key: str | None =
 # ---------------------------------------------------------------------------
 
 
-def fig_forces(result: RunResult, path: Path) -> list[Path]:
-    """Write the forces figure as ``path`` (PNG) and its SVG, the report's bytes; return both paths."""
-    return _write(render_run_figure(result, "forces"), path)
-
-
-def fig_errors(result: RunResult, path: Path) -> list[Path]:
-    """Write the errors figure as ``path`` (PNG) and its SVG, the report's bytes; return both paths."""
-    return _write(render_run_figure(result, "errors"), path)
-
-
 def fig_overlay(results: Sequence[RunResult], path: Path) -> list[Path]:
     """Write the overlay of every run (PNG and SVG, the report's bytes); return both paths.
 
