@@ -161,7 +161,14 @@ def test_runs_csv_from_the_store_equals_runs_csv_from_the_fresh_runs(tmp_path: P
 
 def test_the_code_identity_hashes_the_package_sources(tmp_path: Path) -> None:
     ident = code_identity()
-    assert ident.code_id == f"{ident.version}+{ident.source_hash[:16]}"
+    assert ident.code_id.startswith(f"{ident.version}+") and len(ident.code_id.split("+")[1]) == 16
+    assert set(ident.engines) == {"numpy", "scipy", "osqp", "daqp", "mujoco"}
+    # another release of any one engine is another identity; the same engines, the same one
+    assert dataclasses.replace(ident, engines=dict(ident.engines)).code_id == ident.code_id
+    for name in ident.engines:
+        moved = dataclasses.replace(ident, engines={**ident.engines, name: ident.engines[name] + ".post1"})
+        assert moved.code_id != ident.code_id, name
+    assert dataclasses.replace(ident, source_hash="0" * 64).code_id != ident.code_id
     pkg = tmp_path / "pkg"
     (pkg / "sub").mkdir(parents=True)
     (pkg / "a.py").write_text("x = 1\n")

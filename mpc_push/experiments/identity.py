@@ -9,12 +9,15 @@ is the code that computed it.  That code is identified by
   ``mpc_push`` package (relative path and bytes, in sorted path order), so an
   edit of a controller, the plant or a metric changes it, and an edit of the
   docs, the tests or the CLI does not;
+* ``engines``: the versions of the numerical packages that compute a run
+  (:data:`ENGINES`: numpy, scipy, osqp, daqp, mujoco), so a run made by
+  another solver or physics-engine release is recomputed, not reused;
 * ``git_commit`` and ``dirty``: where the package is a git checkout, for the
   record (two checkouts of different commits with the same sources compute
   the same runs, so neither takes part in the comparison).
 
 :attr:`CodeIdentity.code_id` (``<version>+<first 16 hex of source_hash>``)
-is what is compared: by a resume against the stored runs, and by a worker
+is what is compared (the hash covers the engines too): by a resume against the stored runs, and by a worker
 against the client that sent it a run.
 """
 
@@ -27,9 +30,19 @@ from pathlib import Path
 from typing import Any
 
 import mpc_push
-from mpc_push.experiments.outputs import git_commit
+from mpc_push.experiments.outputs import git_commit, package_versions
 
-__all__ = ["CodeIdentity", "code_identity", "source_hash"]
+__all__ = ["ENGINES", "CodeIdentity", "code_identity", "engine_versions", "source_hash"]
+
+ENGINES: tuple[str, ...] = ("numpy", "scipy", "osqp", "daqp", "mujoco")
+"""The packages whose release can change a computed run."""
+
+
+def engine_versions() -> dict[str, str]:
+    """The installed version of each of :data:`ENGINES` (``"not installed"`` if absent)."""
+    v = package_versions()
+    return {name: v[name] for name in ENGINES}
+
 
 PACKAGE_DIR = Path(mpc_push.__file__).resolve().parent
 """The ``mpc_push`` package whose sources are hashed."""
@@ -37,17 +50,18 @@ PACKAGE_DIR = Path(mpc_push.__file__).resolve().parent
 
 @dataclass(frozen=True)
 class CodeIdentity:
-    """The package version, its source hash and, when known, its git commit."""
+    """The package version, its source hash, the engines and, when known, its git commit."""
 
     version: str
     source_hash: str
     git_commit: str | None  # without the "-dirty" suffix
     dirty: bool | None  # None: not a git checkout
+    engines: dict[str, str]
 
     @property
     def code_id(self) -> str:
-        """``<version>+<16 hex of source_hash>``: equal ids compute equal runs."""
-        return f"{self.version}+{self.source_hash[:16]}"
+        """``<version>+<16 hex>`` of the source hash and the engines: equal ids compute equal runs."""
+        return _code_id(self.version, self.source_hash, self.engines)
 
     def describe(self) -> str:
         """One phrase for messages: the id and, when known, the commit."""
@@ -57,6 +71,13 @@ class CodeIdentity:
 
     def as_dict(self) -> dict[str, Any]:
         return {"code_id": self.code_id, **asdict(self)}
+
+
+def _code_id(version: str, source: str, engines: dict[str, str]) -> str:
+    digest = hashlib.sha256(source.encode())
+    for name in sorted(engines):
+        digest.update(f"\0{name}={engines[name]}".encode())
+    return f"{version}+{digest.hexdigest()[:16]}"
 
 
 def source_hash(package_dir: Path = PACKAGE_DIR) -> str:
@@ -79,6 +100,7 @@ def code_identity() -> CodeIdentity:
         source_hash=source_hash(),
         git_commit=None if commit is None else commit.removesuffix("-dirty"),
         dirty=dirty,
+        engines=engine_versions(),
     )
 
 
@@ -89,4 +111,4 @@ def worker_code_id() -> str:
     A worker imports the package once; the first run it executes (or the
     warm-up task of a local pool) fixes the identity it answers with.
     """
-    return CodeIdentity(mpc_push.__version__, source_hash(), None, None).code_id
+    return _code_id(mpc_push.__version__, source_hash(), engine_versions())

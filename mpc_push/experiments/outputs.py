@@ -23,11 +23,12 @@ import json
 import math
 import os
 import platform
+import shlex
 import shutil
 import subprocess
 import sys
 import tempfile
-from collections.abc import Iterable, Iterator, Mapping
+from collections.abc import Iterable, Iterator, Mapping, Sequence
 from contextlib import contextmanager
 from importlib import metadata
 from pathlib import Path
@@ -384,25 +385,52 @@ def _git_commit(here: Path) -> str | None:
     return out + ("-dirty" if dirty else "") if out else None
 
 
+#: Every installed distribution that can move a number in a result or that renders one:
+#: the interpreter is recorded as ``python``. An optional one that is absent is
+#: recorded as ``"not installed"``, so a manifest always names the same keys.
+VERSIONED_PACKAGES: tuple[str, ...] = (
+    "mpc-push",
+    "numpy",
+    "scipy",
+    "osqp",
+    "daqp",
+    "cvxpy",
+    "mujoco",
+    "dask",
+    "distributed",
+    "pydantic",
+    "PyYAML",
+    "click",
+    "matplotlib",
+    "rich",
+)
+
+
 def package_versions() -> dict[str, str]:
+    """The Python version and the version of every package in :data:`VERSIONED_PACKAGES`."""
     out = {"python": platform.python_version()}
-    for pkg in (
-        "mpc-push",
-        "numpy",
-        "scipy",
-        "osqp",
-        "cvxpy",
-        "pydantic",
-        "PyYAML",
-        "click",
-        "matplotlib",
-        "rich",
-    ):
+    for pkg in VERSIONED_PACKAGES:
         try:
             out[pkg] = metadata.version(pkg)
         except metadata.PackageNotFoundError:
             out[pkg] = "not installed"
     return out
+
+
+def typed_command(argv: Sequence[str] | None = None) -> str:
+    """The command line as the user typed it, with no path of this machine.
+
+    The program is named by its base name (``mpc-push``), or as
+    ``python -m mpc_push`` when it ran as a module; the arguments are kept as
+    given (relative paths stay relative) and quoted for a POSIX shell.
+    """
+    argv = list(sys.argv if argv is None else argv)
+    if not argv:
+        return ""
+    prog = Path(argv[0]).name
+    if prog in ("__main__.py", "-m", "-c") or prog.startswith("python"):
+        prog = "python -m mpc_push"
+    return " ".join([prog, *(shlex.quote(a) for a in argv[1:])])
 
 
 def manifest(seed: int, extra: Mapping[str, Any] | None = None) -> dict[str, Any]:
@@ -412,7 +440,7 @@ def manifest(seed: int, extra: Mapping[str, Any] | None = None) -> dict[str, Any
         "git_commit": git_commit(),
         "versions": package_versions(),
         "platform": platform.platform(),
-        "command": sys.argv,
+        "command": typed_command(),
         "created_utc": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
     }
     if extra:

@@ -67,6 +67,7 @@ from mpc_push.experiments.outputs import (
     git_commit,
     inside,
     package_versions,
+    typed_command,
     write_text_atomic,
 )
 from mpc_push.experiments.store import STORE_FILE, RunRecord, RunStore
@@ -520,7 +521,15 @@ def run_sweep(
     code_id, commit = identity.code_id, git_commit()
     write_text_atomic(
         folder / "sweep.json",
-        dumps_json({**sweep.definition(), "git_commit": commit, "code": identity.as_dict()}),
+        dumps_json(
+            {
+                **sweep.definition(),
+                "git_commit": commit,
+                "code": identity.as_dict(),
+                "versions": package_versions(),
+                "command": typed_command(),
+            }
+        ),
     )
     if _legacy_runs(folder):
         say(
