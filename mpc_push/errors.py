@@ -43,3 +43,47 @@ class OutputError(MpcPushError):
 
 class SimulationError(MpcPushError):
     """A run failed (e.g. a non-finite value) at a named step and time."""
+
+
+class MissingExtraError(MpcPushError):
+    """A feature needs an optional dependency that is not installed (see :data:`EXTRAS`)."""
+
+
+#: The optional parts of mpc-push: extra name -> (module it needs, what needs it).
+#: ``pip install "mpc-push[<extra>]"`` installs the module.
+EXTRAS: dict[str, tuple[str, str]] = {
+    "mujoco": ("mujoco", "the MuJoCo plant (plant.type: mujoco)"),
+    "dask": ("distributed", "sweeps on a Dask scheduler (mpc-push sweep --scheduler)"),
+    "docs": ("pdoc", "the API reference (python -m pdoc)"),
+}
+
+
+def install_hint(extra: str) -> str:
+    """``pip install "mpc-push[<extra>]"``: the command that installs an optional part."""
+    return f'pip install "mpc-push[{extra}]"'
+
+
+def missing_extra(extra: str) -> str | None:
+    """Why ``extra``'s module cannot be imported, or None when it can.
+
+    The module is imported, not only looked up, so a broken install (a wheel
+    for another platform, a missing shared library) counts as missing and
+    names its reason. The import is not cached: a module installed while the
+    process runs is found.
+    """
+    import importlib
+
+    module, _ = EXTRAS[extra]
+    try:
+        importlib.import_module(module)
+    except ImportError as exc:
+        return str(exc) or type(exc).__name__
+    return None
+
+
+def require_extra(extra: str) -> None:
+    """Raise :class:`MissingExtraError` (one line with the install command) unless ``extra`` imports."""
+    reason = missing_extra(extra)
+    if reason is not None:
+        _, feature = EXTRAS[extra]
+        raise MissingExtraError(f"{feature} needs the {extra!r} extra: {install_hint(extra)} ({reason})")

@@ -49,6 +49,7 @@ from mpc_push.core.model import Params
 from mpc_push.core.numbers import whole_steps
 from mpc_push.core.task import Task
 from mpc_push.core.validated import LocatedError
+from mpc_push.errors import install_hint, missing_extra
 from mpc_push.sim.disturbances import Disturbance
 from mpc_push.sim.sensors import Sensors
 
@@ -219,6 +220,12 @@ class Scenario(_Config):
                 f"must be a whole number of control periods (control.timestep = "
                 f"{self.control.timestep!r} s), got {self.duration!r} s "
                 f"({self.duration / self.control.timestep:.6g} periods)",
+            )
+        if self.plant.type == "mujoco" and missing_extra("mujoco") is not None:
+            # Here, not when the plant is built: validate, run, compare and sweep all
+            # refuse the file at its line before any work (and validate goes on).
+            raise LocatedError(
+                ("plant", "type"), f"'mujoco' needs the MuJoCo extra: {install_hint('mujoco')}"
             )
         if self.plant.type == "mujoco" and self.plant.variant == "held" and self.grip is None:
             raise LocatedError(

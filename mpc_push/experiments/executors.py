@@ -28,7 +28,7 @@ from typing import Any
 
 from mpc_push.config.safe_yaml import excerpt
 from mpc_push.config.scenario import parse_scenario
-from mpc_push.errors import MpcPushError
+from mpc_push.errors import MpcPushError, install_hint
 from mpc_push.experiments.identity import worker_code_id
 from mpc_push.experiments.processes import worker_initializer
 from mpc_push.experiments.sweep_definition import RunSpec
@@ -369,9 +369,7 @@ def _connect(address: str, timeout: float = DASK_CONNECT_TIMEOUT) -> Any:
     try:
         from distributed import Client
     except ImportError:
-        raise SweepError(
-            "--scheduler needs Dask's distributed scheduler: pip install 'mpc-push[dask]'"
-        ) from None
+        raise SweepError(f"--scheduler needs the 'dask' extra: {install_hint('dask')}") from None
 
     class _Client(Client):
         """A client that was never connected has nothing to close: its ``__del__``

@@ -69,15 +69,13 @@ from numpy.typing import ArrayLike
 
 from mpc_push.core.model import Params
 from mpc_push.core.numbers import whole_steps
-from mpc_push.errors import ParameterError, SimulationError
+from mpc_push.errors import ParameterError, SimulationError, install_hint
 from mpc_push.plants.base import GAP_TOLERANCE, Observation, Plant, StepReport, finite_pair
 
 try:
     import mujoco
 except ImportError as exc:  # pragma: no cover - depends on the environment
-    raise ImportError(
-        "the MuJoCo plant needs the optional dependency 'mujoco': pip install 'mpc-push[mujoco]'"
-    ) from exc
+    raise ImportError(f"the MuJoCo plant needs the 'mujoco' extra: {install_hint('mujoco')}") from exc
 
 VARIANTS = ("slide", "held")
 INTEGRATORS = ("Euler", "implicitfast", "implicit", "RK4")
