@@ -71,7 +71,7 @@ def test_mujoco_configs_are_shipped() -> None:
 
 @pytest.mark.parametrize("config", MUJOCO_CONFIGS, ids=[c.stem for c in MUJOCO_CONFIGS])
 @pytest.mark.parametrize("command", ["validate", "run", "compare"])
-def test_a_mujoco_scenario_without_the_extra_is_one_line_at_its_key(config, command, tmp_path, without) -> None:
+def test_a_mujoco_scenario_without_the_extra_is_one_line(config, command, tmp_path, without) -> None:
     without("mujoco")
     out = tmp_path / "out"
     args = [command, config] if command == "validate" else [command, config, "--out", out]
@@ -118,9 +118,7 @@ def test_a_sweep_over_a_mujoco_base_without_the_extra_is_one_line(tmp_path, with
     without("mujoco")
     base = ROOT / "configs" / "paper_nominal_mujoco.yaml"
     sweep = tmp_path / "s.yaml"
-    sweep.write_text(
-        f"name: s\nbase: {base}\naxes:\n  - key: duration\n    values: [0.1, 0.2]\nseeds: [0]\n"
-    )
+    sweep.write_text(f"name: s\nbase: {base}\naxes:\n  - key: duration\n    values: [0.1, 0.2]\nseeds: [0]\n")
     out = tmp_path / "out"
     for command in (["validate", sweep], ["sweep", sweep, "--out", out, "--workers", "1"]):
         res = invoke(command, tmp_path)
