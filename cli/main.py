@@ -54,21 +54,23 @@ def validate(files: Sequence[Path], overrides: Sequence[str]) -> None:
     with its base scenario and every grid point, and the run count is printed
     (--set does not apply to sweeps; a sweep's own ``overrides`` do).
     """
-    from mpc_push.config.scenario import load_scenario
+    from mpc_push.config.safe_yaml import read_yaml_file
+    from mpc_push.config.scenario import scenario_from_document
 
     errors = []
     for path in files:
         try:
-            if _is_sweep_file(path):
+            doc = read_yaml_file(path)  # once: a pipe or a FIFO gives its text only once
+            if _is_sweep_document(doc.value):
                 from mpc_push.experiments.sweep_definition import load_sweep
 
-                sw = load_sweep(path)
+                sw = load_sweep(path, doc)
                 click.echo(
                     f"{path}: OK (sweep {sw.name}: {len(sw.runs)} runs = {len(sw.points)} points x "
                     f"{len(sw.controllers)} controllers x {len(sw.seeds)} seeds)"
                 )
                 continue
-            sc = load_scenario(path, overrides)
+            sc = scenario_from_document(doc, overrides)
             from mpc_push.experiments.runner import check_buildable
 
             try:  # the rule run and compare apply: every controller accepts its model
@@ -87,14 +89,8 @@ def validate(files: Sequence[Path], overrides: Sequence[str]) -> None:
         sys.exit(2)
 
 
-def _is_sweep_file(path: Path) -> bool:
-    """A mapping with top-level ``axes`` or ``base`` (a scenario has neither); unreadable: False."""
-    from mpc_push.config.safe_yaml import read_yaml_file
-
-    try:
-        value = read_yaml_file(path).value
-    except MpcPushError:
-        return False  # the scenario loader reports the problem
+def _is_sweep_document(value: Any) -> bool:
+    """A mapping with top-level ``axes`` or ``base`` (a scenario has neither)."""
     return isinstance(value, dict) and ("axes" in value or "base" in value)
 
 

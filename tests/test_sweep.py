@@ -578,7 +578,7 @@ def test_scheduler_without_dask_installed_is_a_clear_error(tmp_path: Path, monke
     monkeypatch.setitem(sys.modules, "distributed", None)  # import distributed -> ImportError
     sweep = load_sweep(small_sweep(tmp_path))
     with pytest.raises(
-        SweepError, match=r"needs Dask's distributed scheduler: pip install 'mpc-push\[dask\]'"
+        SweepError, match=r"--scheduler needs the 'dask' extra: pip install \"mpc-push\[dask\]\""
     ):
         run_sweep(sweep, tmp_path / "out", scheduler="tcp://127.0.0.1:1", summary=False)
 

@@ -113,6 +113,9 @@ def validate_document(root: type[M], doc: Document) -> M:
         raise validation_error(exc, doc, root) from None
 
 
+_KIND = {"Scenario": "scenario", "SweepFile": "sweep"}
+
+
 def require_mapping(root: type[BaseModel], doc: Document) -> None:
     """Raise unless the document is a mapping: ``expected a mapping of keys (name, ...) at the top level``."""
     if not isinstance(doc.value, dict):
@@ -122,6 +125,20 @@ def require_mapping(root: type[BaseModel], doc: Document) -> None:
         got = f"plain text of {len(value)} characters" if isinstance(value, str) else describe(value)
         raise ConfigError(
             f"expected a mapping of keys ({', '.join([*required, '...'])}) at the top level, got {got}",
+            source=doc.source,
+            line=doc.origins[()].value_line,
+        )
+    known = fields_by_key(root)
+    if doc.value and not any(
+        isinstance(k, str) and (k in known or closest(k, list(known)) is not None) for k in doc.value
+    ):
+        # Not a file of this kind at all (another program's file, /etc/shadow): no key is
+        # one of ours or a misspelling of one. Name the file and its size; quoting its keys
+        # would print the file, one line per key.
+        required = [key for key, f in known.items() if f.is_required()]
+        raise ConfigError(
+            f"not a {_KIND.get(root.__name__, root.__name__)} file: none of its {len(doc.value)} top-level "
+            f"keys is one of ({', '.join([*required, '...'])})",
             source=doc.source,
             line=doc.origins[()].value_line,
         )

@@ -41,7 +41,7 @@ from __future__ import annotations
 
 import math
 import re
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -132,6 +132,9 @@ class Document:
     value: Any
     origins: dict[KeyPath, Origin]
     source: str
+    text: str = field(default="", repr=False)
+    """The text parsed (empty for a tree built in memory): a file is read once, so a pipe
+    or a FIFO gives the same text to every later use."""
 
 
 class _StrictLoader(yaml.SafeLoader):
@@ -295,13 +298,13 @@ def load_yaml(text: str, source: str = "<string>") -> Document:
         if loader is not None:
             loader.dispose()
     if root is None:
-        return Document(None, {(): Origin(source, 1, 1)}, source)
+        return Document(None, {(): Origin(source, 1, 1)}, source, text)
     _check_expansion(root, source)
     origins: dict[KeyPath, Origin] = {}
     line = root.start_mark.line + 1
     origins[()] = Origin(source, line, line)
     value = _convert(root, (), origins, source)
-    return Document(value, origins, source)
+    return Document(value, origins, source, text)
 
 
 def read_yaml_file(path: str | Path) -> Document:

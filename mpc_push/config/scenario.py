@@ -351,6 +351,11 @@ def load_scenario(path: str | Path, overrides: Sequence[str] = ()) -> Scenario:
     return _build(read_yaml_file(path), overrides)
 
 
+def scenario_from_document(doc: Document, overrides: Sequence[str] = ()) -> Scenario:
+    """:func:`load_scenario` for a file already read (:func:`~mpc_push.config.safe_yaml.read_yaml_file`)."""
+    return _build(doc, overrides)
+
+
 def parse_scenario(text: str, source: str = "<string>", overrides: Sequence[str] = ()) -> Scenario:
     """:func:`load_scenario` for text already in memory; ``source`` names it in errors."""
     if not isinstance(text, str):

@@ -367,13 +367,17 @@ class SweepFile(_Config):
         return None
 
 
-def load_sweep_file(path: str | Path) -> tuple[SweepFile, Document]:
+def load_sweep_file(path: str | Path, doc: Document | None = None) -> tuple[SweepFile, Document]:
     """Read and validate a sweep file on its own; also return the document (for its lines).
+
+    ``doc``: the file already read (:func:`~mpc_push.config.safe_yaml.read_yaml_file`),
+    so that it is read once.
 
     Raises
     ------
     ConfigError
         Naming the file, the line and the key (``axes[1].linspace``), every problem in line order.
     """
-    doc = read_yaml_file(path)
+    if doc is None:
+        doc = read_yaml_file(path)
     return validate_document(SweepFile, doc), doc

@@ -314,6 +314,7 @@ class Sweep:
     metrics: tuple[str, ...]
     runs: RunList = field(repr=False)
     success: tuple[SuccessCriterion, ...] | None = None  # the file's success rule; None = the default
+    base_yaml: str = field(default="", repr=False)  # the base file's text as read
 
     @property
     def axis_keys(self) -> tuple[str, ...]:
@@ -325,8 +326,8 @@ class Sweep:
         return list(itertools.product(*(a.values for a in self.axes)))
 
     def base_text(self) -> str:
-        """The base scenario file's text, as it is now."""
-        return read_text(self.base)
+        """The base scenario file's text, as it was read (once) when the sweep was loaded."""
+        return self.base_yaml
 
     def fingerprint(self) -> str:
         """Identity of the definition: axis keys and runs (hash, controller, seed) in order.
@@ -373,11 +374,6 @@ def run_hash(scenario_yaml: str, controller: str) -> str:
     return hashlib.sha256(f"{scenario_yaml}\ncontroller: {controller}\n".encode()).hexdigest()
 
 
-def read_text(path: Path) -> str:
-    """A file's text as the YAML reader sees it (UTF-8, a BOM dropped)."""
-    return path.read_bytes().decode("utf-8-sig")
-
-
 def _override(key: str, value: Any) -> str:
     """``key=value`` for the scenario layer's ``--set`` reader; JSON text is valid flow YAML."""
     return f"{key}={show(value)}"
@@ -415,8 +411,11 @@ def axis_values(axis: AxisSpec, sweep_seed: int, index: int) -> tuple[Any, ...]:
     return tuple(sorted(float(x) for x in draws))  # sorted: tables and plots read in order
 
 
-def load_sweep(path: str | Path) -> Sweep:
+def load_sweep(path: str | Path, doc: Document | None = None) -> Sweep:
     """Read and validate a sweep file and every scenario it expands to.
+
+    Each file (the sweep file, its base) is read once: ``doc`` is the sweep
+    file already read, if it was.
 
     Raises
     ------
@@ -425,7 +424,7 @@ def load_sweep(path: str | Path) -> Sweep:
         a problem inside the base scenario names the base file too.
     """
     source = Path(path)
-    spec, doc = load_sweep_file(source)
+    spec, doc = load_sweep_file(source, doc)
     base = Path(os.path.normpath(source.parent / spec.base))  # absolute stays absolute
     seeds = spec.seed_list
 
@@ -440,7 +439,7 @@ def load_sweep(path: str | Path) -> Sweep:
             tree = apply_overrides(tree, [item])
         except ConfigError as exc:
             raise error_at(doc, ("overrides", i), _inner(exc)) from None
-    base_yaml = read_text(base)
+    base_yaml = base_doc.text
     try:
         resolved = parse_scenario(base_yaml, str(base), spec.overrides)
     except ConfigError as exc:
@@ -506,7 +505,7 @@ def load_sweep(path: str | Path) -> Sweep:
         name=spec.name,
         description=spec.description,
         source=source,
-        text=read_text(source),
+        text=doc.text,
         base=base,
         controllers=controllers,
         seeds=used_seeds,
@@ -516,6 +515,7 @@ def load_sweep(path: str | Path) -> Sweep:
         metrics=spec.metrics,
         runs=runs,
         success=spec.success_criteria,
+        base_yaml=base_yaml,
     )
 
 
