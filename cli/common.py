@@ -5,8 +5,9 @@
   disk: :class:`mpc_push.experiments.outputs.WriteError`, or any other
   ``OSError``) is one line naming the path and the reason, exit code 1.
 * Output locations are checked before any work (:func:`check_out`).
-* Ctrl-C (SIGINT) and SIGTERM are handled alike: one line saying what was
-  kept, exit 130 or 143, no traceback (finished results are written
+* Ctrl-C (SIGINT), SIGTERM and SIGHUP (a closed terminal; unless ignored, as
+  under ``nohup``) are handled alike: one line saying what was kept, exit 130,
+  143 or 129, no traceback (finished results are written
   atomically, so what is on disk is whole).  Workers ignore SIGINT and die with
   their parent (``mpc_push.experiments.processes``).
 * A closed stdout (``mpc-push run ... | head -1``) does not stop the work:
@@ -18,7 +19,7 @@ from __future__ import annotations
 import os
 import signal
 import sys
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from functools import wraps
 from pathlib import Path
 from typing import Any, TypeVar
@@ -41,7 +42,9 @@ class UserError(click.ClickException):
     exit_code = 2
 
     def __init__(self, message: str, exit_code: int = 2) -> None:
-        super().__init__(message)
+        from mpc_push.errors import clip_quotes
+
+        super().__init__(clip_quotes(message))
         self.exit_code = exit_code
 
 
@@ -53,10 +56,23 @@ def check_out(out: Path, param: str = "out") -> Path:
     :func:`mpc_push.experiments.outputs.check_output_root`.
     """
     from mpc_push.experiments.outputs import check_output_root
+    from mpc_push.sim.log import open_temp_log
 
     ctx = click.get_current_context(silent=True)
     default = ctx is not None and ctx.get_parameter_source(param) is ParameterSource.DEFAULT
-    return check_output_root(out, create_parents=default)
+    checked = check_output_root(out, create_parents=default)
+    open_temp_log().close()  # the runs' temporary log can be made (TMPDIR): exit 1 before any work
+    return checked
+
+
+def unique_names(names: Sequence[str], option: str) -> list[str]:
+    """``names`` in order, or a :class:`UserError` naming the first one given twice."""
+    seen: set[str] = set()
+    for name in names:
+        if name in seen:
+            raise UserError(f"{option}: {name!r} is named twice (each controller runs once)")
+        seen.add(name)
+    return list(names)
 
 
 def check_out_file(out: Path) -> Path:
@@ -67,44 +83,63 @@ def check_out_file(out: Path) -> Path:
 
 
 class Terminated(KeyboardInterrupt):
-    """SIGTERM, raised in the main thread like Ctrl-C so the same clean-up runs."""
+    """SIGTERM or SIGHUP, raised in the main thread like Ctrl-C so the same clean-up runs."""
 
     exit_code = EXIT_SIGTERM
 
+    def __init__(self, signum: int = signal.SIGTERM) -> None:
+        super().__init__()
+        self.signum = signum
+        self.exit_code = 128 + signum
+
 
 def _on_sigterm(signum: int, frame: object) -> None:
-    raise Terminated()
+    raise Terminated(signum)
 
 
 class _PipeSafe:
-    """A text stream that turns a closed pipe into a quiet sink instead of an error."""
+    """A text stream that turns a closed pipe or a failing stdout into a quiet sink.
+
+    A closed pipe (``| head -1``) is the reader's choice: the rest of the output
+    is dropped silently.  Any other write error (``> /dev/full``: ``ENOSPC``,
+    ``EIO``) is kept in :attr:`error`: the output is dropped, the work goes on
+    and writes its results, and the command ends with one line on stderr naming
+    standard output, exit 1 (:func:`user_errors`).
+    """
 
     def __init__(self, stream: Any) -> None:
         self._stream = stream
         self.closed_pipe = False
+        self.error: OSError | None = None
 
     def write(self, text: str) -> int:
         if not self.closed_pipe:
             try:
                 return self._stream.write(text)
-            except BrokenPipeError:
-                self._drop()
+            except OSError as exc:
+                self._drop(exc)
         return len(text)
 
     def flush(self) -> None:
         if not self.closed_pipe:
             try:
                 self._stream.flush()
-            except BrokenPipeError:
-                self._drop()
+            except OSError as exc:
+                self._drop(exc)
 
-    def _drop(self) -> None:
+    def _drop(self, exc: OSError) -> None:
         self.closed_pipe = True
+        if not isinstance(exc, BrokenPipeError):
+            self.error = exc
         try:  # the interpreter's final flush must not complain either
             devnull = os.open(os.devnull, os.O_WRONLY)
             os.dup2(devnull, self._stream.fileno())
             os.close(devnull)
         except (OSError, ValueError, AttributeError):
+            pass
+        try:  # what is still buffered goes to the sink, not to a second error
+            self._stream.flush()
+        except (OSError, ValueError):
             pass
 
     def __getattr__(self, name: str) -> Any:
@@ -117,6 +152,8 @@ def install_process_handlers() -> None:
         sys.stdout = _PipeSafe(sys.stdout)  # type: ignore[assignment]
     try:
         signal.signal(signal.SIGTERM, _on_sigterm)
+        if signal.getsignal(signal.SIGHUP) is not signal.SIG_IGN:  # nohup keeps it ignored
+            signal.signal(signal.SIGHUP, _on_sigterm)
         if signal.getsignal(signal.SIGINT) is not signal.SIG_IGN:  # the import-time handler ends here
             signal.signal(signal.SIGINT, signal.default_int_handler)
     except ValueError:  # pragma: no cover - not the main thread (embedded use)
@@ -132,11 +169,29 @@ MAX_LINE_CHARS = 500
 def _short(message: str) -> str:
     """``message`` with each line and the number of lines capped."""
     from mpc_push.config.safe_yaml import clip
+    from mpc_push.errors import clip_quotes
 
-    lines = [clip(line, MAX_LINE_CHARS) for line in message.splitlines()]
+    lines = [clip(clip_quotes(line), MAX_LINE_CHARS) for line in message.splitlines()]
     if len(lines) > MAX_MESSAGE_LINES:
         lines = [*lines[:MAX_MESSAGE_LINES], f"... and {len(lines) - MAX_MESSAGE_LINES} more lines"]
     return "\n".join(lines)
+
+
+def _stdout_failed() -> None:
+    """After the work: flush stdout; if it failed (not a closed pipe), one line and exit 1."""
+    out = sys.stdout
+    if isinstance(out, _PipeSafe):
+        out.flush()
+        if out.error is not None:
+            from mpc_push.experiments.outputs import _reason
+
+            exc, out.error = out.error, None
+            click.echo(
+                f"mpc-push: cannot write to standard output: {_reason(exc)}; the command "
+                "finished (its files are written), what it printed there is lost",
+                err=True,
+            )
+            sys.exit(1)
 
 
 def user_errors(func: F) -> F:
@@ -146,7 +201,9 @@ def user_errors(func: F) -> F:
     def wrapper(*args: Any, **kwargs: Any) -> Any:
         install_process_handlers()
         try:
-            return func(*args, **kwargs)
+            value = func(*args, **kwargs)
+            _stdout_failed()
+            return value
         except MpcPushError as exc:
             raise UserError(_short(str(exc)), getattr(exc, "exit_code", 2)) from None
         except OSError as exc:  # the machine, not the input: e.g. a disk that filled up
@@ -154,7 +211,7 @@ def user_errors(func: F) -> F:
             raise UserError(_short(f"{where}{exc.strerror or exc}"), 1) from None
         except KeyboardInterrupt as exc:
             code = getattr(exc, "exit_code", EXIT_SIGINT)
-            what = "terminated" if code == EXIT_SIGTERM else "interrupted"
+            what = {EXIT_SIGINT: "interrupted", 128 + signal.SIGHUP: "hung up"}.get(code, "terminated")
             click.echo(
                 f"mpc-push: {what}; results finished before this point are written whole, "
                 "nothing half-written is left",

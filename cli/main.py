@@ -13,7 +13,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import click
-from mpc_push_cli.common import UserError, check_out, check_out_file, user_errors
+from mpc_push_cli.common import UserError, check_out, check_out_file, unique_names, user_errors
 from mpc_push_cli.sweep import sweep
 
 from mpc_push.errors import MpcPushError
@@ -127,10 +127,11 @@ def run(file: Path, controllers: Sequence[str], out: Path, overrides: Sequence[s
     An existing OUT/<scenario>/<controller>/ is replaced whole.
     """
     from mpc_push.config.scenario import load_scenario
+    from mpc_push.experiments.outputs import check_targets
     from mpc_push.experiments.runner import check_buildable, run_controller, write_run
 
     sc = load_scenario(file, overrides)
-    names = list(controllers) or list(sc.controllers)
+    names = unique_names(controllers, "--controller") or list(sc.controllers)
     for name in names:
         if name not in sc.controllers:
             raise UserError(
@@ -138,6 +139,7 @@ def run(file: Path, controllers: Sequence[str], out: Path, overrides: Sequence[s
             )
     built = check_buildable(sc, names)  # a controller that refuses its model: before any run
     check_out(out)  # before any simulation
+    check_targets(out, sc.name, names)
     results = []
     for name in names:
         res = run_controller(sc, name, built.pop(name, None))
@@ -195,7 +197,7 @@ def compare(
     from mpc_push.config.scenario import load_scenario
     from mpc_push.reporting.compare_figures import FigurePool
 
-    wanted = [c.strip() for c in controllers.split(",") if c.strip()]
+    wanted = unique_names([c.strip() for c in controllers.split(",") if c.strip()], "--controllers")
     scenarios = [(f, load_scenario(f, overrides)) for f in files]  # all validated up front
     seen: dict[str, Path] = {}
     for f, sc in scenarios:
@@ -223,6 +225,7 @@ def _compare(
     overrides: Sequence[str],
     figures: Any,
 ) -> None:
+    from mpc_push.experiments.outputs import check_targets
     from mpc_push.experiments.runner import check_buildable, run_controller
     from mpc_push.reporting.compare import write_comparison
 
@@ -230,6 +233,8 @@ def _compare(
     for f, sc in scenarios:
         built[f] = check_buildable(sc, wanted or list(sc.controllers))  # before any run
     check_out(out)  # before any simulation
+    for _, sc in scenarios:
+        check_targets(out, sc.name, wanted or list(sc.controllers))
     t_all = time.perf_counter()
     failed_names: list[str] = []  # scenarios in which no controller finished
     for i, (f, sc) in enumerate(scenarios, 1):

@@ -7,6 +7,8 @@ message and exit code 2, never a traceback.
 
 from __future__ import annotations
 
+import re
+
 
 class MpcPushError(Exception):
     """Root of every error mpc-push raises on purpose."""
@@ -14,6 +16,32 @@ class MpcPushError(Exception):
 
 class ParameterError(MpcPushError, ValueError):
     """A physical or controller parameter is out of range."""
+
+
+#: Most characters of one quoted value in a message (:func:`clip_quotes`).
+QUOTE_CHARS = 80
+#: Most characters of the key path a :class:`ConfigError` names (a key is input too).
+KEY_CHARS = 80
+
+# A quoted value as ``repr`` writes it, opened after a space or a bracket and closed
+# before a space, punctuation or the end (so an apostrophe in prose does not open one).
+_QUOTED = re.compile(r"""(?<![\w'"])(['"])((?:(?!\1)[^\\\n]|\\.)*)\1(?![\w'"])""")
+
+
+def clip_quotes(message: str, limit: int = QUOTE_CHARS) -> str:
+    """``message`` with every quoted value longer than ``limit`` characters cut to ``limit``.
+
+    ``got 'nnnn...'`` becomes ``got 'nnnn'... (300 characters)``: an error quotes a
+    recognisable excerpt of the input, never the whole of a huge value.
+    """
+
+    def cut(m: re.Match[str]) -> str:
+        quote, inner = m.group(1), m.group(2)
+        if len(inner) <= limit:
+            return m.group(0)
+        return f"{quote}{inner[:limit]}{quote}... ({len(inner)} characters)"
+
+    return _QUOTED.sub(cut, message)
 
 
 class ConfigError(MpcPushError):
@@ -28,13 +56,15 @@ class ConfigError(MpcPushError):
     ) -> None:
         self.source = source
         self.line = line
+        if key is not None and len(key) > KEY_CHARS:
+            key = f"{key[:KEY_CHARS]}... ({len(key)} characters)"
         self.key = key
         self.detail = message
         where = source or "<input>"
         if line is not None:
             where = f"{where}:{line}"
         prefix = f"{where} {key}: " if key else f"{where}: "
-        super().__init__(prefix + message)
+        super().__init__(clip_quotes(prefix + message))
 
 
 class OutputError(MpcPushError):
@@ -63,17 +93,29 @@ def install_hint(extra: str) -> str:
     return f'pip install "mpc-push[{extra}]"'
 
 
-def missing_extra(extra: str) -> str | None:
+def missing_extra(extra: str, *, load: bool = True) -> str | None:
     """Why ``extra``'s module cannot be imported, or None when it can.
 
-    The module is imported, not only looked up, so a broken install (a wheel
-    for another platform, a missing shared library) counts as missing and
-    names its reason. The import is not cached: a module installed while the
-    process runs is found.
+    With ``load`` the module is imported, not only looked up, so a broken
+    install (a wheel for another platform, a missing shared library) counts as
+    missing and names its reason. Without it the module is only looked up (no
+    import: reading a scenario stays cheap); a broken install is then reported
+    where the module is first used. Nothing is cached: a module installed while
+    the process runs is found.
     """
     import importlib
+    import importlib.util
+    import sys
 
     module, _ = EXTRAS[extra]
+    if not load:
+        if module in sys.modules:
+            return None if sys.modules[module] is not None else f"import of {module} halted"
+        try:
+            found = importlib.util.find_spec(module)
+        except (ImportError, ValueError) as exc:
+            return str(exc) or type(exc).__name__
+        return None if found is not None else f"No module named {module!r}"
     try:
         importlib.import_module(module)
     except ImportError as exc:

@@ -88,7 +88,12 @@ LONG_COMPARE = ["compare", str(CONFIG), "--set", "duration=30", "--out", "out"]
 
 
 @pytest.mark.parametrize(
-    ("sig", "code", "word"), [(signal.SIGTERM, 143, "terminated"), (signal.SIGINT, 130, "interrupted")]
+    ("sig", "code", "word"),
+    [
+        (signal.SIGTERM, 143, "terminated"),
+        (signal.SIGINT, 130, "interrupted"),
+        (signal.SIGHUP, 129, "hung up"),
+    ],
 )
 def test_compare_stopped_by_a_signal_says_one_line_and_leaves_no_process(
     tmp_path: Path, sig: int, code: int, word: str
@@ -100,6 +105,7 @@ def test_compare_stopped_by_a_signal_says_one_line_and_leaves_no_process(
     assert proc.returncode == code
     assert "Traceback" not in err and word in err
     assert gone_within(kids) == set()
+    assert not [p.name for p in (tmp_path / "out").rglob(".*")], "a hidden temporary folder was left"
 
 
 def test_sigkill_of_compare_takes_its_figure_worker_with_it(tmp_path: Path) -> None:

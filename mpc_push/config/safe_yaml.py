@@ -50,7 +50,7 @@ from yaml.events import AliasEvent, CollectionStartEvent, ScalarEvent
 from yaml.nodes import MappingNode, Node, ScalarNode, SequenceNode
 
 from mpc_push.core.validated import KeyPath, format_path
-from mpc_push.errors import ConfigError
+from mpc_push.errors import ConfigError, clip_quotes
 
 MAX_BYTES = 1 << 20
 """Largest accepted input, in bytes of UTF-8 (1 MiB)."""
@@ -78,7 +78,12 @@ def excerpt(text: str, limit: int = EXCERPT_CHARS) -> str:
 
 
 def clip(text: str, limit: int = MESSAGE_CHARS) -> str:
-    """``text``, or its first ``limit`` characters with ``... (N characters)``."""
+    """``text``, or its first ``limit`` characters with ``... (N characters)``.
+
+    Quoted values inside it are cut first (:func:`~mpc_push.errors.clip_quotes`), so a
+    quote is never left open by the cut.
+    """
+    text = clip_quotes(text)
     if len(text) <= limit:
         return text
     return f"{text[:limit]}... ({len(text)} characters)"

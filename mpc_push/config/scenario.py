@@ -221,7 +221,7 @@ class Scenario(_Config):
                 f"{self.control.timestep!r} s), got {self.duration!r} s "
                 f"({self.duration / self.control.timestep:.6g} periods)",
             )
-        if self.plant.type == "mujoco" and missing_extra("mujoco") is not None:
+        if self.plant.type == "mujoco" and missing_extra("mujoco", load=False) is not None:
             # Here, not when the plant is built: validate, run, compare and sweep all
             # refuse the file at its line before any work (and validate goes on).
             raise LocatedError(

@@ -82,6 +82,7 @@ def check_output_root(out: Path, *, create_parents: bool = False, what: str = "-
         Naming ``what`` (the option), the path and the reason.
     """
     out = Path(out)
+    _check_lengths(out, what)
     if out.exists() and not out.is_dir():
         raise OutputError(f"{what} {out}: exists and is not a folder")
     existing = out
@@ -101,15 +102,65 @@ def check_output_root(out: Path, *, create_parents: bool = False, what: str = "-
     return out
 
 
+#: Characters the commands may add below an output root: ``<scenario>/<controller>/`` (names of
+#: at most 64 characters), a hidden ``.<name>.tmp-<pid>-<random>`` sibling and a file name.
+WRITTEN_BELOW_ROOT = 2 * (64 + 1) + 96
+
+
+def _limit(folder: Path, name: str, fallback: int) -> int:
+    """``os.pathconf`` of the nearest existing folder, or ``fallback`` where it has no answer."""
+    while not os.path.exists(folder) and folder != folder.parent:
+        folder = folder.parent
+    try:
+        return int(os.pathconf(folder, name))
+    except (OSError, ValueError):
+        return fallback
+
+
+def _check_lengths(out: Path, what: str) -> None:
+    """Refuse, before any work, a path the file system will refuse (``ENAMETOOLONG``) later."""
+    from mpc_push.config.safe_yaml import excerpt
+
+    name_max = _limit(out, "PC_NAME_MAX", 255)
+    for part in out.parts:
+        size = len(os.fsencode(part))
+        if size > name_max:
+            raise OutputError(
+                f"{what}: the name {excerpt(part, 40)} is {size} bytes, more than this file system's "
+                f"limit of {name_max}"
+            )
+    path_max = _limit(out, "PC_PATH_MAX", 4096)
+    size = len(os.fsencode(os.path.abspath(out))) + WRITTEN_BELOW_ROOT
+    if size > path_max:
+        raise OutputError(
+            f"{what}: the path is too long: its results would need paths of up to {size} bytes, "
+            f"more than this file system's limit of {path_max}"
+        )
+
+
 def check_output_file(path: Path, *, what: str = "--out") -> Path:
     """Check, before any work, that a file can be written at ``path``; return it.
 
     Its folder must exist and accept a new entry (as :func:`check_output_root`
-    checks it), and ``path`` must not be a folder.
+    checks it); ``path`` is new or a regular file (it is replaced): a folder, a
+    symlink, a device, a pipe or a socket is refused, never replaced.
     """
+    import stat
+
     path = Path(path)
-    if path.is_dir():
+    _check_lengths(path, what)
+    try:
+        mode = os.lstat(path).st_mode
+    except (FileNotFoundError, NotADirectoryError):
+        mode = None  # the folder checks below name the part that is missing or a file
+    except OSError as exc:
+        raise OutputError(f"{what} {path}: {_reason(exc)}") from None
+    if mode is not None and stat.S_ISLNK(mode):
+        raise OutputError(f"{what} {path}: is a symlink; refusing to replace it")
+    if mode is not None and stat.S_ISDIR(mode):
         raise OutputError(f"{what} {path}: is a folder, not a file")
+    if mode is not None and not stat.S_ISREG(mode):
+        raise OutputError(f"{what} {path}: is a device, pipe or socket, not a file; refusing to replace it")
     parent = path.parent
     if not parent.exists():
         raise OutputError(f"{what} {path}: its folder {parent} does not exist (create it first)")
@@ -134,6 +185,21 @@ def inside(root: Path, *parts: str) -> Path:
     if resolved != root_r and root_r not in resolved.parents:
         raise OutputError(f"{target} resolves outside the output folder {root_r}")
     return target
+
+
+def check_targets(root: Path, scenario: str, controllers: Sequence[str]) -> None:
+    """Before any work: every folder a run or a comparison will replace can be replaced.
+
+    ``root/<scenario>`` and ``root/<scenario>/<controller>`` for each controller must
+    stay inside ``root`` after resolving symlinks and must not be symlinks themselves
+    (:func:`atomic_dir` refuses to replace a symlink at write time too), so a refusal
+    comes before anything is simulated or written, not after some results are.
+    """
+    paths = [(scenario,), *((scenario, c) for c in controllers)]
+    for parts in paths:
+        target = inside(root, *parts)
+        if target.is_symlink():
+            raise OutputError(f"{Path(root).joinpath(*parts)} is a symlink; refusing to write through it")
 
 
 @contextmanager

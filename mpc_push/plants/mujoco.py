@@ -77,6 +77,16 @@ try:
 except ImportError as exc:  # pragma: no cover - depends on the environment
     raise ImportError(f"the MuJoCo plant needs the 'mujoco' extra: {install_hint('mujoco')}") from exc
 
+
+def _quiet_warning(message: str) -> None:
+    """MuJoCo's warnings are read from ``mjData.warning`` after each step and raised as a
+    :class:`SimulationError` naming them; the library's default handler would also print
+    them and append them to ``MUJOCO_LOG.TXT`` in the current folder, outside ``--out``."""
+
+
+if mujoco.get_mju_user_warning() is None:  # a handler the embedding program set is kept
+    mujoco.set_mju_user_warning(_quiet_warning)
+
 VARIANTS = ("slide", "held")
 INTEGRATORS = ("Euler", "implicitfast", "implicit", "RK4")
 

@@ -13,10 +13,12 @@ column is released.
 
 from __future__ import annotations
 
+import errno
 import os
 import tempfile
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from typing import BinaryIO
 
 import numpy as np
 from numpy.typing import NDArray
@@ -118,10 +120,7 @@ class LogFile:
     def __init__(self, names: Sequence[str], steps: int) -> None:
         self.names = tuple(names)
         self.steps = int(steps)
-        try:
-            self._file = tempfile.TemporaryFile(prefix="mpc-push-log-")
-        except OSError as exc:
-            raise _located(exc) from None
+        self._file = open_temp_log()
         try:
             os.ftruncate(self._file.fileno(), max(1, len(self.names) * self.steps) * 8)
         except OSError as exc:
@@ -155,6 +154,44 @@ class LogFile:
         self._file.close()
 
 
+def temp_folder() -> str:
+    """The folder of the run's temporary log: ``TMPDIR`` when it is set, else the system's.
+
+    Python's :func:`tempfile.gettempdir` passes over a ``TMPDIR`` that is missing or
+    unwritable and silently uses another folder; a user who set ``TMPDIR`` (a
+    fast disk, a quota) is told instead: an ``OSError`` naming ``TMPDIR`` and why.
+    """
+    chosen = os.environ.get("TMPDIR")
+    if not chosen:
+        return tempfile.gettempdir()
+    where = f"TMPDIR={chosen} (the run's temporary log)"
+    if not os.path.isdir(chosen):
+        code = errno.ENOENT if not os.path.lexists(chosen) else errno.ENOTDIR
+        raise OSError(code, os.strerror(code), where)
+    if not os.access(chosen, os.W_OK | os.X_OK):
+        raise OSError(errno.EACCES, os.strerror(errno.EACCES), where)
+    return chosen
+
+
+def _where() -> str:
+    """The temporary folder as a message names it: ``TMPDIR=...`` when the user set it."""
+    chosen = os.environ.get("TMPDIR")
+    return f"TMPDIR={chosen}" if chosen else tempfile.gettempdir()
+
+
 def _located(exc: OSError) -> OSError:
     """``exc`` naming the temporary folder the log is written to."""
-    return OSError(exc.errno, exc.strerror, f"{tempfile.gettempdir()} (the run's temporary log)")
+    return OSError(exc.errno, exc.strerror, f"{_where()} (the run's temporary log)")
+
+
+def open_temp_log() -> BinaryIO:
+    """An unnamed temporary file in :func:`temp_folder`; an ``OSError`` names the folder.
+
+    Also the commands' check before any work: a log that cannot be made is
+    one line naming the folder, exit 1, before anything runs.
+    """
+    folder = temp_folder()
+    try:
+        return tempfile.TemporaryFile(prefix="mpc-push-log-", dir=folder)
+    except OSError as exc:
+        raise _located(exc) from None
