@@ -21,14 +21,15 @@ import sys
 from collections.abc import Callable
 from functools import wraps
 from pathlib import Path
-from typing import Any, TypeVar
+from typing import Any, ParamSpec, TypeVar
 
 import click
 from click.core import ParameterSource
 
 from mpc_push.errors import MpcPushError
 
-F = TypeVar("F", bound=Callable[..., Any])
+P = ParamSpec("P")
+R = TypeVar("R")
 
 #: Exit codes of the conventional ``128 + signal`` form.
 EXIT_SIGINT = 130
@@ -36,13 +37,15 @@ EXIT_SIGTERM = 143
 
 
 class UserError(click.ClickException):
-    """A user error: message on stderr, exit code 2 (or ``exit_code``)."""
+    """A user error: message on stderr, exit code 2."""
 
     exit_code = 2
 
-    def __init__(self, message: str, exit_code: int = 2) -> None:
-        super().__init__(message)
-        self.exit_code = exit_code
+
+class MachineError(click.ClickException):
+    """The machine, not the input (a full disk, a worker that died): message on stderr, exit code 1."""
+
+    exit_code = 1
 
 
 def check_out(out: Path, param: str = "out") -> Path:
@@ -114,7 +117,7 @@ class _PipeSafe:
 def install_process_handlers() -> None:
     """SIGTERM as :class:`Terminated` and a pipe-safe stdout; call once per command."""
     if not isinstance(sys.stdout, _PipeSafe) and sys.stdout is not None:
-        sys.stdout = _PipeSafe(sys.stdout)  # type: ignore[assignment]
+        sys.stdout = _PipeSafe(sys.stdout)
     try:
         signal.signal(signal.SIGTERM, _on_sigterm)
         if signal.getsignal(signal.SIGINT) is not signal.SIG_IGN:  # the import-time handler ends here
@@ -139,19 +142,21 @@ def _short(message: str) -> str:
     return "\n".join(lines)
 
 
-def user_errors(func: F) -> F:
+def user_errors(func: Callable[P, R]) -> Callable[P, R]:
     """Run a command body with the package's error, signal and pipe conventions."""
 
     @wraps(func)
-    def wrapper(*args: Any, **kwargs: Any) -> Any:
+    def wrapper(*args: P.args, **kwargs: P.kwargs) -> R:
         install_process_handlers()
         try:
             return func(*args, **kwargs)
         except MpcPushError as exc:
-            raise UserError(_short(str(exc)), getattr(exc, "exit_code", 2)) from None
+            # an error class of the library that says exit_code = 1 is the machine's
+            error = MachineError if getattr(exc, "exit_code", 2) == 1 else UserError
+            raise error(_short(str(exc))) from None
         except OSError as exc:  # the machine, not the input: e.g. a disk that filled up
             where = f"{exc.filename}: " if exc.filename else ""
-            raise UserError(_short(f"{where}{exc.strerror or exc}"), 1) from None
+            raise MachineError(_short(f"{where}{exc.strerror or exc}")) from None
         except KeyboardInterrupt as exc:
             code = getattr(exc, "exit_code", EXIT_SIGINT)
             what = "terminated" if code == EXIT_SIGTERM else "interrupted"
@@ -162,4 +167,4 @@ def user_errors(func: F) -> F:
             )
             sys.exit(code)
 
-    return wrapper  # type: ignore[return-value]
+    return wrapper

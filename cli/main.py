@@ -13,11 +13,12 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import click
-from mpc_push_cli.common import UserError, check_out, check_out_file, user_errors
-from mpc_push_cli.sweep import sweep
 
 from mpc_push.errors import MpcPushError
 from mpc_push.metrics.registry import RUN_SUMMARY, spec
+
+from .common import UserError, check_out, check_out_file, user_errors
+from .sweep import sweep
 
 if TYPE_CHECKING:
     from mpc_push.controllers.base import Controller

@@ -10,7 +10,8 @@ from pathlib import Path
 from typing import Any
 
 import click
-from mpc_push_cli.common import EXIT_SIGINT, EXIT_SIGTERM, UserError, check_out, user_errors
+
+from .common import EXIT_SIGINT, EXIT_SIGTERM, UserError, check_out, user_errors
 
 
 @click.command()

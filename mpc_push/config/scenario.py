@@ -35,7 +35,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import Annotated, Any, Literal, Union
+from typing import TYPE_CHECKING, Annotated, Any, Literal, Protocol, Union
 
 from pydantic import BaseModel, ConfigDict, Field, create_model, model_validator
 
@@ -73,9 +73,17 @@ PositiveFloat = Annotated[float, Field(gt=0.0, allow_inf_nan=False)]
 NonNegativeFloat = Annotated[float, Field(ge=0.0, allow_inf_nan=False)]
 
 _CONTROLLER_TYPES: tuple[type[BaseModel], ...] = tuple(c.settings for c in CONTROLLER_TYPES)
-# A runtime-built union: the pipe syntax cannot unpack a tuple.
-ControllerSettings = Annotated[Union[_CONTROLLER_TYPES], Field(discriminator="type")]  # type: ignore  # noqa: UP007
-"""Settings of one controller, chosen by its ``type`` (``paper``, ``mpc``)."""
+if TYPE_CHECKING:
+    # A type checker cannot read a union built at run time; it sees what every settings model has.
+
+    class ControllerSettings(Protocol):
+        @property
+        def type(self) -> str: ...
+
+else:
+    # A runtime-built union: the pipe syntax cannot unpack a tuple.
+    ControllerSettings = Annotated[Union[_CONTROLLER_TYPES], Field(discriminator="type")]  # noqa: UP007
+    """Settings of one controller, chosen by its ``type`` (``paper``, ``mpc``)."""
 
 
 class _Config(BaseModel):
@@ -249,7 +257,7 @@ class Scenario(_Config):
         check_limits(self)  # what the run would cost, before anything is built (config/limits.py)
         return self
 
-    def _check_estimator(self, name: str, settings: BaseModel) -> None:
+    def _check_estimator(self, name: str, settings: ControllerSettings) -> None:
         """A controller's ``estimator`` block against its other settings and the sensors.
 
         Rejected (the accepted combinations: docs/estimation.md, "In a controller"):

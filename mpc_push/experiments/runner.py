@@ -6,7 +6,7 @@ pieces that know nothing of YAML.  No control logic lives here.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -28,6 +28,7 @@ from mpc_push.experiments.outputs import (
     write_text_atomic,
 )
 from mpc_push.metrics.compute import compute_metrics, degradation
+from mpc_push.metrics.registry import RunMetrics
 from mpc_push.plants.base import Plant
 from mpc_push.sim import RunLog, simulate
 
@@ -38,7 +39,8 @@ if TYPE_CHECKING:
 def build_controller(scenario: Scenario, name: str) -> Controller:
     """The controller ``name`` of ``scenario``, with its estimator (:func:`build_estimator`) if it has one."""
     settings = scenario.controllers[name]
-    cls = controller_class(settings.type)
+    # every registered class takes (params, task, dt, settings); the base Controller, (params, task, dt)
+    cls: Callable[..., Controller] = controller_class(settings.type)
     ctrl = cls(scenario.model_params(), scenario.task_object(), scenario.control.timestep, settings)
     est_settings = getattr(settings, "estimator", None)
     if est_settings is not None:
@@ -101,7 +103,7 @@ class RunResult:
     scenario: Scenario
     controller: str
     log: RunLog
-    metrics: dict[str, float]
+    metrics: RunMetrics
 
 
 def transient_of(scenario: Scenario) -> float:

@@ -78,8 +78,8 @@ CREATE INDEX IF NOT EXISTS runs_code ON runs(code_id);
 CREATE TABLE IF NOT EXISTS metrics (run_id TEXT PRIMARY KEY);
 """
 
-_RUN_COLUMNS = ("run_id", "sweep", "controller", "seed", "point", "status", "error", "code_id")
-_RUN_COLUMNS += ("executor", "created_utc", "git_commit")
+_RUN_COLUMNS: tuple[str, ...] = ("run_id", "sweep", "controller", "seed", "point", "status", "error")
+_RUN_COLUMNS += ("code_id", "executor", "created_utc", "git_commit")
 
 
 @dataclass(frozen=True)
@@ -227,9 +227,10 @@ class RunStore:
             new = sorted({k for r in records for k in r.metrics} - self._metric_columns)
             for name in new:
                 db.execute(f"ALTER TABLE metrics ADD COLUMN {_quote(name)} REAL")
-            run_rows, by_set = [], {}
+            run_rows = []
+            by_set: dict[tuple[str, ...], list[tuple[str | float | None, ...]]] = {}
             for r in records:
-                names = sorted(r.metrics)
+                names = tuple(sorted(r.metrics))
                 set_id = self._metric_set(json.dumps(names))
                 comp = zlib.compressobj(9, zdict=zdict) if zdict else zlib.compressobj(9)
                 blob = comp.compress(r.scenario_yaml.encode()) + comp.flush()
@@ -251,7 +252,7 @@ class RunStore:
                         blob,
                     )
                 )
-                by_set.setdefault(tuple(names), []).append((r.run_id, *(r.metrics[n] for n in names)))
+                by_set.setdefault(names, []).append((r.run_id, *(r.metrics[n] for n in names)))
             cols = ", ".join((*_RUN_COLUMNS, "metric_set", "scenario_dict", "scenario"))
             db.executemany(
                 f"INSERT OR REPLACE INTO runs ({cols}) VALUES ({', '.join('?' * (len(_RUN_COLUMNS) + 3))})",

@@ -299,9 +299,15 @@ def _writer(path: Path, fps: float):
             raise AnimationError(
                 f"{path}: writing .mp4 needs ffmpeg on PATH (not found); write a .gif instead"
             )
-        return animation.FFMpegWriter(fps=fps, codec="h264", extra_args=["-pix_fmt", "yuv420p"])
+        # matplotlib's stubs say int; its writers take any positive number (ffmpeg -framerate, GIF ms
+        # per frame), and a fractional --fps is a valid request.
+        return animation.FFMpegWriter(
+            fps=fps,  # type: ignore[arg-type]
+            codec="h264",
+            extra_args=["-pix_fmt", "yuv420p"],
+        )
     if suffix == ".gif":
-        return animation.PillowWriter(fps=fps)
+        return animation.PillowWriter(fps=fps)  # type: ignore[arg-type]  # the same int stub as above
     raise AnimationError(f"{path}: the animation file must end in .gif or .mp4")
 
 

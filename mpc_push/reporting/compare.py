@@ -175,7 +175,7 @@ class Comparison:
 
     scenario_name: str
     results: list[RunResult]
-    metrics: dict[str, dict[str, float]]  # controller -> metric -> value
+    metrics: dict[str, RunMetrics]  # controller -> metric -> value
 
 
 def short_run_note(sc: Any) -> str | None:

@@ -18,10 +18,13 @@ from __future__ import annotations
 
 import math
 import re
-from collections.abc import Mapping, Sequence
+from collections.abc import Mapping
 from io import BytesIO
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from numpy.typing import ArrayLike
 
 COLUMN_WIDTH_IN = 3.5  # a paper's column width [inch]
 FORMATS = ("png", "svg")
@@ -181,7 +184,7 @@ def key_label(key: str, tree: Any = None) -> str:
     return key
 
 
-def series_range(values: Sequence[Any]) -> tuple[float, float]:
+def series_range(values: ArrayLike) -> tuple[float, float]:
     """(smallest, largest) finite value of ``values``; (nan, nan) if none."""
     import numpy as np
 

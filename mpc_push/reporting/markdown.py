@@ -50,7 +50,7 @@ def escape(text: str) -> str:
     return _SPECIAL.sub(r"\\\1", str(text)).replace("\n", " ")
 
 
-def code(text: str) -> str:
+def code(text: str | Path) -> str:
     """``text`` as an inline code span (backticks inside are handled); in a table, ``|`` is escaped."""
     text = str(text)
     fence = "`"

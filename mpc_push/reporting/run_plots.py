@@ -18,6 +18,7 @@ import tempfile
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import NDArray
@@ -25,6 +26,9 @@ from numpy.typing import NDArray
 from mpc_push.errors import MpcPushError
 from mpc_push.plants.base import GAP_TOLERANCE
 from mpc_push.reporting.figures import COLUMN_WIDTH_IN, pyplot
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
 
 #: Columns a run folder's trajectory.csv must have for the plots and the animation.
 REQUIRED_COLUMNS: tuple[str, ...] = ("t", "x_o", "x1", "x2", "gap1", "gap2", "F1", "F2", "F_I")
@@ -109,12 +113,12 @@ def _shade_separation(ax, t: NDArray[np.float64], sep: NDArray[np.bool_]) -> Non
         ax.axvspan(t[i0], t[i1 - 1] + dt, color=SEPARATED_COLOR, alpha=0.15, lw=0)
 
 
-def _figures(run: RunData) -> dict[str, object]:
+def _figures(run: RunData) -> dict[str, Figure]:
     plt = pyplot()
     c = run.columns
     t = c["t"]
     sep = separated(c)
-    figs: dict[str, object] = {}
+    figs: dict[str, Figure] = {}
 
     fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(2 * COLUMN_WIDTH_IN, 2.0))
     fig.subplots_adjust(left=0.09, right=0.985, bottom=0.19, top=0.89, wspace=0.3)
@@ -199,7 +203,7 @@ def write_run_plots(run: RunData, out: Path | None = None) -> list[Path]:
         for ext in ("png", "svg"):
             buf = io.BytesIO()
             meta = {"Date": None} if ext == "svg" else None  # no timestamp: same run, same file
-            fig.savefig(buf, format=ext, metadata=meta)  # type: ignore[attr-defined]
+            fig.savefig(buf, format=ext, metadata=meta)
             path = target / f"{stem}.{ext}"
             write_bytes_atomic(path, buf.getvalue())
             written.append(path)

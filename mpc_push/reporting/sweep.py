@@ -177,7 +177,7 @@ def fig_metric(groups: _Groups, metric: str, i: int, path: Path) -> list[Path]:
     axis = sweep.axes[i]
     values, xs, ticks = _x_positions(axis)
     other = next((j for j in range(len(sweep.axes)) if j != i), None)
-    series = [None] if other is None else _x_positions(sweep.axes[other])[0]
+    series: list[Any] = [None] if other is None else _x_positions(sweep.axes[other])[0]
     # Many lines: a colour bar instead of a legend that would hide a panel.
     colorbar = other is not None and len(series) > 6 and sweep.axes[other].numeric
     n = len(sweep.controllers)
