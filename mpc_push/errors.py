@@ -21,15 +21,25 @@ class ConfigError(MpcPushError):
 
     The message names the file, the line and the key path, e.g.
     ``configs/x.yaml:12 controllers.mpc.horizon: must be >= 1, got 0``.
+    ``problems``: when one error reports all that validating a file found
+    (one line each, in line order), those problems, each a ConfigError of its
+    own; else empty.
     """
 
     def __init__(
-        self, message: str, *, source: str | None = None, line: int | None = None, key: str | None = None
+        self,
+        message: str,
+        *,
+        source: str | None = None,
+        line: int | None = None,
+        key: str | None = None,
+        problems: list[ConfigError] | None = None,
     ) -> None:
         self.source = source
         self.line = line
         self.key = key
         self.detail = message
+        self.problems: list[ConfigError] = problems if problems is not None else []
         where = source or "<input>"
         if line is not None:
             where = f"{where}:{line}"

@@ -771,7 +771,7 @@ def test_every_problem_is_reported_in_line_order() -> None:
         f"x.yaml:{L_SEED}",
         f"x.yaml:{L_MODEL}",
     ]
-    assert len(info.value.problems) == 3  # type: ignore[attr-defined]
+    assert len(info.value.problems) == 3
 
 
 def test_missing_key_names_the_parent_mapping_line() -> None:
@@ -1284,7 +1284,7 @@ def test_a_bad_value_in_the_file_names_its_line_and_key_below_a_value_object() -
     )
     with pytest.raises(ConfigError) as info:
         parse(text)
-    assert [(p.line, p.key) for p in info.value.problems] == [  # type: ignore[attr-defined]
+    assert [(p.line, p.key) for p in info.value.problems] == [
         (L_PARAMS, "plant.params.mo"),
         (line_of(NOMINAL, "sensors:"), "sensors.position_noise"),
     ]

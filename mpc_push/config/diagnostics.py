@@ -149,14 +149,13 @@ def validation_error(exc: ValidationError, doc: Document, root: type[BaseModel])
     problems = [_problem(err, doc, root) for err in exc.errors()]
     problems.sort(key=lambda p: (p.source != doc.source, p.line if p.line is not None else math.inf))
     first, rest = problems[0], problems[1:]
-    error = ConfigError(
+    return ConfigError(
         first.detail + "".join(f"\n{p}" for p in rest),
         source=first.source,
         line=first.line,
         key=first.key,
+        problems=problems,
     )
-    error.problems = problems  # type: ignore[attr-defined]
-    return error
 
 
 _EXPECTED = {
