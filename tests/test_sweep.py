@@ -12,6 +12,7 @@ import json
 import re
 import sqlite3
 import sys
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -515,6 +516,43 @@ def test_a_shared_executor_runs_the_sweep_and_is_left_open(tmp_path: Path) -> No
         assert outcome.executed == 4 and pool.submit(int).result() == 0
         with pytest.raises(SweepError, match="one of workers, scheduler and executor"):
             run_sweep(sweep, tmp_path / "out", executor=pool, workers=2)
+
+
+def assert_indexes_like_a_list(seq: Any, same: Callable[[Any], Any]) -> None:
+    """Any index or slice of ``seq`` gives what it gives on ``list(seq)`` (compared by ``same``)."""
+    from hypothesis import given, settings
+    from hypothesis import strategies as st
+
+    whole = list(seq)
+    assert len(whole) == len(seq) and [same(r) for r in whole] == [same(r) for r in seq]
+
+    @settings(max_examples=40, deadline=None)
+    @given(st.integers(-len(whole), len(whole) - 1), st.slices(len(whole) + 2))
+    def check(index: int, part: slice) -> None:
+        assert same(seq[index]) == same(whole[index])
+        assert [same(r) for r in seq[part]] == [same(r) for r in whole[part]]
+
+    check()
+    with pytest.raises(IndexError):
+        seq[len(whole)]
+
+
+def test_the_results_and_the_runs_to_compute_index_and_slice_like_lists(tmp_path: Path) -> None:
+    """``outcome.runs`` (read back from the store) and the plan's runs to compute are sequences."""
+    from array import array
+    from concurrent.futures import ThreadPoolExecutor
+
+    from mpc_push.experiments.sweep import _Todo
+
+    sweep = load_sweep(small_sweep(tmp_path, "[0.0, 0.25, 0.5]"))
+    with ThreadPoolExecutor(2) as pool:
+        table = run_sweep(sweep, tmp_path / "out", executor=pool, summary=False).runs
+
+    def key(row: Any) -> tuple[Any, ...]:  # NaN metrics compare by their text
+        return (row.spec, row.status, row.error, repr(sorted(row.metrics.items())))
+
+    assert_indexes_like_a_list(table, key)
+    assert_indexes_like_a_list(_Todo(sweep.runs, array("q", [4, 0, 5, 2])), lambda spec: spec)
 
 
 def test_local_workers_get_single_threaded_blas_unless_the_user_says_otherwise(monkeypatch) -> None:

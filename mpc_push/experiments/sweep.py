@@ -40,7 +40,7 @@ from collections.abc import Callable, Iterable, Iterator, Sequence
 from concurrent.futures import Executor
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, overload
 
 import numpy as np
 
@@ -288,11 +288,22 @@ class RunTable(Sequence[SweepRun]):
     def __len__(self) -> int:
         return len(self.ok)
 
-    def __getitem__(self, index: int) -> SweepRun:  # type: ignore[override]
-        spec = self.sweep.runs[index]
+    @overload
+    def __getitem__(self, index: int) -> SweepRun: ...
+
+    @overload
+    def __getitem__(self, index: slice) -> list[SweepRun]: ...
+
+    def __getitem__(self, index: int | slice) -> SweepRun | list[SweepRun]:
+        specs = self.sweep.runs[index] if isinstance(index, slice) else [self.sweep.runs[index]]
         with RunStore(self.store_path) as store:
-            status, error, metrics, _ = next(self._results(store, [spec.run_id]))
-        return SweepRun(spec, status, error, metrics, self.rule)
+            rows = [
+                SweepRun(spec, status, error, metrics, self.rule)
+                for spec, (status, error, metrics, _) in zip(
+                    specs, self._results(store, [s.run_id for s in specs]), strict=True
+                )
+            ]
+        return rows if isinstance(index, slice) else rows[0]
 
     def __iter__(self) -> Iterator[SweepRun]:
         runs = self.sweep.runs
@@ -388,7 +399,15 @@ class _Todo(Sequence[RunSpec]):
     def __len__(self) -> int:
         return len(self.indices)
 
-    def __getitem__(self, i: int) -> RunSpec:  # type: ignore[override]
+    @overload
+    def __getitem__(self, i: int) -> RunSpec: ...
+
+    @overload
+    def __getitem__(self, i: slice) -> list[RunSpec]: ...
+
+    def __getitem__(self, i: int | slice) -> RunSpec | list[RunSpec]:
+        if isinstance(i, slice):
+            return [self.runs[j] for j in self.indices[i]]
         return self.runs[self.indices[i]]
 
     def __iter__(self) -> Iterator[RunSpec]:
