@@ -37,6 +37,7 @@ def test_import_contract() -> None:
     )
     assert res.returncode == 0, res.stdout + res.stderr
     assert "0 broken" in res.stdout, res.stdout
+    assert "deprecated" not in res.stdout + res.stderr, res.stdout  # the options of the pinned version
 
 
 READERS = {
