@@ -5,7 +5,9 @@ hold it directly) with one verb, :meth:`sample`, that works on scalars and on
 arrays of times and returns a :class:`Reference`.
 """
 
-from __future__ import annotations
+# No ``from __future__ import annotations`` here: Reference's generated ``__new__`` carries the
+# field annotations but not this module's names, so as strings they would not resolve (the API
+# reference, tests/test_api_docs.py, reads its signature from there).
 
 import math
 from collections.abc import Callable
