@@ -1,4 +1,4 @@
-"""The examples run as a user runs them, and so does the README's own-loop snippet.
+"""The examples run as a user runs them, and so does the own-loop snippet of docs/library.md.
 
 Each script in ``examples/`` runs in its own interpreter (exit code 0, the
 numbers it prints are sane); ``python -m mpc_push`` is the CLI.
@@ -77,14 +77,14 @@ def test_python_m_mpc_push_is_the_cli() -> None:
     assert "paper_nominal.yaml: OK" in _run("-m", "mpc_push", "validate", "configs/paper_nominal.yaml").stdout
 
 
-def _readme_snippet() -> str:
-    text = (ROOT / "README.md").read_text(encoding="utf-8")
+def _library_snippet() -> str:
+    text = (ROOT / "docs" / "library.md").read_text(encoding="utf-8")
     section = text.split("## Using a controller in your own loop", 1)[1]
     return section.split("```python\n", 1)[1].split("```", 1)[0]
 
 
-def test_readme_own_loop_snippet_runs_on_the_rigid_plant() -> None:
-    """The README's snippet as printed, its placeholders wired to a rigid plant."""
+def test_library_own_loop_snippet_runs_on_the_rigid_plant() -> None:
+    """The snippet of docs/library.md as printed, its placeholders wired to a rigid plant."""
     from mpc_push import Params
     from mpc_push.plants.rigid import RigidPlant
 
@@ -108,7 +108,7 @@ def test_readme_own_loop_snippet_runs_on_the_rigid_plant() -> None:
         "read_velocity": read_velocity,
         "apply_actuator_forces": apply_actuator_forces,
     }
-    exec(compile(_readme_snippet(), "README.md", "exec"), namespace)  # noqa: S102 - our own README
+    exec(compile(_library_snippet(), "docs/library.md", "exec"), namespace)  # noqa: S102 - our own docs
     end = plant.observe(robot["tau"])
     assert abs(end.t - 1.0) < 1e-9
     assert abs(end.x_o - math.sin(math.pi * end.t)) < 1e-3
