@@ -14,7 +14,7 @@ description: >
   believe 1.0 kg), sine tracking as in paper_nominal at F_I_d = 3 N. The
   desired planner under-estimates the pushing palm's force by dm |a| and the
   holding palm lets go; the actual planner and the MPC keep contact.
-  Choices: +50 % (issue 5's range is -50 %..+100 %), F_I_d = 3 N.
+  Choices: +50 % (inside the studied range -50 %..+100 %), F_I_d = 3 N.
 duration: 4.0                      # s, two periods (paper_nominal)
 seed: 0
 plant:

@@ -6,9 +6,9 @@
 # of sensor_noise.yaml are here too, so the report compares both on the same
 # noise. The *-est paper controllers identify the object mass and use it in
 # their law and planner (here it is right: 1 kg); docs/estimation.md, "In a
-# controller". A separate file (not more controllers in sensor_noise.yaml), so
-# the committed results of sensor_noise stay as they are.
-# mpc-est-ls is the estimating MPC tuned for this noise (issue 11's goal: grip
+# controller". A separate file (not more controllers in sensor_noise.yaml):
+# sensor_noise stays the study of the raw measurement.
+# mpc-est-ls is the estimating MPC tuned for this noise (its target: grip
 # and position error at most paper-actual's on the same noise):
 # - force_objective: least_squeeze (mpc_push/controllers/mpc/adaptive.py, 4.):
 #   mpc-est tracks eq. 21 on the *reference* acceleration, so its grip error is

@@ -1,4 +1,4 @@
-# Headline study (issues 5 and 11): how wrong may the object mass be, and how
+# Headline study: how wrong may the object mass be, and how
 # far off may the object start, before a palm separates -- and what does
 # identifying the mass online change?  The controllers always believe 1 kg
 # (model.params.mo of the base); the truth plant's object weighs 0.25 .. 4 kg
@@ -15,17 +15,17 @@
 # identified mass, the nominal MPC, the MPC robust to +-0.5 kg, the MPC with
 # the paper's bandwidth, and the adaptive MPC (identified mass in the QP,
 # robust rows narrowing with the identification, offset-free, least squeeze,
-# paper-matched weights). Issue 11's goal for the adaptive MPC: contact in
-# every run, median peak squeeze at most 1.25x paper-actual's, RMS position
-# error after 2 s <= 1e-4 m at every mass.
+# paper-matched weights). The adaptive MPC's targets: contact in every run,
+# median peak squeeze at most 1.25x paper-actual's, RMS position error after
+# 2 s <= 1e-4 m at every mass.
 #
 # The steady-state metrics (``*_steady``) are taken after 2 s here
-# (metrics.transient=2.0), the window of the goal above; the scenario files
+# (metrics.transient=2.0), the window of the targets above; the scenario files
 # themselves use 0.5 s.
 #
 # 35 points x 7 controllers x 3 seeds = 735 runs.
-# Regenerate: mpc-push sweep configs/sweeps/mass_mismatch.yaml --out results/sweeps --force
-# (--force: the definition changed from the 0.5-2 kg grid of four controllers)
+# Regenerate: mpc-push sweep configs/sweeps/mass_mismatch.yaml --out results/sweeps
+# (add --force where the folder holds a sweep of another definition, docs/sweeps.md)
 name: mass_mismatch
 description: >
   True object mass 0.25-4 kg (model believes 1 kg) x initial position error
@@ -39,7 +39,7 @@ repetitions: 3                      # seeds 0, 1, 2 (sensor noise)
 overrides:
   - sensors.position_noise=1.0e-4   # m
   - sensors.velocity_noise=1.0e-3   # m/s
-  - metrics.transient=2.0           # s: steady metrics after 2 s (the goal's window)
+  - metrics.transient=2.0           # s: steady metrics after 2 s (the targets' window)
 axes:
   - key: plant.params.mo            # true object mass [kg]
     values: [0.25, 0.397, 0.63, 1.0, 1.587, 2.52, 4.0]   # 0.25 * 2^(2k/3), k = 0..6

@@ -1,4 +1,4 @@
-# Issue 12, item 5: the region of attraction of each controller.  Over a grid
+# The region of attraction of each controller.  Over a grid
 # of initial position error x initial velocity error (both palms touching the
 # object, zero force, as in paper_initial_error), where does each controller
 # keep both palms on the object, and where does it ask a palm to pull?
