@@ -1,4 +1,4 @@
-"""Wall time of ``mpc-push compare`` before and after a change, and where it goes (issue 15).  A script.
+"""Wall time of ``mpc-push compare`` before and after a change, and where it goes.  A script.
 
     python benchmarks/bench_compare.py [--config configs/paper_initial_error.yaml] [--reps 7]
         [--base HEAD | --base DIR] [--after DIR] [--phase-reps 3]
@@ -56,8 +56,8 @@ CONFIG = ROOT / "configs" / "paper_initial_error.yaml"
 def phases(config: Path) -> dict[str, float]:
     """One compare's work, phase by phase [s], in this (fresh) process.
 
-    Uses only what the code before issue 15's figure work also has
-    (``render_run_figures``, ``fig_overlay``), so it runs on both.
+    Uses only what a checkout without the figure workers also has
+    (``render_run_figures``, ``fig_overlay``), so it runs on both code paths.
     """
     t0 = time.perf_counter()
     from mpc_push.config.scenario import load_scenario

@@ -1,4 +1,4 @@
-"""Benchmark of the headline sweep (issue 15): wall time, runs per second per worker, per backend.
+"""Benchmark of the headline sweep: wall time, runs per second per worker, per backend.
 
     python benchmarks/bench_headline.py [--workers 2] [--out results/bench]
                                         [--backends osqp daqp] [--points K]
@@ -252,8 +252,8 @@ def main(argv: list[str] | None = None) -> int:
     osqp_runs = [r for r in runs if r["backend"] == "osqp"]
     if COMMITTED.exists():
         committed = read_runs(COMMITTED)
-        # the committed sweep's own run times: the code before this change, on the machine it
-        # was regenerated on (the README says which), per controller
+        # the committed sweep's own run times: the code that made it, on the machine it
+        # was regenerated on (docs/benchmarks.md says which), per controller
         doc["committed"] = {"controllers": headline(committed), "runs": len(committed)}
         if osqp_runs:
             doc["osqp_vs_committed"] = compare(osqp_runs[0]["_rows"], committed)

@@ -1,4 +1,4 @@
-"""Benchmark of the closed loop and the paper controller's step (issue 15).  A script, not a test.
+"""Benchmark of the closed loop and the paper controller's step.  A script, not a test.
 
     python benchmarks/bench_loop.py [--reps 5] [--steps 3000] [--out results/bench]
                                     [--before-tree DIR --before-label "commit abc"]

@@ -1,4 +1,4 @@
-"""Benchmark of the MPC step (issue 3, item 7).  A script, not a test.
+"""Benchmark of the MPC step.  A script, not a test.
 
     python benchmarks/bench_mpc.py [--steps 3000] [--reps 3] [--out results/bench]
                                    [--before old/mpc_bench.json --before-label "commit abc"]
@@ -15,7 +15,7 @@ paper's initial-error task (0.1 m behind, 0.5 m/s slow, F_I_d = 5 N, sine of
   ``ReferenceMpc``, DPP, built once; what ``type: mpc-cvxpy`` solves each step) with
   Clarabel on the N = 20 loop's states, and with OSQP on a subset;
 * at N = 20, in the same interleaved repetitions: the session through
-  osqp-python's public ``update``/``solve`` (the path before issue 15; the
+  osqp-python's public ``update``/``solve`` (a reference path; the
   product drives the extension object, ``mpc_push/controllers/mpc/solver.py``)
   and the MPC acting on the Kalman estimate (``estimator:``, its
   ``Estimator.update`` timed apart, and of it the Kalman filter's step and the mass
@@ -73,7 +73,7 @@ DT = 1e-3
 TASK = Task(SineTrajectory(amplitude=1.0, frequency=0.5), 5.0)
 DX, DV = -0.1, -0.5  # the shipped initial-error scenario
 TARGET_MEDIAN_US, TARGET_P99_US, TARGET_CVXPY_RATIO = 50.0, 300.0, 20.0
-#: issue 15's goals at N = 20: median, p99, with the estimator on; the paper step
+#: the step-time targets at N = 20: median, p99, with the estimator on; the paper step
 GOAL_MEDIAN_US, GOAL_P99_US, GOAL_EST_MEDIAN_US, GOAL_PAPER_US = 25.0, 80.0, 30.0, 4.0
 #: the estimator's noise levels in the estimator row (sensor_noise.yaml's sensors; the
 #: loop itself feeds exact measurements: what is timed is the estimator's work)
@@ -179,7 +179,7 @@ def mpc(**kw) -> MpcController:
 class _PublicApi:
     """An ``osqp.OSQP`` seen through its public methods only: the session then calls
     ``update``/``solve`` (osqp-python's wrappers) instead of the extension object,
-    the path of the MPC before issue 15.  Measured, not used by the product."""
+    the reference path the fast one is measured against.  Not used by the product."""
 
     def __init__(self, prob) -> None:
         self._prob = prob
@@ -372,7 +372,7 @@ def main(argv: list[str] | None = None) -> int:
 
     phase("breakdown done", clock)
 
-    # -- 4. what was tried, at N = 20 (one loop each, accuracy against eps 1e-9 + polish)
+    # -- 4. the alternatives, at N = 20 (one loop each, accuracy against eps 1e-9 + polish)
     shadow = mpc(solver={"eps_abs": 1e-9, "eps_rel": 1e-9, "polish": True, "max_iter": 100000})
     variants = {
         "default (eps 1e-3, check_termination 5, OSQP warm start)": {},

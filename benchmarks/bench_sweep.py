@@ -1,4 +1,4 @@
-"""Benchmark of sweep throughput with 1 and 2 local workers (issue 5, item 5).  A script.
+"""Benchmark of sweep throughput with 1 and 2 local workers.  A script.
 
     python benchmarks/bench_sweep.py [--reps 5] [--out results/bench]
 

@@ -1,4 +1,4 @@
-"""Scale benchmark of the sweep client (issue 16, item 5).  A script.
+"""Scale benchmark of the sweep client.  A script.
 
     python benchmarks/bench_sweep_scale.py [--sizes 2000 20000] [--executors local dask]
                                            [--workers 2] [--out results/bench]

@@ -1,6 +1,6 @@
 """Output folders are replaced with no window, concurrent writers serialise, stale temp folders go.
 
-Issue 13 item 3: at every instant a reader sees either the whole old or the
+At every instant a reader sees either the whole old or the
 whole new result, two writers of one folder never fail or mix, and hidden
 folders left by killed writers are cleaned by the next write.
 """
@@ -66,7 +66,7 @@ def test_replacement_leaves_no_window_and_concurrent_writers_serialise(tmp_path:
             seen_mixed += 1
     for p in procs:
         p.join()
-        assert p.exitcode == 0  # neither writer failed ("Directory not empty" was the old race)
+        assert p.exitcode == 0  # neither writer failed (no "Directory not empty" from a lost race)
     assert seen_missing == 0 and seen_mixed == 0, (seen_missing, seen_mixed, checks)
     assert (target / "a.txt").read_text() in {"1059\n", "2059\n"}
     assert sorted(p.name for p in target.parent.iterdir()) == ["run"]  # no hidden leftovers

@@ -280,7 +280,7 @@ def test_a_scenario_whose_controllers_all_fail_exits_1(tmp_path: Path, command: 
 
 
 # ---------------------------------------------------------------------------
-# Hostile output locations, a full disk, hostile text (issue 13 item 4)
+# Hostile output locations, a full disk, hostile text
 # ---------------------------------------------------------------------------
 
 
@@ -506,7 +506,7 @@ def test_a_base_that_is_another_file_is_named_not_printed(tmp_path: Path) -> Non
 def test_a_malformed_scheduler_address_is_refused_before_anything(
     tmp_path: Path, no_simulation, address: str
 ) -> None:
-    """It hung 60 s, printed a traceback from Client.__del__, and had written sweep.json and runs/."""
+    """Exit 2 at once: no wait for a scheduler, no traceback from Client.__del__, no sweep.json or runs/."""
     args = [*command_line("sweep", tmp_path / "out", tmp_path), "--scheduler", address]
     res, _ = invoke(args, tmp_path)
     assert res.exit_code == 2, res.output

@@ -1,4 +1,4 @@
-"""compare's figures rendered in worker processes (issue 15): every file there and whole, failures clear.
+"""compare's figures rendered in worker processes: every file there and whole, failures clear.
 
 The figure workers start before the command reads its files and render each
 run's figures while the next one simulates (``mpc_push/reporting/compare_figures.py``).

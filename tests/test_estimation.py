@@ -1,4 +1,4 @@
-"""Estimation (issue 11): Kalman filter, delay, mass identification, model-trust monitor.
+"""Estimation: Kalman filter, delay, mass identification, model-trust monitor.
 
 Everything runs on the real truth plant (:class:`RigidPlant`) in a hand loop
 with the paper's controller, the estimator seeing only what a robot sees:

@@ -1,4 +1,4 @@
-"""The estimator inside the controllers (issue 11): interface, loop, log, metrics, scenario checks.
+"""The estimator inside the controllers: interface, loop, log, metrics, scenario checks.
 
 A controller with ``estimator:`` acts on the estimate (state, delay, identified
 mass) instead of the raw measurement; without it nothing changes.  The
@@ -270,7 +270,7 @@ def test_delay_with_the_estimator_is_stable_and_keeps_contact(noise: tuple[str, 
 
 @pytest.mark.slow
 def test_estimating_mpc_with_least_squeeze_grips_and_tracks_as_well_as_paper_actual(shipped_run) -> None:
-    """sensor_noise_estimated (5 mm, 5 cm/s, 1 N): issue 11's noise goal, on the shipped config.
+    """sensor_noise_estimated (5 mm, 5 cm/s, 1 N): mpc-est-ls's target, on the shipped config.
 
     ``mpc-est`` builds eq. 21 on the reference acceleration, so its grip error
     follows ``m_o (a_d - a)`` of its noisy motion; ``mpc-est-ls`` (least

@@ -1,4 +1,4 @@
-"""Fault injection at random points (issue 13 item 6): kill ``run``, ``compare`` and ``sweep``.
+"""Fault injection at random points: kill ``run``, ``compare`` and ``sweep``.
 
 Each case starts the real command in its own session (as a terminal would
 start a job), kills it with SIGKILL, SIGTERM or SIGINT at a seeded random

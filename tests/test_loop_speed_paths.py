@@ -1,4 +1,4 @@
-"""The closed loop's fast paths against the general code they stand in for (issue 15).
+"""The closed loop's fast paths against the general code they stand in for.
 
 The rigid plant's float paths (:attr:`RigidPlant._fast_paths`), the paper
 controller's law on floats (``Controller._compute_floats``), the trajectories'

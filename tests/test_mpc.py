@@ -1,4 +1,4 @@
-"""The OSQP MPC (issue 3): settings, QP assembly, first-move safety, failure policy, and the
+"""The OSQP MPC: settings, QP assembly, first-move safety, failure policy, and the
 cvxpy controller that cross-checks it.
 
 Closed loops run on the rigid truth plant when it is importable, else on the

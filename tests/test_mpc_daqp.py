@@ -1,4 +1,4 @@
-"""The DAQP backend (``solver.backend: daqp``) against OSQP on the same QP (issue 15).
+"""The DAQP backend (``solver.backend: daqp``) against OSQP on the same QP.
 
 DAQP solves the condensed QP exactly (``mpc_push/controllers/mpc/daqp_solver.py``);
 OSQP at tight tolerances with polishing is the reference: the plans, first

@@ -1,4 +1,4 @@
-"""What the MPC guarantees (issue 12, item 4; docs/mpc_guarantees.md), checked numerically.
+"""What the MPC guarantees (docs/mpc_guarantees.md), checked numerically.
 
 1. Without actuator limits the QP is feasible from every state, for every
    horizon, mass case and ``F_min``: the push-only rows are one-step

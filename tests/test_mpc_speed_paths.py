@@ -1,4 +1,4 @@
-"""The MPC's fast OSQP path against the public one, and its return-code checks (issues 15, 13).
+"""The MPC's fast OSQP path against the public one, and its return-code checks.
 
 The session drives osqp-python's extension object directly
 (``mpc_push/controllers/mpc/solver.py``); osqp-python's public

@@ -61,7 +61,7 @@ def test_csv_round_trips_exactly_and_json_has_no_nan() -> None:
 
 
 def _reference_csv(columns: dict[str, np.ndarray]) -> str:
-    """The CSV as one string, row by row (the writer before it went a chunk at a time)."""
+    """The CSV as one string, row by row: the reference the chunked writer must equal."""
     names = list(columns)
     mat = np.column_stack([np.asarray(columns[c], dtype=float) for c in names])
     lines = [",".join(names)]

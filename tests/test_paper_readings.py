@@ -1,4 +1,4 @@
-"""The paper's interpretation choices made explicit (issue 12, docs/paper_fidelity.md).
+"""The paper's interpretation choices made explicit (docs/paper_fidelity.md).
 
 * the ``actual`` planner's acceleration, ``acceleration: model | measured``;
 * the force feedforward ``dF1_d/dt``, our addition (``feedforward: false`` is the paper's loop).
@@ -88,7 +88,7 @@ def test_without_the_feedforward_the_steady_grip_error_is_about_12_percent(run, 
     assert with_ff[STEADY_EI] < 0.05 * m[STEADY_EI]
 
 
-# --- acceleration: model is today's law, bit for bit ----------------------------------------
+# --- acceleration: model is eq. 15-21's law, bit for bit ------------------------------------
 
 
 def eq_15_21_actual(x: np.ndarray, t: float, p: Params = P) -> np.ndarray:

@@ -1,4 +1,4 @@
-"""Fault injection on the real CLI: signals, a killed parent, a closed stdout (issue 13 items 2, 4).
+"""Fault injection on the real CLI: signals, a killed parent, a closed stdout.
 
 Each test starts ``python -m mpc_push_cli.main``-equivalent commands as a user
 would (a subprocess running the installed ``mpc-push`` entry point), hurts it,

@@ -1,7 +1,7 @@
 """Bounded resources: pre-flight limits, sweep sizes by arithmetic, a log streamed to disk.
 
-The cases are issue 13's: values that validate but would take the machine
-(a horizon of 5000 grew to 22 GB; durations of 2e4 s and 1e7 s; plant steps
+The cases: values that validate but would take the machine
+(a horizon of 5000 would grow to 22 GB; durations of 2e4 s and 1e7 s; plant steps
 of 1e-12 s and 1e-9 s; a linspace count of 1e7; ``repetitions: 1e9``).
 """
 
@@ -52,7 +52,7 @@ def invoke(args, cwd: Path, env: dict[str, str] | None = None):
         return runner_.invoke(main, [str(a) for a in args], catch_exceptions=False)
 
 
-# The issue's cases: (lines of the file, the line of the culprit, its key, words of the estimate).
+# The cases: (lines of the file, the line of the culprit, its key, words of the estimate).
 PREFLIGHT_CASES = {
     "horizon 5000 on a 0.1 s run": (
         ["duration: 0.1", "controllers:", "  mpc: {type: mpc, horizon: 5000}"],

@@ -63,7 +63,7 @@ sensors: {position_noise: 0.0, velocity_noise: 0.0}           # standard deviati
 controllers:                   # name -> settings, names [A-Za-z0-9_-]+
   paper-desired: {type: paper, planner: desired, motion_poles: [-20, -20, -20], force_pole: -50, feedforward: true}
   paper-actual:  {type: paper, planner: actual}
-"""  # noqa: E501 - the issue's example, verbatim
+"""  # noqa: E501 - a full scenario file, every section
 
 INITIAL_ERROR = """\
 name: paper_initial_error

@@ -13,7 +13,7 @@ on that list (a ``run`` folder of a controller this compare did not run, an
 animation, a file a user put there) is copied into the new folder before the
 swap, unless this compare writes an entry of the same name: a controller
 folder it produced replaces an older one whole, exactly as ``run`` would.  A
-folder whose manifest has no ``written`` list (the layout before this rule:
+folder whose manifest has no ``written`` list (an older layout:
 report files at the top, ``run`` folders below) counts its top-level files as
 compare's and its subfolders as not.
 """

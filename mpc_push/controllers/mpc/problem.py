@@ -298,7 +298,7 @@ class MpcProblem:
     triangle), so :meth:`set_model` gives new values on the *same* CSC
     pattern, which OSQP takes in place (``update(Px=..., Ax=...)``, one KKT
     refactorisation, :mod:`.solver`).  Without it (the default) the pattern is
-    today's: the non-zeros of the model's own values.
+    the non-zeros of the model's own values.
 
     Parameters
     ----------

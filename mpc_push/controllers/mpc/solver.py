@@ -17,8 +17,8 @@ the same numbers and gives the same solution, bit for bit
 ``osqp.OSQP``, or whose ``update``/``solve`` were replaced on the instance
 (a test's instrumented solver), is driven through its public methods.
 
-Return codes and messages (issue 13)
-------------------------------------
+Return codes and messages
+-------------------------
 Every call that reports a code is checked: a non-zero code of the vector
 update or of the solve is a solver failure (:data:`~.status.STATUS_SOLVER_ERROR`,
 the fallback chain of :mod:`.policy`), never a "solved" step on stale data.
