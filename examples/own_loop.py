@@ -1,4 +1,4 @@
-"""A controller in your own loop: the README's example, made runnable.
+"""A controller in your own loop: the example of docs/library.md, made runnable.
 
 The controller sees only measurements and its own actuator state; here the
 "robot" is the rigid truth plant (three bodies with unilateral contacts, so a

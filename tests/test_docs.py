@@ -311,7 +311,7 @@ def test_the_link_check_finds_a_missing_file_and_a_missing_heading(tmp_path: Pat
 
 
 #: a page, then its section's title in double quotes: a section cited by its title
-SECTION = re.compile(r"\b((?:docs/)?[\w-]+\.md)\)?,? \"([^\"]+)\"")
+SECTION = re.compile(r"\b((?:docs/)?[\w-]+\.md|README)\)?,? \"([^\"]+)\"")
 
 
 def section_citations(path: Path) -> list[tuple[str, str]]:
@@ -330,7 +330,7 @@ def missing_sections(path: Path) -> list[str]:
     """The sections ``path`` cites by name that are no heading of the page it names."""
     missing = []
     for page, title in section_citations(path):
-        target = ROOT / "docs" / Path(page).name
+        target = ROOT / "README.md" if page in ("README", "README.md") else ROOT / "docs" / Path(page).name
         text = _blank_code_blocks(target.read_text(encoding="utf-8")) if target.is_file() else ""
         headings = re.finditer(r"^#{1,6}\s+(.*?)\s*$", text, re.MULTILINE)
         titles = {" ".join(m.group(1).replace("`", "").split()) for m in headings}
@@ -351,8 +351,11 @@ def test_the_section_check_finds_a_missing_heading(tmp_path: Path) -> None:
     conf.write_text('# see docs/install.md, "Newest\n# releases" and docs/install.md, "Oldest releases"\n')
     page = tmp_path / "p.md"
     page.write_text('[install.md](install.md), "Test tiers"; [gone.md](gone.md), "Newest releases"\n')
+    readme = tmp_path / "r.py"
+    readme.write_text('"""As the README says (README, "Quick start"; README, "Model error")."""\n')
     assert missing_sections(conf) == ['docs/install.md, "Oldest releases"']
     assert missing_sections(page) == ['gone.md, "Newest releases"']
+    assert missing_sections(readme) == ['README, "Model error"']
 
 
 #: a path that leaves the repository: up from its root, or a home or machine folder

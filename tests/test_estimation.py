@@ -4,7 +4,7 @@ Everything runs on the real truth plant (:class:`RigidPlant`) in a hand loop
 with the paper's controller, the estimator seeing only what a robot sees:
 noisy (optionally delayed) measurements and the controller's own commands.
 The controller uses the ``actual`` planner: with the default ``desired``
-planner the back palm lets go of a 2x heavier object (README, "Model error"),
+planner the back palm lets go of a 2x heavier object (docs/results.md, "Weaknesses measured"),
 and an in-contact identifier would then be fed a separation, not the mass.
 """
 
