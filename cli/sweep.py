@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import math
 import sys
+import textwrap
 import time
 from pathlib import Path
 from typing import Any
@@ -78,7 +79,7 @@ def _sweep(
     from rich.table import Table
 
     from mpc_push.experiments.executors import DASK_CONNECT_TIMEOUT, check_scheduler, check_scheduler_address
-    from mpc_push.experiments.sweep import default_workers, load_sweep, run_sweep
+    from mpc_push.experiments.sweep import ITERATION_CAP_NOTE, default_workers, load_sweep, run_sweep
     from mpc_push.reporting.sweep import write_sweep_report
 
     if workers is not None and scheduler is not None:
@@ -153,9 +154,20 @@ def _sweep(
     table.add_column("runs", justify="right")
     table.add_column("success", justify="right")
     table.add_column("errors", justify="right")
+    caps = {c.controller: c for c in outcome.runs.iteration_caps()}  # the MPCs' solves at the cap
+    if caps:
+        table.add_column("runs / solves at QP cap", justify="right")
     for name, n, ok, errors in outcome.runs.controller_counts():  # from the summary arrays
-        table.add_row(name, str(n), f"{ok} ({100 * ok / n:.0f} %)" if n else "0", str(errors))
+        row = [name, str(n), f"{ok} ({100 * ok / n:.0f} %)" if n else "0", str(errors)]
+        if caps:
+            row.append(_cap_cell(caps.get(name)))
+        table.add_row(*row)
     Console().print(table)
+    hit = [cap for cap in caps.values() if cap.runs_at_cap]
+    for cap in hit:
+        click.echo(cap.describe() + ".")
+    if hit:
+        click.echo(textwrap.fill(ITERATION_CAP_NOTE + ".", 80))
     click.echo(f"wrote {outcome.folder}/report.md, report.html, runs.csv")
     if outcome.lost:
         click.echo(
@@ -164,6 +176,14 @@ def _sweep(
             err=True,
         )
         sys.exit(1)
+
+
+def _cap_cell(cap: Any) -> str:
+    """The table's cell: ``runs / solves`` at the QP iteration cap, ``none``, or empty for a
+    controller that does not count them (the paper controllers)."""
+    if cap is None:
+        return ""
+    return f"{cap.runs_at_cap} / {cap.steps}" if cap.runs_at_cap else "none"
 
 
 class PlainProgress:

@@ -21,7 +21,9 @@ rebuilt from the stored runs of the current definition each time, streamed
 from the store in run order: ``runs.csv`` row by row, the report from a
 :class:`RunTable` (flags and the report's metrics as arrays), so the client's
 memory grows by about a hundred bytes per run.  Success is the sweep file's
-rule (:class:`SuccessRule`).  The names
+rule (:class:`SuccessRule`); the MPCs' solves at the QP iteration cap are
+counted per controller (:class:`IterationCap`) and recorded in ``sweep.json``
+with the summary.  The names
 of the executors module are importable from here too.
 """
 
@@ -85,8 +87,12 @@ from mpc_push.metrics.registry import SWEEP_DEFAULT, success_metrics, timing_pat
 __all__ = [
     "MAX_RUNS",
     "WORKER_ENVIRONMENT",
+    "ITERATION_CAP_METRIC",
+    "ITERATION_CAP_NOTE",
+    "ITERATION_LIMIT_METRIC",
     "Axis",
     "CodeIdentityError",
+    "IterationCap",
     "RunSpec",
     "Sweep",
     "RunTable",
@@ -114,6 +120,19 @@ registry's ``success_zero`` entries, :mod:`mpc_push.metrics.registry`)."""
 TIMING_METRIC = timing_pattern()
 """Metrics that measure the computer, not the controller (differ run to run): the
 registry's ``timing`` entries, as a regex (``TIMING_METRIC.search(key)``)."""
+
+ITERATION_CAP_METRIC = "controller.iteration_cap_steps"
+"""Control steps of a run whose QP solve stopped at the solver's iteration limit (OSQP, DAQP)."""
+
+ITERATION_LIMIT_METRIC = "controller.iteration_limit"
+"""The run's iteration limit per solve (``solver.max_iter``)."""
+
+ITERATION_CAP_NOTE = (
+    "A solve stopped at the cap ends on an unconverged iterate, and whether it is accepted can turn "
+    "on the last digits: such runs can differ between CPUs or builds by more than rounding; compare "
+    "two sweeps with mpc-push sweep-diff (docs/sweeps.md)"
+)
+"""What a count of solves at the iteration cap means for reproducing the sweep elsewhere."""
 
 # ---------------------------------------------------------------------------
 # The sweep
@@ -189,6 +208,59 @@ class SweepRun:
         return self.rule(self.status, self.metrics)
 
 
+def _count_text(n: int, one: str, many: str) -> str:
+    return f"{n} {one if n == 1 else many}"
+
+
+@dataclass(frozen=True)
+class IterationCap:
+    """A controller's solves at the QP iteration cap over a sweep (:data:`ITERATION_CAP_METRIC`).
+
+    Attributes
+    ----------
+    controller : str
+        The controller's name.
+    runs : int
+        Its runs that report the count (the MPCs' runs).
+    runs_at_cap : int
+        Of those, the runs with at least one solve at the cap.
+    steps : int
+        Solves at the cap, over all its runs.
+    limits : tuple of int
+        The iteration limits of its runs (``solver.max_iter``), sorted.
+    """
+
+    controller: str
+    runs: int
+    runs_at_cap: int
+    steps: int
+    limits: tuple[int, ...]
+
+    def describe(self) -> str:
+        """One phrase, e.g. ``mpc: 2 of 2 runs ended 100 solves at the iteration cap (7)``, or
+        ``mpc: no solve at the iteration cap (200)``."""
+        return f"{self.controller}: {self.counts()}"
+
+    def counts(self) -> str:
+        """:meth:`describe` without the controller's name."""
+        cap = ", ".join(map(str, self.limits)) or "limit unknown"
+        if not self.runs_at_cap:
+            return f"no solve at the iteration cap ({cap})"
+        return (
+            f"{self.runs_at_cap} of {_count_text(self.runs, 'run', 'runs')} ended "
+            f"{_count_text(self.steps, 'solve', 'solves')} at the iteration cap ({cap})"
+        )
+
+    def as_dict(self) -> dict[str, Any]:
+        """What ``sweep.json`` records under ``iteration_cap``, per controller."""
+        return {
+            "runs": self.runs,
+            "runs_at_cap": self.runs_at_cap,
+            "solves_at_cap": self.steps,
+            "limits": list(self.limits),
+        }
+
+
 def is_success(status: str, metrics: dict[str, float | None]) -> bool:
     """The default rule: completed, no separation, and no slip or drop where the run measures them."""
     if status != "ok":
@@ -210,8 +282,11 @@ class RunTable(Sequence[SweepRun]):
     What the summary needs, a few bytes per run: ``ok`` and ``success``
     (:class:`SuccessRule`) flags, and the report's metrics (``columns``) as one
     float64 matrix, NaN where a run lacks a value (absent, None or
-    non-finite); error messages by run index; every metric name any run has
-    (``metric_names``, the columns of ``runs.csv``).  Indexing or iterating
+    non-finite); the solves at the QP iteration cap and the limit
+    (``cap_steps``, ``cap_limit``: :data:`ITERATION_CAP_METRIC`,
+    :data:`ITERATION_LIMIT_METRIC`, NaN where not reported); error messages
+    by run index; every metric name any run has (``metric_names``, the
+    columns of ``runs.csv``).  Indexing or iterating
     gives full :class:`SweepRun` rows, read back from the store (a lost run
     from what the executor reported).
     """
@@ -231,6 +306,9 @@ class RunTable(Sequence[SweepRun]):
         self.ok = np.zeros(n, dtype=bool)
         self.success = np.zeros(n, dtype=bool)
         self.values = np.full((n, len(self.columns)), np.nan)
+        #: per run: solves at the iteration cap and the iteration limit, NaN where not reported
+        self.cap_steps = np.full(n, np.nan)
+        self.cap_limit = np.full(n, np.nan)
         self.errors: dict[int, str] = {}
         self.metric_names: set[str] = set()
         self.commits: set[str] = set()
@@ -250,6 +328,11 @@ class RunTable(Sequence[SweepRun]):
             if commit is not None:
                 table.commits.add(commit)
             table.metric_names.update(metrics)
+            cap, limit = metrics.get(ITERATION_CAP_METRIC), metrics.get(ITERATION_LIMIT_METRIC)
+            if cap is not None:
+                table.cap_steps[i] = cap
+            if limit is not None:
+                table.cap_limit[i] = limit
             for m, v in metrics.items():
                 j = col.get(m)
                 if j is not None and v is not None:
@@ -284,6 +367,29 @@ class RunTable(Sequence[SweepRun]):
             mask = which == i
             out.append((name, int(mask.sum()), int(self.success[mask].sum()), int((mask & ~self.ok).sum())))
         return out
+
+    def iteration_caps(self) -> list[IterationCap]:
+        """Per controller that reports :data:`ITERATION_CAP_METRIC` (the MPCs, in sweep order):
+        its runs that report it, those with a solve at the iteration cap, and the solves at the
+        cap.  A run that ended with an error reports nothing."""
+        which = self.sweep.runs.controller_indices()
+        known = np.isfinite(self.cap_steps)
+        out = []
+        for i, name in enumerate(self.sweep.controllers):
+            runs = known & (which == i)
+            if not runs.any():
+                continue
+            limits = self.cap_limit[runs]
+            shown = tuple(sorted({int(v) for v in limits[np.isfinite(limits)]}))
+            out.append(IterationCap(name, *self.cap_counts(runs), shown))
+        return out
+
+    def cap_counts(self, mask: np.ndarray) -> tuple[int, int, int]:
+        """``(runs, runs at the cap, solves at the cap)`` over the runs of ``mask`` (a boolean
+        array over the runs) that report :data:`ITERATION_CAP_METRIC`."""
+        steps = self.cap_steps[mask]
+        steps = steps[np.isfinite(steps)]
+        return int(steps.size), int(np.count_nonzero(steps > 0)), int(steps.sum())
 
     def __len__(self) -> int:
         return len(self.ok)
@@ -519,18 +625,14 @@ def run_sweep(
     say = notify or (lambda line: None)
     identity = code_identity()
     code_id, commit = identity.code_id, git_commit()
-    write_text_atomic(
-        folder / "sweep.json",
-        dumps_json(
-            {
-                **sweep.definition(),
-                "git_commit": commit,
-                "code": identity.as_dict(),
-                "versions": package_versions(),
-                "command": typed_command(),
-            }
-        ),
-    )
+    record = {
+        **sweep.definition(),
+        "git_commit": commit,
+        "code": identity.as_dict(),
+        "versions": package_versions(),
+        "command": typed_command(),
+    }
+    write_text_atomic(folder / "sweep.json", dumps_json(record))
     if _legacy_runs(folder):
         say(
             f"{folder / 'runs'} holds JSON run files of an earlier mpc-push: not read "
@@ -570,6 +672,9 @@ def run_sweep(
     files: list[Path] = []
     if summary:
         write_runs_csv(folder / "runs.csv", sweep, table)
+        # the summary's counts join the definition (a sweep stopped early records none)
+        caps = {c.controller: c.as_dict() for c in table.iteration_caps()}
+        write_text_atomic(folder / "sweep.json", dumps_json({**record, "iteration_cap": caps}))
         files = [folder / "runs.csv"]
         if report is not None:
             files += report(folder, sweep, table, sorted(table.commits))

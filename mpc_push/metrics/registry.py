@@ -589,6 +589,29 @@ CONTROLLER_METRICS: tuple[MetricPattern, ...] = (
         ),
     ),
     MetricPattern(
+        r"controller\.iteration_cap_steps",
+        MetricSpec(
+            "controller.iteration_cap_steps",
+            "steps at the QP iteration cap",
+            "count",
+            _L,
+            "control steps whose QP solve stopped at the iteration limit (solver.max_iter iterations "
+            "used, or status max_iter_reached), whatever it then reported: OSQP calls such a solve "
+            "'solved inaccurate' when its last iterate meets the looser tolerance; OSQP and DAQP",
+        ),
+    ),
+    MetricPattern(
+        r"controller\.iteration_limit",
+        MetricSpec(
+            "controller.iteration_limit",
+            "QP iteration limit",
+            "count",
+            _N,
+            "the solver's iteration limit per solve (solver.max_iter: OSQP's max_iter, DAQP's iter_limit; "
+            "a setting, reported with the run); absent where the MPC sets none (mpc-cvxpy)",
+        ),
+    ),
+    MetricPattern(
         r"controller\.status_(?P<status>[a-z_]+)",
         MetricSpec(
             "controller.status_<status>",

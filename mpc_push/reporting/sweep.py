@@ -32,7 +32,7 @@ from typing import Any
 import numpy as np
 
 from mpc_push.experiments.outputs import atomic_dir, git_commit, inside, package_versions, write_text_atomic
-from mpc_push.experiments.sweep import Axis, RunTable, Sweep, csv_cell
+from mpc_push.experiments.sweep import ITERATION_CAP_NOTE, Axis, RunTable, Sweep, csv_cell
 from mpc_push.metrics.registry import SWEEP_DEFAULT, is_registered, spec
 from mpc_push.reporting.figures import (
     COLUMN_WIDTH_IN,
@@ -429,6 +429,27 @@ def findings(groups: _Groups) -> list[str]:
     return out
 
 
+def iteration_cap_lines(groups: _Groups) -> list[str]:
+    """Per MPC controller with solves at the QP iteration cap, how many runs and solves
+    (:meth:`~mpc_push.experiments.sweep.RunTable.iteration_caps`) and what that means
+    (:data:`~mpc_push.experiments.sweep.ITERATION_CAP_NOTE`); one line when the MPCs of the
+    sweep never reached it; nothing without an MPC."""
+    caps = groups.table.iteration_caps()
+    hit = [c for c in caps if c.runs_at_cap]
+    if hit:
+        out = [f"`{c.controller}`: {escape(c.counts())}." for c in hit]
+        out[-1] = out[-1][:-1] + f". {escape(ITERATION_CAP_NOTE)}."
+        return out
+    if caps:
+        limits = sorted({v for c in caps for v in c.limits})
+        return [
+            f"QP iteration cap ({escape(', '.join(map(str, limits)))}): none of "
+            + ", ".join(f"`{c.controller}`" for c in caps)
+            + " ended a solve at it."
+        ]
+    return []
+
+
 def _ranges(values: Sequence[Any], good: Sequence[bool]) -> list[str]:
     """Maximal runs of consecutive ``good`` values, as ``a..b`` (or ``a``)."""
     out, run = [], []
@@ -470,9 +491,11 @@ def success_regions(groups: _Groups) -> list[str]:
 
 
 def summary_csv(groups: _Groups, metrics: Sequence[str]) -> str:
-    """One row per grid point x controller: counts, success rate, metric p10/p50/p90."""
+    """One row per grid point x controller: counts, success rate, runs and solves at the QP
+    iteration cap (empty for a controller without the count), metric p10/p50/p90."""
     sweep = groups.sweep
     cols = [*sweep.axis_keys, "controller", "runs", "ok", "successes", "success_rate"]
+    cols += ["iteration_cap_runs", "iteration_cap_steps"]
     for m in metrics:
         cols += [f"{m}_p{BAND[0]}", f"{m}_p50", f"{m}_p{BAND[1]}"]
     buf = io.StringIO()
@@ -489,6 +512,7 @@ def summary_csv(groups: _Groups, metrics: Sequence[str]) -> str:
                 int((runs & groups.table.ok).sum()),
                 int(groups.table.success[runs].sum()),
                 csv_cell(groups.success_rate(runs)),
+                *_cap_cells(groups.table, runs),
             ]
             for m in metrics:
                 cells += [
@@ -496,6 +520,13 @@ def summary_csv(groups: _Groups, metrics: Sequence[str]) -> str:
                 ]
             w.writerow(cells)
     return buf.getvalue()
+
+
+def _cap_cells(table: RunTable, runs: np.ndarray) -> list[str]:
+    """``iteration_cap_runs``, ``iteration_cap_steps`` of the runs of ``runs``; empty where none
+    of them reports the count (the paper controllers)."""
+    n, at_cap, steps = table.cap_counts(runs)
+    return [str(at_cap), str(steps)] if n else ["", ""]
 
 
 def _provenance(sweep: Sweep, commits: Sequence[str]) -> list[str]:
@@ -535,6 +566,7 @@ def write_sweep_report(folder: Path, sweep: Sweep, runs: RunTable, commits: Sequ
     p_header, p_rows = percentile_table(groups, metrics)
     found = findings(groups)
     bounds = success_regions(groups)
+    caps = iteration_cap_lines(groups)
     intro = (
         f"{len(runs)} runs: {int(runs.success.sum())} succeed, {runs.error_count} ended with an error. "
         f"{runs.rule.describe()} Success rates count every run; percentiles use the runs that completed."
@@ -543,7 +575,7 @@ def write_sweep_report(folder: Path, sweep: Sweep, runs: RunTable, commits: Sequ
 
     md = [f"# Sweep: {escape(sweep.name)}", "", escape(sweep.description.strip()), ""]
     md += ["## What this shows", "", escape(intro), ""]
-    md += [f"- {line}" for line in found + bounds] + [""]
+    md += [f"- {line}" for line in found + bounds + caps] + [""]
     if first is not None:
         md += [image(f"figures/{first.name}", "success rate over the grid"), ""]
     md += [

@@ -101,6 +101,7 @@ class MpcController(MpcBase[tuple[Array, Array]]):
     def __init__(self, params: Params, task: Task, dt: float, settings: MpcSettings | None = None) -> None:
         s = settings or MpcSettings()
         super().__init__(params, task, dt, s, solve_time_key=f"{s.solver.backend}_run_time_us")
+        self.stats.max_iter = s.solver.max_iter  # OSQP's max_iter, DAQP's iter_limit
         ad = adaptive_settings(s)
         self.adaptation: Adaptation | None = None
         if ad.enabled:

@@ -18,7 +18,7 @@ from typing import Any
 
 import numpy as np
 
-from mpc_push.controllers.mpc.status import STATUS_NAMES, Fallback
+from mpc_push.controllers.mpc.status import MAX_ITER_REACHED, STATUS_NAMES, Fallback
 
 #: A first-step grip slack above this [N] counts in ``grip_slack_steps`` (the
 #: solver's own tolerance leaves slacks of ~1e-3 N).
@@ -43,6 +43,11 @@ class RunStats:
         The L1 price of the grip slack [1/N], reported with the multipliers.
     solve_time_key : str
         Metric name of the solver's own time per solve (``osqp_run_time_us``).
+    max_iter : float
+        The solver's iteration limit per solve (``solver.max_iter``); a solve
+        that used this many iterations counts in ``iteration_cap_steps``.
+        Infinite (the default; the cvxpy MPC): only a ``max_iter_reached``
+        status counts, and the metrics have no ``iteration_limit``.
 
     Attributes
     ----------
@@ -52,6 +57,11 @@ class RunStats:
         [1/N]; per step: the whole ``Controller.step`` [us].
     status_counts : dict
         Steps per status code (:data:`~.status.STATUS_NAMES`).
+    iteration_cap : int
+        Solves that stopped at the iteration limit: ``max_iter`` iterations
+        used, or the status ``max_iter_reached``.  OSQP reports such a solve
+        ``solved inaccurate`` (accepted) when its last iterate meets the looser
+        tolerance, so the status counts alone miss most of them.
     fallbacks : list of int
         Steps per fallback kind (:data:`FALLBACK_NAMES`).
     projections, bad_measurements, grip_slack_steps : int
@@ -68,7 +78,9 @@ class RunStats:
         "grip_dual",
         "grip_l1",
         "grip_slack_steps",
+        "iteration_cap",
         "iterations",
+        "max_iter",
         "projections",
         "pull_max",
         "solve_time_key",
@@ -79,9 +91,12 @@ class RunStats:
         "violation_plan",
     )
 
-    def __init__(self, grip_l1: float, solve_time_key: str = "osqp_run_time_us") -> None:
+    def __init__(
+        self, grip_l1: float, solve_time_key: str = "osqp_run_time_us", max_iter: float = math.inf
+    ) -> None:
         self.grip_l1 = grip_l1
         self.solve_time_key = solve_time_key
+        self.max_iter = max_iter
         self.clear()
 
     def clear(self) -> None:
@@ -91,6 +106,7 @@ class RunStats:
         self.iterations = array("d")
         self.grip_dual = array("d")
         self.status_counts: dict[int, int] = {}
+        self.iteration_cap = 0
         self.fallbacks = [0] * len(FALLBACK_NAMES)
         self.projections = 0
         self.bad_measurements = 0
@@ -107,6 +123,8 @@ class RunStats:
         """One solve: the solver's own time [s], its iterations and its status (counted)."""
         self.solve_us.append(run_time * 1e6)
         self.iterations.append(iterations)
+        if iterations >= self.max_iter or status == MAX_ITER_REACHED:
+            self.iteration_cap += 1
         self.status_counts[status] = self.status_counts.get(status, 0) + 1
 
     def record_plan(self, violation: float, grip_dual: float, slack_used: bool) -> None:
@@ -150,6 +168,9 @@ class RunStats:
             out[f"{name}_max"] = float(max(vals)) if vals else math.nan
         out["iterations_p50"] = _percentile(self.iterations, 50)
         out["iterations_max"] = float(max(self.iterations)) if self.iterations else math.nan
+        out["iteration_cap_steps"] = float(self.iteration_cap)
+        if math.isfinite(self.max_iter):  # absent (n/a) where the solver has no limit we set
+            out["iteration_limit"] = float(self.max_iter)
         for code, name in STATUS_NAMES.items():
             out[f"status_{name}"] = float(self.status_counts.get(code, 0))
         for k, name in enumerate(FALLBACK_NAMES):

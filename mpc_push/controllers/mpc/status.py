@@ -42,6 +42,7 @@ STATUS_NAMES: dict[int, str] = {
 }
 SOLVED = int(_S.OSQP_SOLVED)
 SOLVED_INACCURATE = int(_S.OSQP_SOLVED_INACCURATE)
+MAX_ITER_REACHED = int(_S.OSQP_MAX_ITER_REACHED)
 
 #: Pseudo-statuses of our own, beyond OSQP's values: the solver raised (bad data, ...).
 STATUS_SOLVER_ERROR = -1
