@@ -14,7 +14,7 @@ from typing import TYPE_CHECKING, Any
 
 import click
 from mpc_push_cli.common import UserError, check_out, check_out_file, user_errors
-from mpc_push_cli.sweep import sweep
+from mpc_push_cli.sweep import sweep, sweep_diff
 
 from mpc_push.errors import MpcPushError
 from mpc_push.metrics.registry import RUN_SUMMARY, spec
@@ -462,6 +462,7 @@ def _print_summary(title: str, results: Sequence[Any]) -> None:
 
 
 main.add_command(sweep)
+main.add_command(sweep_diff)
 
 
 if __name__ == "__main__":  # pragma: no cover

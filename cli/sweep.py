@@ -1,5 +1,7 @@
-"""``mpc-push sweep``: run a sweep file locally or on a Dask cluster; a thin layer over
-:mod:`mpc_push.experiments.sweep`.  Registered on the ``mpc-push`` group by ``cli/main.py``."""
+"""``mpc-push sweep``: run a sweep file locally or on a Dask cluster; ``mpc-push sweep-diff``:
+compare two output folders of one sweep.  Thin layers over :mod:`mpc_push.experiments.sweep`
+and :mod:`mpc_push.experiments.sweep_diff`, registered on the ``mpc-push`` group by
+``cli/main.py``."""
 
 from __future__ import annotations
 
@@ -184,6 +186,50 @@ def _cap_cell(cap: Any) -> str:
     if cap is None:
         return ""
     return f"{cap.runs_at_cap} / {cap.steps}" if cap.runs_at_cap else "none"
+
+
+@click.command("sweep-diff")
+@click.argument("a", type=click.Path(path_type=Path))  # checked by the library: one line
+@click.argument("b", type=click.Path(path_type=Path))
+@click.option(
+    "--top",
+    type=click.IntRange(min=0),
+    default=5,
+    show_default=True,
+    help="How many of the largest differences to list.",
+)
+@click.option(
+    "--json",
+    "as_json",
+    is_flag=True,
+    help="Print the comparison as JSON on stdout instead of the summary (same exit codes).",
+)
+def sweep_diff(**kwargs: Any) -> None:
+    """Compare two output folders A and B of one sweep, result cell by result cell.
+
+    A and B are OUT/<name>/ folders of `mpc-push sweep` (sweep.json and
+    runs.csv) of the same definition: same runs, same order. Each run's
+    metrics, status and success verdict are identical (the same double), within
+    the metric's registry tolerance (mpc_push/metrics/registry.py), or beyond
+    it; timing metrics are not compared. Prints the counts, the largest
+    relative differences and the successes per controller on both sides.
+
+    Exit 0: nothing beyond tolerance; 1: a cell beyond tolerance; 2: bad
+    input (a missing folder, not a sweep folder, different sweep definitions).
+    """
+    user_errors(_sweep_diff)(**kwargs)
+
+
+def _sweep_diff(a: Path, b: Path, top: int, as_json: bool) -> None:
+    from mpc_push.experiments.outputs import dumps_json
+    from mpc_push.experiments.sweep_diff import diff_sweeps, format_diff
+
+    diff = diff_sweeps(a, b, top=top)
+    if as_json:
+        click.echo(dumps_json(diff.as_dict()), nl=False)
+    else:
+        click.echo("\n".join(format_diff(diff)))
+    sys.exit(diff.exit_code)
 
 
 class PlainProgress:

@@ -23,7 +23,8 @@ from the store in run order: ``runs.csv`` row by row, the report from a
 memory grows by about a hundred bytes per run.  Success is the sweep file's
 rule (:class:`SuccessRule`); the MPCs' solves at the QP iteration cap are
 counted per controller (:class:`IterationCap`) and recorded in ``sweep.json``
-with the summary.  The names
+with the summary.  Two output folders of one sweep are compared by
+:mod:`mpc_push.experiments.sweep_diff`.  The names
 of the executors module are importable from here too.
 """
 
