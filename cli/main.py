@@ -18,7 +18,7 @@ from mpc_push.errors import MpcPushError
 from mpc_push.metrics.registry import RUN_SUMMARY, spec
 
 from .common import UserError, check_out, check_out_file, unique_names, user_errors
-from .sweep import sweep
+from .sweep import sweep, sweep_diff
 
 if TYPE_CHECKING:
     from mpc_push.controllers.base import Controller
@@ -468,6 +468,7 @@ def _print_summary(title: str, results: Sequence[Any]) -> None:
 
 
 main.add_command(sweep)
+main.add_command(sweep_diff)
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -1,10 +1,13 @@
-"""``mpc-push sweep``: run a sweep file locally or on a Dask cluster; a thin layer over
-:mod:`mpc_push.experiments.sweep`.  Registered on the ``mpc-push`` group by ``cli/main.py``."""
+"""``mpc-push sweep``: run a sweep file locally or on a Dask cluster; ``mpc-push sweep-diff``:
+compare two output folders of one sweep.  Thin layers over :mod:`mpc_push.experiments.sweep`
+and :mod:`mpc_push.experiments.sweep_diff`, registered on the ``mpc-push`` group by
+``cli/main.py``."""
 
 from __future__ import annotations
 
 import math
 import sys
+import textwrap
 import time
 from pathlib import Path
 from typing import Any
@@ -79,7 +82,7 @@ def _sweep(
     from rich.table import Table
 
     from mpc_push.experiments.executors import DASK_CONNECT_TIMEOUT, check_scheduler, check_scheduler_address
-    from mpc_push.experiments.sweep import default_workers, load_sweep, run_sweep
+    from mpc_push.experiments.sweep import ITERATION_CAP_NOTE, default_workers, load_sweep, run_sweep
     from mpc_push.reporting.sweep import write_sweep_report
 
     if workers is not None and scheduler is not None:
@@ -154,9 +157,20 @@ def _sweep(
     table.add_column("runs", justify="right")
     table.add_column("success", justify="right")
     table.add_column("errors", justify="right")
+    caps = {c.controller: c for c in outcome.runs.iteration_caps()}  # the MPCs' solves at the cap
+    if caps:
+        table.add_column("runs / solves at QP cap", justify="right")
     for name, n, ok, errors in outcome.runs.controller_counts():  # from the summary arrays
-        table.add_row(name, str(n), f"{ok} ({100 * ok / n:.0f} %)" if n else "0", str(errors))
+        row = [name, str(n), f"{ok} ({100 * ok / n:.0f} %)" if n else "0", str(errors)]
+        if caps:
+            row.append(_cap_cell(caps.get(name)))
+        table.add_row(*row)
     Console().print(table)
+    hit = [cap for cap in caps.values() if cap.runs_at_cap]
+    for cap in hit:
+        click.echo(cap.describe() + ".")
+    if hit:
+        click.echo(textwrap.fill(ITERATION_CAP_NOTE + ".", 80))
     click.echo(f"wrote {outcome.folder}/report.md, report.html, runs.csv")
     if outcome.lost:
         click.echo(
@@ -165,6 +179,58 @@ def _sweep(
             err=True,
         )
         sys.exit(1)
+
+
+def _cap_cell(cap: Any) -> str:
+    """The table's cell: ``runs / solves`` at the QP iteration cap, ``none``, or empty for a
+    controller that does not count them (the paper controllers)."""
+    if cap is None:
+        return ""
+    return f"{cap.runs_at_cap} / {cap.steps}" if cap.runs_at_cap else "none"
+
+
+@click.command("sweep-diff")
+@click.argument("a", type=click.Path(path_type=Path))  # checked by the library: one line
+@click.argument("b", type=click.Path(path_type=Path))
+@click.option(
+    "--top",
+    type=click.IntRange(min=0),
+    default=5,
+    show_default=True,
+    help="How many of the largest differences to list.",
+)
+@click.option(
+    "--json",
+    "as_json",
+    is_flag=True,
+    help="Print the comparison as JSON on stdout instead of the summary (same exit codes).",
+)
+def sweep_diff(**kwargs: Any) -> None:
+    """Compare two output folders A and B of one sweep, result cell by result cell.
+
+    A and B are OUT/<name>/ folders of `mpc-push sweep` (sweep.json and
+    runs.csv) of the same definition: same runs, same order. Each run's
+    metrics, status and success verdict are identical (the same double), within
+    the metric's registry tolerance (mpc_push/metrics/registry.py), or beyond
+    it; timing metrics are not compared. Prints the counts, the largest
+    relative differences and the successes per controller on both sides.
+
+    Exit 0: nothing beyond tolerance; 1: a cell beyond tolerance; 2: bad
+    input (a missing folder, not a sweep folder, different sweep definitions).
+    """
+    user_errors(_sweep_diff)(**kwargs)
+
+
+def _sweep_diff(a: Path, b: Path, top: int, as_json: bool) -> None:
+    from mpc_push.experiments.outputs import dumps_json
+    from mpc_push.experiments.sweep_diff import diff_sweeps, format_diff
+
+    diff = diff_sweeps(a, b, top=top)
+    if as_json:
+        click.echo(dumps_json(diff.as_dict()), nl=False)
+    else:
+        click.echo("\n".join(format_diff(diff)))
+    sys.exit(diff.exit_code)
 
 
 class PlainProgress:
