@@ -10,10 +10,12 @@ from mpc_push.errors import OutputError
 from mpc_push.experiments.outputs import (
     atomic_dir,
     check_name,
+    cpu_model,
     dumps_json,
     format_csv,
     inside,
     iter_csv,
+    manifest,
     write_text_atomic,
 )
 
@@ -136,3 +138,16 @@ def test_figures_rendered_by_the_pool_are_the_serial_ones(tmp_path: Path) -> Non
     for name in names:
         if name.name != "manifest.json":  # holds the output path and the time
             assert (serial / name).read_bytes() == (pooled / name).read_bytes(), name
+
+
+def test_the_manifest_names_the_cpu_without_host_or_path() -> None:
+    """The CPU model (what decides whether a run at the QP iteration cap reproduces elsewhere)."""
+    import platform
+    import socket
+
+    cpu = manifest(0)["cpu"]
+    assert cpu == cpu_model() and cpu and cpu != "unknown"
+    assert "\n" not in cpu and "/" not in cpu and os.sep not in cpu
+    for host in {socket.gethostname(), platform.node()} - {""}:
+        assert host not in cpu
+    assert platform.machine() in cpu

@@ -22,6 +22,7 @@ from mpc_push_cli.main import main
 
 from mpc_push.config.scenario import parse_scenario
 from mpc_push.errors import ConfigError, OutputError
+from mpc_push.experiments.outputs import cpu_model
 from mpc_push.experiments.store import RunStore
 from mpc_push.experiments.sweep import (
     TIMING_METRIC,
@@ -820,6 +821,8 @@ def test_changing_the_success_rule_recomputes_nothing_and_the_summary_follows_it
         "Success = the run completed and max_abs_position_error < 0.05 (the sweep file's success rule)"
         in report.replace("\\", "")
     )
-    assert json.loads((out / "t" / "sweep.json").read_text())["success"] == ["max_abs_position_error < 0.05"]
+    record = json.loads((out / "t" / "sweep.json").read_text())
+    assert record["success"] == ["max_abs_position_error < 0.05"]
+    assert record["cpu"] == cpu_model() and "mujoco" in record["versions"]
     summary = read_csv(out / "t" / "summary.csv")
     assert [r["successes"] for r in summary] == ["1", "0"]

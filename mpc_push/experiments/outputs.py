@@ -483,6 +483,39 @@ def package_versions() -> dict[str, str]:
     return out
 
 
+@functools.lru_cache(maxsize=1)
+def cpu_model() -> str:
+    """The CPU's model and the machine's architecture, e.g. ``AMD EPYC (x86_64)``; no host name, no path.
+
+    The model is ``/proc/cpuinfo``'s first ``model name`` on Linux, the
+    ``machdep.cpu.brand_string`` sysctl on macOS, else what
+    :func:`platform.processor` says; ``unknown`` when none says anything.
+    Results that run an MPC whose QP solves stop at the iteration limit
+    reproduce only within a tolerance on another CPU (docs/reproducibility.md).
+    """
+    name = ""
+    if sys.platform.startswith("linux"):
+        try:
+            with open("/proc/cpuinfo", encoding="utf-8", errors="replace") as fh:
+                for line in fh:
+                    key, _, value = line.partition(":")
+                    if key.strip() == "model name":
+                        name = value.strip()
+                        break
+        except OSError:
+            pass
+    elif sys.platform == "darwin":
+        try:
+            name = subprocess.run(
+                ["sysctl", "-n", "machdep.cpu.brand_string"], capture_output=True, text=True, timeout=5
+            ).stdout.strip()
+        except (OSError, subprocess.SubprocessError):
+            pass
+    name = " ".join((name or platform.processor() or "unknown").split())
+    machine = platform.machine()
+    return f"{name} ({machine})" if machine and machine not in name else name
+
+
 def typed_command(argv: Sequence[str] | None = None) -> str:
     """The command line as the user typed it, with no path of this machine.
 
@@ -500,12 +533,13 @@ def typed_command(argv: Sequence[str] | None = None) -> str:
 
 
 def manifest(seed: int, extra: Mapping[str, Any] | None = None) -> dict[str, Any]:
-    """What is needed to reproduce a run: versions, commit, seed, command line."""
+    """What is needed to reproduce a run: versions, commit, seed, platform, CPU, command line."""
     data: dict[str, Any] = {
         "seed": seed,
         "git_commit": git_commit(),
         "versions": package_versions(),
         "platform": platform.platform(),
+        "cpu": cpu_model(),
         "command": typed_command(),
         "created_utc": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
     }

@@ -66,6 +66,7 @@ from mpc_push.experiments.executors import (
 from mpc_push.experiments.identity import code_identity
 from mpc_push.experiments.outputs import (
     WriteError,
+    cpu_model,
     dumps_json,
     git_commit,
     inside,
@@ -650,6 +651,7 @@ def run_sweep(
         "git_commit": commit,
         "code": identity.as_dict(),
         "versions": package_versions(),
+        "cpu": cpu_model(),
         "command": typed_command(),
     }
     write_text_atomic(folder / "sweep.json", dumps_json(record))
