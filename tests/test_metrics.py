@@ -1,6 +1,8 @@
 """Metrics from logs (slip, role swaps, settling, the error bound) and the metric registry."""
 
 import csv
+import itertools
+import json
 import math
 import pickle
 from functools import cache
@@ -26,11 +28,13 @@ from mpc_push.metrics.compute import (
 )
 from mpc_push.metrics.registry import (
     DEGRADED_FALLBACK_SHARE,
+    ENGINE_TOLERANCE,
     METRICS,
     REPORT_TABLE,
     RUN_SUMMARY,
     SWEEP_DEFAULT,
     Better,
+    GoldenBasis,
     RunMetrics,
     Tolerance,
     UnregisteredMetricError,
@@ -224,6 +228,85 @@ def test_golden_comparison_fails_beyond_a_tolerance() -> None:
     assert golden_mismatches(want, {**fresh, "drop_time": 0.1})  # committed n/a: only n/a reproduces it
     dropped = {k: v for k, v in fresh.items() if k != "impacts"}
     assert any("metric set changed" in p for p in golden_mismatches(want, dropped))
+
+
+def test_wider_bases_never_narrow_a_tolerance() -> None:
+    """Every metric: strict <= engine <= capped CPU, in both parts; timing: never compared."""
+    engine, cpu = GoldenBasis(engine=True), GoldenBasis(capped_cpu=True)
+    for key in sorted(all_registered_keys()):
+        s = spec(key)
+        tols = [s.tolerance_for(b) for b in (GoldenBasis(), engine, cpu, GoldenBasis(True, True))]
+        if s.timing:
+            assert tols == [None] * 4, key
+            continue
+        strict, eng, capped, both = tols
+        assert strict == s.tolerance == s.golden_tolerance, key
+        assert strict is not None and eng is not None and capped is not None, key
+        for narrow, wide in ((strict, eng), (eng, capped)):
+            assert narrow.rel <= wide.rel and narrow.absolute <= wide.absolute, key
+        assert both == capped, key
+
+
+ENGINE_DRIFT = RESULTS / "bench" / "engine_drift.json"
+#: The margin the registry states for every engine tolerance over the measured drift.
+ENGINE_MARGIN = 3.0
+
+
+@cache
+def _drift_pairs() -> tuple[tuple[str, str, str, float | None, float | None], ...]:
+    """(metric, where, which pair, a, b): every value under every two MuJoCo releases
+    benchmarks/engine_drift.py measured, and each committed value of a shipped case against each."""
+    runs = json.loads(ENGINE_DRIFT.read_text())["runs"]
+    out = []
+    for case in runs[0]["cases"]:
+        for ctrl in runs[0]["cases"][case]["controllers"]:
+            tables = [(r["versions"]["mujoco"], r["cases"][case]["controllers"][ctrl]) for r in runs]
+            for key in sorted(set().union(*(t for _, t in tables))):
+                for (la, ta), (lb, tb) in itertools.combinations(tables, 2):
+                    out.append((key, f"{case}/{ctrl}", f"{la} vs {lb}", ta.get(key), tb.get(key)))
+            want = {} if "/" in case else committed_metrics(case, ctrl)  # a drawn variant: none
+            for key, w in want.items():
+                for label, t in tables:
+                    out.append((key, f"{case}/{ctrl}", f"committed vs {label}", w, t.get(key)))
+    return tuple(out)
+
+
+def test_engine_tolerances_cover_the_measured_drift_with_the_stated_margin() -> None:
+    """3 times every difference benchmarks/engine_drift.py measured between MuJoCo releases (and
+    between the committed results and each release) is within the metric's engine tolerance, with
+    either value as the committed one: the registry's statement, checked on the measurement."""
+    engine = GoldenBasis(engine=True)
+    pairs = _drift_pairs()
+    assert len(pairs) > 10_000
+    outside = []
+    for key, where, which, a, b in pairs:
+        tol = spec(key).tolerance_for(engine)
+        if tol is None:
+            continue
+        if (a is None) != (b is None):
+            outside.append(f"{key} {where} {which}: {a} vs {b} (n/a under one)")
+        elif a is not None and b is not None:
+            allowed = max(tol.rel * min(abs(a), abs(b)), tol.absolute)
+            if ENGINE_MARGIN * abs(a - b) > allowed:
+                outside.append(f"{key} {where} {which}: {a!r} vs {b!r} ({tol})")
+    assert not outside, f"{len(outside)} pairs: " + "; ".join(outside[:10])
+
+
+def test_the_default_engine_tolerance_is_derived_from_the_default_metrics_drift() -> None:
+    """The metrics at the default engine tolerance (not chaotic) moved at most 2.6e-6 relative between
+    releases; the default, 1e-4, is 38 times that, as the registry states: a new measurement that
+    moves this ratio out of [30, 100] asks for the default to be derived again."""
+    engine = GoldenBasis(engine=True)
+    worst = 0.0
+    for key, _, _, a, b in _drift_pairs():
+        s = spec(key)
+        if s.timing or s.engine_tolerance != ENGINE_TOLERANCE or a is None or b is None:
+            continue
+        tol = s.tolerance_for(engine)
+        assert tol is not None
+        if abs(a - b) > tol.absolute and min(abs(a), abs(b)) > 0:
+            worst = max(worst, abs(a - b) / min(abs(a), abs(b)))
+    assert worst > 0 and 30 <= ENGINE_TOLERANCE.rel / worst <= 100, worst
 
 
 def test_tolerance_uses_the_larger_of_relative_and_absolute() -> None:

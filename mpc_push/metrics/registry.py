@@ -4,8 +4,10 @@ Each :class:`MetricSpec` says what a metric is (a one-line definition), how
 to show it (label and unit), which way is better, whether it measures the
 computer rather than the controller (``timing``), whether it excludes the
 transient (``steady``), whether a successful sweep run must have it at 0
-(``success_zero``) and how closely a rerun must reproduce it
-(``tolerance``, for the comparison against the committed ``results/``).
+(``success_zero``) and how closely a rerun must reproduce it: on the build
+that made the committed ``results/`` (``tolerance``), and on a build with
+another MuJoCo release (``engine_tolerance``); :func:`golden_basis` says which
+applies (docs/reproducibility.md).
 
 Metrics of the run itself are registered by key (:data:`METRICS`).
 Controller-provided metrics (``controller.<name>``, from a controller's
@@ -19,7 +21,7 @@ comparison table (:data:`REPORT_TABLE`), the ``run`` summary
 (:data:`RUN_SUMMARY`), the sweep's default metrics (:data:`SWEEP_DEFAULT`),
 its success rule (:func:`success_metrics`) and timing detection
 (:func:`timing_pattern`), and the golden comparison
-(:func:`golden_mismatches`).
+(:func:`golden_basis`, :func:`golden_mismatches`).
 
 Conventions (computed in ``mpc_push/metrics/compute.py``): errors are
 ``desired - actual``; ``e_x = x_d - x_o``, ``e_v = v_d - v_o``,
@@ -33,7 +35,7 @@ from __future__ import annotations
 
 import math
 import re
-from collections.abc import Iterator, Mapping
+from collections.abc import Iterable, Iterator, Mapping
 from dataclasses import dataclass, field, replace
 from enum import Enum
 from functools import lru_cache
@@ -41,22 +43,30 @@ from functools import lru_cache
 from mpc_push.plants.base import GAP_TOLERANCE
 
 __all__ = [
+    "CAPPED_CPU_TOLERANCE",
     "CONTROLLER_METRICS",
     "DEFAULT_TOLERANCE",
     "DEGRADED_FALLBACK_SHARE",
+    "ENGINE_TOLERANCE",
     "METRICS",
     "REPORT_TABLE",
     "RUN_SUMMARY",
     "SEPARATION_THRESHOLDS",
     "SWEEP_DEFAULT",
+    "STRICT",
     "Better",
+    "GoldenBasis",
     "MetricPattern",
     "MetricSpec",
+    "Provenance",
     "RunMetrics",
     "Tolerance",
     "UnregisteredMetricError",
+    "golden_basis",
     "golden_mismatches",
+    "hits_iteration_cap",
     "is_registered",
+    "widened_comparison_line",
     "spec",
     "success_metrics",
     "timing_pattern",
@@ -104,9 +114,88 @@ class Tolerance:
         assert committed is not None and fresh is not None
         return abs(fresh - committed) <= max(self.rel * abs(committed), self.absolute)
 
+    def widened(self, other: Tolerance) -> Tolerance:
+        """The larger ``rel`` and the larger ``absolute`` of the two: accepts what either accepts."""
+        return Tolerance(max(self.rel, other.rel), max(self.absolute, other.absolute))
+
+    def __str__(self) -> str:
+        return f"rel {self.rel:g}, abs {self.absolute:g}"
+
 
 DEFAULT_TOLERANCE = Tolerance()
-"""The golden comparison's tolerance unless an entry says otherwise."""
+"""The golden comparison's tolerance on the build that made ``results/``, unless an entry says otherwise."""
+
+# ---------------------------------------------------------------------------
+# Tolerances across builds (docs/reproducibility.md, section Determinism)
+# ---------------------------------------------------------------------------
+# Measured by benchmarks/engine_drift.py (results/bench/engine_drift.md): MuJoCo 4.0.1, 4.1.0 and
+# 4.2.0, every other package from requirements-lock.txt, 26 cases (the shipped MuJoCo configs and 12
+# drawn variants of each), every controller and non-timing metric, and the committed
+# results/<scenario>/metrics.csv of the shipped MuJoCo configs against each release.  A
+# difference is taken as |a - b| <= max(rel min(|a|, |b|), abs), so either value may be the committed
+# one; every tolerance below is at least 3 times the largest measured difference.  On the sliding
+# plant (paper_nominal_mujoco) no metric moved beyond the strict tolerance; everything below the
+# default comes from the held plant (grip_margin), where each run ends with the object sliding out
+# of the grip and the plant reporting the drop.
+
+ENGINE_TOLERANCE = Tolerance(rel=1e-4, absolute=1e-9)
+"""Against results made with another MuJoCo release, unless an entry says otherwise: for what the
+engine moves by rounding only.  Measured at most 2.6e-6 relative (max_abs_interaction_force_error
+on the held plant): 1e-4 is 38 times that."""
+
+# Chaotic metrics.  On the held plant the object slides out of the grip as the squeeze ramps below
+# m_o g / (2 mu): Coulomb friction at a vanishing squeeze decides when and how it leaves the palms, so
+# the drop is reported up to 13 ms earlier or later between releases, and the end differs: the
+# object leaving the palms, the palms closing and slamming on it (grip_margin's MPC: |e_x| stays
+# below 1e-7 m until 38 ms before the drop under 4.2.0, and to the end under 4.0.1, which reports
+# the drop 11 ms earlier).  A metric set by that end is only reproducible to a size of its own
+# unit, stated with each group (the largest measured difference in brackets); the relative part
+# stays the default's.
+_RUN_LENGTH_S = Tolerance(rel=1e-4, absolute=0.05)  # the run ends at the drop [13 ms]
+_RUN_LENGTH_STEPS = Tolerance(rel=1e-4, absolute=50)  # steps counted to the drop, 1 kHz [13 steps]
+_EVENT_TIME_S = Tolerance(rel=1e-4, absolute=0.05)  # separated, slipping, in deficit [14.5 ms]
+_WIDE_SEPARATION_TIME_S = Tolerance(rel=1e-4, absolute=0.15)  # gaps > 0.1 mm: the slide-out only [43 ms]
+_SEPARATION_COUNT = Tolerance(rel=1e-4, absolute=45)  # separation episodes [14 vs 0]
+_IMPACTS = Tolerance(rel=0.06, absolute=5)  # palms hitting the slipping object [9 of 454: 2.0 %]
+_ROLE_SWAPS = Tolerance(rel=1e-4, absolute=6)  # sign changes of F1 + F2 [2]
+_POSITION_ERROR_M = Tolerance(rel=1e-4, absolute=1e-3)  # e_x as the object leaves [0.18 mm]
+_REL_POSITION_ERROR = Tolerance(rel=1e-4, absolute=5e-3)  # e_x / amplitude [9.0e-4]
+_VELOCITY_ERROR_M_S = Tolerance(rel=1e-4, absolute=0.2)  # e_v as the object leaves [0.060 m/s]
+_GAP_M = Tolerance(rel=1e-4, absolute=1e-3)  # the palm-object gap as the object leaves [0.31 mm]
+_SQUEEZE_N = Tolerance(rel=1e-4, absolute=1000.0)  # the palms slamming on the object [278 N]
+_SLIP_DISTANCE_M = Tolerance(rel=1e-4, absolute=0.15)  # slide integrated to the drop [4.4 cm]
+_DROP_HEIGHT_M = Tolerance(rel=1e-4, absolute=0.02)  # fall when the drop is reported [4.8 mm]
+_FORCE_RMS = Tolerance(rel=0.01, absolute=1e-9)  # rms e_I, the slide-out included [0.23 %]
+_EFFORT = Tolerance(rel=0.1, absolute=1e-9)  # the integral of u^2, the slide-out included [3.0 %]
+_GRIP_DUAL_TAIL = Tolerance(rel=1e-4, absolute=30.0)  # p99 of the grip multiplier [8.8 1/N]
+
+
+@dataclass(frozen=True)
+class GoldenBasis:
+    """How the build that reruns a committed result differs from the one that made it.
+
+    ``engine``: the scenario's plant is MuJoCo and the MuJoCo release
+    differs (or the result does not record it); ``capped_cpu``: the CPU
+    differs (or is not recorded) and the run's QP solves reached the
+    solver's iteration limit.  :func:`golden_basis` decides both;
+    :meth:`MetricSpec.tolerance_for` gives the tolerance.
+    """
+
+    engine: bool = False
+    capped_cpu: bool = False
+
+
+STRICT = GoldenBasis()
+"""The same build: every metric at its strict :attr:`MetricSpec.tolerance`."""
+
+
+CAPPED_CPU_TOLERANCE = Tolerance(rel=0.15, absolute=1e-9)
+"""Against results made on another CPU, for the runs whose QP solves reach the solver's iteration
+limit (:func:`hits_iteration_cap`), on top of the metric's engine tolerance.  A solve stopped at
+the limit returns an unconverged iterate, and where another CPU rounds differently and so changes
+that iterate (or whether it is accepted), the MPC applies another command and the run drifts:
+measured up to 3.8 % on max_abs_interaction_force_error_steady between two CPUs.  0.15 is
+3.9 times that.  A run whose solves all converge does not amplify rounding: the strict tolerance."""
 
 
 @dataclass(frozen=True)
@@ -133,8 +222,12 @@ class MetricSpec:
     success_zero : bool
         A sweep run succeeds only if this metric, where the run has it, is 0.
     tolerance : Tolerance
-        Golden-comparison tolerance (ignored for timing metrics: see
-        :attr:`golden_tolerance`).
+        Golden-comparison tolerance on the build that made ``results/``
+        (ignored for timing metrics: see :attr:`golden_tolerance`).
+    engine_tolerance : Tolerance
+        Golden-comparison tolerance against results made with another MuJoCo
+        release, for scenarios on the MuJoCo plant (:data:`ENGINE_TOLERANCE`
+        unless the metric is chaotic there; :meth:`tolerance_for`).
     """
 
     key: str
@@ -146,6 +239,7 @@ class MetricSpec:
     steady: bool = False
     success_zero: bool = False
     tolerance: Tolerance = DEFAULT_TOLERANCE
+    engine_tolerance: Tolerance = ENGINE_TOLERANCE
 
     @property
     def title(self) -> str:
@@ -154,8 +248,28 @@ class MetricSpec:
 
     @property
     def golden_tolerance(self) -> Tolerance | None:
-        """The tolerance of the comparison against ``results/``; ``None``: not compared (timing)."""
-        return None if self.timing else self.tolerance
+        """The tolerance of the comparison against ``results/`` made on this build; ``None``: not
+        compared (timing)."""
+        return self.tolerance_for(STRICT)
+
+    def tolerance_for(self, basis: GoldenBasis) -> Tolerance | None:
+        """The tolerance of the comparison against ``results/`` made on a build that differs as
+        ``basis`` says; ``None``: not compared (timing).
+
+        Same build: :attr:`tolerance`.  Another MuJoCo release: widened to
+        :attr:`engine_tolerance`.  Another CPU, for a run whose solves
+        reached the iteration limit: widened to :attr:`engine_tolerance`
+        (the run is perturbed at least as much as by an engine change) and to
+        :data:`CAPPED_CPU_TOLERANCE`.
+        """
+        if self.timing:
+            return None
+        tol = self.tolerance
+        if basis.engine or basis.capped_cpu:
+            tol = tol.widened(self.engine_tolerance)
+        if basis.capped_cpu:
+            tol = tol.widened(CAPPED_CPU_TOLERANCE)
+        return tol
 
 
 @dataclass(frozen=True)
@@ -165,11 +279,13 @@ class MetricPattern:
     ``template`` gives every field of the family's entries; its ``label``
     and ``definition`` may name the regex's groups (``{stat}``), filled in
     from the matched key by :meth:`resolve`.  ``template.key`` is the
-    family's display name.
+    family's display name.  ``engine_tolerances`` gives members whose
+    engine tolerance differs from the template's, by key.
     """
 
     regex: str
     template: MetricSpec
+    engine_tolerances: tuple[tuple[str, Tolerance], ...] = ()
 
     def resolve(self, key: str) -> MetricSpec | None:
         """The entry of ``key``, or ``None`` when ``key`` is not in this family."""
@@ -178,7 +294,14 @@ class MetricPattern:
             return None
         groups = m.groupdict()
         t = self.template
-        return replace(t, key=key, label=t.label.format(**groups), definition=t.definition.format(**groups))
+        engine = dict(self.engine_tolerances).get(key, t.engine_tolerance)
+        return replace(
+            t,
+            key=key,
+            label=t.label.format(**groups),
+            definition=t.definition.format(**groups),
+            engine_tolerance=engine,
+        )
 
 
 _L, _H, _Z, _N = Better.LOWER, Better.HIGHER, Better.ZERO, Better.NONE
@@ -198,9 +321,21 @@ DEGRADED_FALLBACK_SHARE = 0.05
 
 _RUN_METRICS: tuple[MetricSpec, ...] = (
     # -- the run ----------------------------------------------------------------
-    MetricSpec("steps", "control steps", "count", _N, "number of control steps in the log"),
     MetricSpec(
-        "duration", "simulated time", "s", _N, "simulated time of the log: steps times the control period"
+        "steps",
+        "control steps",
+        "count",
+        _N,
+        "number of control steps in the log",
+        engine_tolerance=_RUN_LENGTH_STEPS,
+    ),
+    MetricSpec(
+        "duration",
+        "simulated time",
+        "s",
+        _N,
+        "simulated time of the log: steps times the control period",
+        engine_tolerance=_RUN_LENGTH_S,
     ),
     MetricSpec(
         "failed",
@@ -218,7 +353,12 @@ _RUN_METRICS: tuple[MetricSpec, ...] = (
         success_zero=True,
     ),
     MetricSpec(
-        "drop_time", "drop time", "s", _N, "when the plant reported the object dropped; n/a if it did not"
+        "drop_time",
+        "drop time",
+        "s",
+        _N,
+        "when the plant reported the object dropped; n/a if it did not",
+        engine_tolerance=_RUN_LENGTH_S,
     ),
     MetricSpec(
         "fallback_share",
@@ -255,6 +395,7 @@ _RUN_METRICS: tuple[MetricSpec, ...] = (
         _L,
         "total time either palm-object gap exceeded gap_tolerance, at plant-step resolution",
         success_zero=True,
+        engine_tolerance=_EVENT_TIME_S,
     ),
     MetricSpec(
         "max_gap",
@@ -262,10 +403,11 @@ _RUN_METRICS: tuple[MetricSpec, ...] = (
         "m",
         _L,
         "largest gap between a palm and the object, over plant steps and logged samples",
+        engine_tolerance=_GAP_M,
     ),
     *(
         entry
-        for suffix, _, shown in SEPARATION_THRESHOLDS
+        for suffix, gap, shown in SEPARATION_THRESHOLDS
         for entry in (
             MetricSpec(
                 f"separation_time_{suffix}",
@@ -275,6 +417,7 @@ _RUN_METRICS: tuple[MetricSpec, ...] = (
                 f"separated time (plant-step resolution) of the control periods whose largest gap exceeded "
                 f"{shown}: at 1 um exactly separation_time; above it an upper bound on the time above "
                 f"{shown}, high by at most one control period per crossing (mpc_push/metrics/compute.py)",
+                engine_tolerance=_EVENT_TIME_S if gap <= GAP_TOLERANCE else _WIDE_SEPARATION_TIME_S,
             ),
             MetricSpec(
                 f"separation_count_{suffix}",
@@ -283,11 +426,17 @@ _RUN_METRICS: tuple[MetricSpec, ...] = (
                 _L,
                 f"runs of consecutive control periods whose largest gap exceeded {shown} "
                 "(two episodes inside one period count as one)",
+                engine_tolerance=_SEPARATION_COUNT,
             ),
         )
     ),
     MetricSpec(
-        "impacts", "impacts", "count", _L, "inelastic impacts: a separated palm hitting the object again"
+        "impacts",
+        "impacts",
+        "count",
+        _L,
+        "inelastic impacts: a separated palm hitting the object again",
+        engine_tolerance=_IMPACTS,
     ),
     MetricSpec(
         "gap_tolerance",
@@ -333,11 +482,33 @@ _RUN_METRICS: tuple[MetricSpec, ...] = (
         _N,
         "sign changes of F1 + F2 = m_o a, ignoring samples with |F1 + F2| < 0.05 N: how often the pushing "
         "palm changes",
+        engine_tolerance=_ROLE_SWAPS,
     ),
-    MetricSpec("peak_squeeze", "peak squeeze F1 - F2", "N", _L, "max |F1 - F2| over the log"),
+    MetricSpec(
+        "peak_squeeze",
+        "peak squeeze F1 - F2",
+        "N",
+        _L,
+        "max |F1 - F2| over the log",
+        engine_tolerance=_SQUEEZE_N,
+    ),
     # -- tracking -----------------------------------------------------------------
-    MetricSpec("max_abs_position_error", "max |e_x|", "m", _L, "max |x_d - x_o| over the log"),
-    MetricSpec("rms_position_error", "rms e_x", "m", _L, "root mean square of x_d - x_o over the log"),
+    MetricSpec(
+        "max_abs_position_error",
+        "max |e_x|",
+        "m",
+        _L,
+        "max |x_d - x_o| over the log",
+        engine_tolerance=_POSITION_ERROR_M,
+    ),
+    MetricSpec(
+        "rms_position_error",
+        "rms e_x",
+        "m",
+        _L,
+        "root mean square of x_d - x_o over the log",
+        engine_tolerance=_POSITION_ERROR_M,
+    ),
     MetricSpec(
         "rms_position_error_steady",
         "rms e_x after transient",
@@ -345,6 +516,7 @@ _RUN_METRICS: tuple[MetricSpec, ...] = (
         _L,
         "root mean square of x_d - x_o after the transient",
         steady=True,
+        engine_tolerance=_POSITION_ERROR_M,
     ),
     MetricSpec(
         "max_abs_position_error_steady",
@@ -353,6 +525,7 @@ _RUN_METRICS: tuple[MetricSpec, ...] = (
         _L,
         "max |x_d - x_o| after the transient",
         steady=True,
+        engine_tolerance=_POSITION_ERROR_M,
     ),
     MetricSpec(
         "max_rel_position_error_steady",
@@ -361,6 +534,7 @@ _RUN_METRICS: tuple[MetricSpec, ...] = (
         _L,
         "max |x_d - x_o| after the transient over the motion's amplitude; absent for a zero amplitude",
         steady=True,
+        engine_tolerance=_REL_POSITION_ERROR,
     ),
     MetricSpec(
         "position_settling_time",
@@ -369,8 +543,22 @@ _RUN_METRICS: tuple[MetricSpec, ...] = (
         _L,
         "first time after which |x_d - x_o| stays within 1 % of the motion's amplitude; n/a if never",
     ),
-    MetricSpec("max_abs_velocity_error", "max |e_v|", "m/s", _L, "max |v_d - v_o| over the log"),
-    MetricSpec("rms_velocity_error", "rms e_v", "m/s", _L, "root mean square of v_d - v_o over the log"),
+    MetricSpec(
+        "max_abs_velocity_error",
+        "max |e_v|",
+        "m/s",
+        _L,
+        "max |v_d - v_o| over the log",
+        engine_tolerance=_VELOCITY_ERROR_M_S,
+    ),
+    MetricSpec(
+        "rms_velocity_error",
+        "rms e_v",
+        "m/s",
+        _L,
+        "root mean square of v_d - v_o over the log",
+        engine_tolerance=_VELOCITY_ERROR_M_S,
+    ),
     MetricSpec(
         "max_abs_velocity_error_steady",
         "max |e_v| after transient",
@@ -378,11 +566,17 @@ _RUN_METRICS: tuple[MetricSpec, ...] = (
         _L,
         "max |v_d - v_o| after the transient",
         steady=True,
+        engine_tolerance=_VELOCITY_ERROR_M_S,
     ),
     # -- interaction force --------------------------------------------------------
     MetricSpec("max_abs_interaction_force_error", "max |e_I|", "N", _L, "max |F_I_d - F_I| over the log"),
     MetricSpec(
-        "rms_interaction_force_error", "rms e_I", "N", _L, "root mean square of F_I_d - F_I over the log"
+        "rms_interaction_force_error",
+        "rms e_I",
+        "N",
+        _L,
+        "root mean square of F_I_d - F_I over the log",
+        engine_tolerance=_FORCE_RMS,
     ),
     MetricSpec(
         "max_abs_interaction_force_error_steady",
@@ -407,6 +601,7 @@ _RUN_METRICS: tuple[MetricSpec, ...] = (
         _L,
         "root mean square of F_I_d - F_I after the transient",
         steady=True,
+        engine_tolerance=_FORCE_RMS,
     ),
     MetricSpec(
         "error_bound_excess",
@@ -428,6 +623,7 @@ _RUN_METRICS: tuple[MetricSpec, ...] = (
         "N^2/s",
         _L,
         "integral over the log of u1^2 + u2^2 (the commanded actuator rates, held over each period)",
+        engine_tolerance=_EFFORT,
     ),
     # -- estimation (controllers with an estimator) --------------------------------
     MetricSpec(
@@ -477,7 +673,14 @@ _RUN_METRICS: tuple[MetricSpec, ...] = (
         "min of mu (F1 - F2) - m_o g after the transient",
         steady=True,
     ),
-    MetricSpec("grip_deficit_time", "grip deficit time", "s", _L, "time with mu (F1 - F2) < m_o g"),
+    MetricSpec(
+        "grip_deficit_time",
+        "grip deficit time",
+        "s",
+        _L,
+        "time with mu (F1 - F2) < m_o g",
+        engine_tolerance=_EVENT_TIME_S,
+    ),
     MetricSpec(
         "slip_time",
         "slip time",
@@ -485,6 +688,7 @@ _RUN_METRICS: tuple[MetricSpec, ...] = (
         _L,
         "time the object slides down under Coulomb friction, integrated from the logged contact forces",
         success_zero=True,
+        engine_tolerance=_EVENT_TIME_S,
     ),
     MetricSpec(
         "slip_distance",
@@ -492,6 +696,7 @@ _RUN_METRICS: tuple[MetricSpec, ...] = (
         "m",
         _L,
         "how far the object slides down under Coulomb friction, integrated from the logged contact forces",
+        engine_tolerance=_SLIP_DISTANCE_M,
     ),
     MetricSpec("slip_onset", "slip onset", "s", _N, "when the predicted slide starts; n/a if it never does"),
     MetricSpec(
@@ -500,6 +705,7 @@ _RUN_METRICS: tuple[MetricSpec, ...] = (
         "m",
         _L,
         "max(0, -min z_o): the object's fall on plants that simulate gravity (MuJoCo held; 0 elsewhere)",
+        engine_tolerance=_DROP_HEIGHT_M,
     ),
 )
 
@@ -620,6 +826,7 @@ CONTROLLER_METRICS: tuple[MetricPattern, ...] = (
             _N,
             "control steps whose QP ended with status '{status}' (the solver's or the MPC's own)",
         ),
+        engine_tolerances=(("controller.status_solved", _RUN_LENGTH_STEPS),),  # most steps, to the drop
     ),
     MetricPattern(
         r"controller\.fallback_total",
@@ -640,6 +847,7 @@ CONTROLLER_METRICS: tuple[MetricPattern, ...] = (
             _N,
             "control steps whose command came from fallback '{kind}' ('none': the fresh QP solution)",
         ),
+        engine_tolerances=(("controller.fallback_none", _RUN_LENGTH_STEPS),),  # most steps, to the drop
     ),
     MetricPattern(
         r"controller\.projections",
@@ -701,6 +909,8 @@ CONTROLLER_METRICS: tuple[MetricPattern, ...] = (
             "{stat} over accepted solves of the grip constraint's multiplier (cost per N of grip), "
             "clipped at grip_l1",
         ),
+        # the top percent: the solves in grip deficit as the object slides out
+        engine_tolerances=(("controller.grip_dual_p99", _GRIP_DUAL_TAIL),),
     ),
     MetricPattern(
         r"controller\.grip_l1",
@@ -892,20 +1102,112 @@ class RunMetrics(Mapping[str, float]):
 # ---------------------------------------------------------------------------
 
 
-def golden_mismatches(committed: Mapping[str, float | None], fresh: Mapping[str, float]) -> list[str]:
+# Which tolerance: the committed results/<scenario>/manifest.json records the versions of the
+# packages (``versions``, mpc_push/experiments/outputs.py VERSIONED_PACKAGES) and the CPU (``cpu``)
+# that made the result.  Same build (same lock, same CPU): bit-identical runs, compared at the strict
+# tolerance.  A MuJoCo scenario rerun with another MuJoCo release: the engine tolerance.  Any
+# scenario rerun on another CPU: the runs whose QP solves reached the iteration limit at the
+# capped-CPU tolerance, every other run strict.  What a manifest does not record counts as
+# different: an unrecorded version is no evidence of the same build.
+
+
+@dataclass(frozen=True)
+class Provenance:
+    """The build a result was made with (or this one): the MuJoCo release and the CPU model.
+
+    ``None`` where a manifest records nothing (or MuJoCo is not installed).
+    """
+
+    mujoco: str | None = None
+    cpu: str | None = None
+
+    @classmethod
+    def of_manifest(cls, manifest: Mapping[str, object]) -> Provenance:
+        """What a ``manifest.json`` (as read) records."""
+        versions = manifest.get("versions")
+        mujoco = versions.get("mujoco") if isinstance(versions, Mapping) else None
+        cpu = manifest.get("cpu")
+        return cls(_recorded(mujoco), _recorded(cpu))
+
+
+def _recorded(value: object) -> str | None:
+    return value if isinstance(value, str) and value and value != "not installed" else None
+
+
+def hits_iteration_cap(metrics: Mapping[str, float | None], max_iter: int | None = None) -> bool:
+    """True when some QP solve of a run stopped at the solver's iteration limit.
+
+    ``controller.iteration_cap_steps`` > 0 where the run counts those steps;
+    else (results made before the count existed) ``controller.iterations_max``
+    at the limit: the run's ``controller.iteration_limit``, or ``max_iter``
+    (the scenario's ``solver.max_iter``; ``None``: the controller has none).
+    """
+
+    def value(key: str) -> float | None:
+        v = metrics.get(key)
+        return v if v is not None and math.isfinite(v) else None
+
+    steps = value("controller.iteration_cap_steps")
+    if steps is not None:
+        return steps > 0
+    limit = value("controller.iteration_limit") or max_iter
+    most = value("controller.iterations_max")
+    return limit is not None and most is not None and most >= limit
+
+
+def golden_basis(plant_type: str, made: Provenance, here: Provenance, *, capped: bool) -> GoldenBasis:
+    """How this build (``here``) differs from the one that ``made`` a committed run.
+
+    ``plant_type`` is the scenario's ``plant.type``; ``capped``: the run's
+    QP solves reached the iteration limit, committed or now
+    (:func:`hits_iteration_cap`).  An unrecorded version or CPU counts as
+    different.
+    """
+    engine = plant_type == "mujoco" and (made.mujoco is None or made.mujoco != here.mujoco)
+    cpu = made.cpu is None or made.cpu != here.cpu
+    return GoldenBasis(engine=engine, capped_cpu=cpu and capped)
+
+
+def widened_comparison_line(
+    scenario: str, plant_type: str, made: Provenance, here: Provenance, capped: Iterable[str] = ()
+) -> str | None:
+    """One line saying why ``scenario`` is compared at a wider tolerance than the strict one, naming
+    both versions (or CPUs); ``None`` when every run of it is compared strictly.
+
+    ``capped``: its controllers whose runs reached the iteration limit.
+    """
+    parts = []
+    if golden_basis(plant_type, made, here, capped=False).engine:
+        parts.append(
+            f"mujoco {here.mujoco or 'not installed'} installed, results made with "
+            f"{made.mujoco or 'an unrecorded version'}: compared at the engine tolerance"
+        )
+    names = sorted(set(capped))
+    if names and golden_basis(plant_type, made, here, capped=True).capped_cpu:
+        parts.append(
+            f"CPU {here.cpu or 'unknown'} here, results made on {made.cpu or 'an unrecorded CPU'}: "
+            f"{', '.join(names)} (QP solves at the iteration limit) compared at the capped-CPU tolerance"
+        )
+    return f"{scenario}: " + "; ".join(parts) if parts else None
+
+
+def golden_mismatches(
+    committed: Mapping[str, float | None], fresh: Mapping[str, float], basis: GoldenBasis = STRICT
+) -> list[str]:
     """Why ``fresh`` does not reproduce ``committed`` (empty when it does).
 
     The metric sets must be equal; every metric with a golden tolerance
-    (:attr:`MetricSpec.golden_tolerance`) must be within it; timing metrics
-    are not compared.  An unregistered key in either raises
-    :class:`UnregisteredMetricError`.
+    (:meth:`MetricSpec.tolerance_for` ``basis``: the strict
+    :attr:`MetricSpec.golden_tolerance` on the same build) must be within
+    it; timing metrics are not compared.  An unregistered key in either
+    raises :class:`UnregisteredMetricError`.
     """
     out: list[str] = []
     missing, extra = sorted(set(committed) - set(fresh)), sorted(set(fresh) - set(committed))
     if missing or extra:
         out.append(f"metric set changed: missing {missing}, new {extra}")
     for key in sorted(set(committed) & set(fresh)):
-        tol = spec(key).golden_tolerance
+        tol = spec(key).tolerance_for(basis)
         if tol is None:
             continue
         want, got = committed[key], fresh[key]
