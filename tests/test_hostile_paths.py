@@ -14,6 +14,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 from click.testing import CliRunner
 from mpc_push_cli.main import main
@@ -215,7 +216,7 @@ def test_schema_out_replaces_a_regular_file(tmp_path: Path) -> None:
 
 
 # ---------------------------------------------------------------------------
-# Names longer than the file system allows: refused before the work
+# Names longer than the file system allows: refused before any simulation
 # ---------------------------------------------------------------------------
 
 
@@ -387,3 +388,59 @@ def test_a_mujoco_warning_writes_no_log_file_outside_out(tmp_path: Path, overrid
     assert "Traceback" not in proc.stderr
     assert list(cwd.iterdir()) == []
     assert "WARNING" not in proc.stdout
+
+
+# ---------------------------------------------------------------------------
+# plot: an input larger than any run is refused; a huge run draws in bounded memory
+# ---------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("steps", [3, 50, 777])
+def test_plot_refuses_a_trajectory_larger_than_any_run_writes(tmp_path: Path, steps: int) -> None:
+    from mpc_push.reporting.run_plots import REQUIRED_COLUMNS
+
+    folder = tmp_path / "s" / "c"
+    folder.mkdir(parents=True)
+    header = list(dict.fromkeys(["t", *REQUIRED_COLUMNS]))
+    row = ",".join(["-1.2345678901234567e-300"] * len(header))
+    (folder / "trajectory.csv").write_text(",".join(header) + "\n" + (row + "\n") * (steps + 3))
+    env = {**os.environ, "MPC_PUSH_MAX_STEPS": str(steps)}
+    res = invoke("plot", str(folder), "--out", str(tmp_path / "figs"), env=env)
+    assert res.exit_code == 2, res.output
+    assert "than any trajectory.csv mpc-push writes" in one_line(res.output)
+    assert not (tmp_path / "figs").exists()
+
+
+@pytest.mark.parametrize("n", [10, 4_001, 123_457])
+@pytest.mark.parametrize("buckets", [7, 100, 2000])
+def test_the_plotted_envelope_keeps_every_extreme_and_is_bounded(n: int, buckets: int) -> None:
+    from mpc_push.reporting.run_plots import envelope
+
+    rng = np.random.default_rng(n + buckets)
+    cols = {"t": np.arange(n) * 1e-3, "a": rng.standard_normal(n), "b": np.cumsum(rng.standard_normal(n))}
+    cols["a"][rng.integers(n)] = 50.0  # a one-sample spike
+    kept = envelope(cols, buckets)
+    per_bucket = 2 * len(cols) + 1  # the first row, and each column's minimum and maximum
+    if n <= buckets * per_bucket:
+        assert len(kept["t"]) == n
+    else:  # and the tail of fewer than ``buckets`` rows after the last whole bucket
+        assert len(kept["t"]) <= buckets * per_bucket + buckets
+    assert np.all(np.diff(kept["t"]) > 0)  # rows in time order, aligned across columns
+    for name in ("a", "b"):
+        assert kept[name].max() == cols[name].max() and kept[name].min() == cols[name].min()
+    assert kept["t"][0] == cols["t"][0] and kept["t"][-1] == cols["t"][-1]
+
+
+@pytest.mark.parametrize("n", [50, 9_999, 200_000])
+def test_separation_spans_cover_every_separated_sample_in_few_spans(n: int) -> None:
+    from mpc_push.reporting.run_plots import separation_spans
+
+    rng = np.random.default_rng(n)
+    t = np.arange(n) * 1e-3
+    sep = rng.random(n) < 0.5  # chatter: a span per sample without merging
+    spans = separation_spans(t, sep, buckets=300)
+    assert len(spans) <= 300 + 1
+    starts, ends = np.array(spans).T
+    inside = ((t[:, None] >= starts) & (t[:, None] < ends + 1e-12)).any(axis=1) if n <= 10_000 else None
+    if inside is not None:
+        assert inside[sep].all()

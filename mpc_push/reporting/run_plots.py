@@ -23,6 +23,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numpy.typing import NDArray
 
+from mpc_push.config.limits import ENVIRONMENT, Limits
 from mpc_push.errors import MpcPushError
 from mpc_push.plants.base import GAP_TOLERANCE
 from mpc_push.reporting.figures import COLUMN_WIDTH_IN, pyplot
@@ -63,6 +64,12 @@ def separated(columns: Mapping[str, NDArray[np.float64]]) -> NDArray[np.bool_]:
     return (np.asarray(columns["gap1"]) > GAP_TOLERANCE) | (np.asarray(columns["gap2"]) > GAP_TOLERANCE)
 
 
+#: Longest header line read, and most characters of one value (the shortest
+#: round-trip text of a float64 is at most 24 characters, with its comma 25).
+MAX_HEADER_CHARS = 1 << 16
+MAX_CELL_CHARS = 25
+
+
 def read_run(folder: Path) -> RunData:
     """Read ``folder/trajectory.csv`` (and the names from ``metrics.json`` if present).
 
@@ -81,8 +88,22 @@ def read_run(folder: Path) -> RunData:
         )
     try:
         with path.open(encoding="utf-8") as fh:
-            header = fh.readline().strip().split(",")
-            data = np.loadtxt(fh, delimiter=",", ndmin=2)
+            header = fh.readline(MAX_HEADER_CHARS).strip().split(",")
+            rows = Limits.from_env().max_steps + 1
+            biggest = (rows + 1) * (len(header) * MAX_CELL_CHARS + 1)
+            size = os.fstat(fh.fileno()).st_size
+            if size > biggest:
+                raise RunFolderError(
+                    f"{path}: {size} bytes, more than any trajectory.csv mpc-push writes "
+                    f"({rows} rows of {len(header)} columns: at most {biggest} bytes; "
+                    f"{ENVIRONMENT['max_steps']} raises the row limit)"
+                )
+            data = np.loadtxt(fh, delimiter=",", ndmin=2, max_rows=rows + 1)
+            if data.shape[0] > rows:
+                raise RunFolderError(
+                    f"{path}: more rows than any trajectory.csv mpc-push writes ({rows}; "
+                    f"{ENVIRONMENT['max_steps']} raises the limit)"
+                )
     except (OSError, ValueError) as exc:
         raise RunFolderError(f"{path}: not a readable trajectory ({exc})") from None
     missing = [c for c in REQUIRED_COLUMNS if c not in header]
@@ -90,7 +111,7 @@ def read_run(folder: Path) -> RunData:
         raise RunFolderError(f"{path}: missing column(s) {', '.join(missing)}")
     if data.shape[0] == 0 or data.shape[1] != len(header):
         raise RunFolderError(f"{path}: no rows, or rows that do not match the header")
-    columns = {name: data[:, i].copy() for i, name in enumerate(header)}
+    columns = {name: data[:, i] for i, name in enumerate(header)}  # views: one copy of the data
     scenario, controller = folder.resolve().parent.name, folder.resolve().name
     meta = folder / "metrics.json"
     if meta.is_file():
@@ -103,21 +124,76 @@ def read_run(folder: Path) -> RunData:
     return RunData(folder, scenario, controller, columns)
 
 
-def _shade_separation(ax, t: NDArray[np.float64], sep: NDArray[np.bool_]) -> None:
-    """Shade the intervals in which a palm is off the object."""
+def separation_spans(
+    t: NDArray[np.float64], sep: NDArray[np.bool_], buckets: int = 2000
+) -> list[tuple[float, float]]:
+    """The intervals in which a palm is off the object, as ``(start, end)`` times.
+
+    Intervals closer together than ``1/buckets`` of the run are merged (a figure
+    cannot show a finer gap), so a chattering contact gives at most ``buckets``
+    spans instead of one per sample.
+    """
     if not sep.any():
-        return
+        return []
     edges = np.flatnonzero(np.diff(np.concatenate([[0], sep.astype(np.int8), [0]])))
     dt = float(t[1] - t[0]) if len(t) > 1 else 0.0
-    for i0, i1 in zip(edges[::2], edges[1::2], strict=True):
-        ax.axvspan(t[i0], t[i1 - 1] + dt, color=SEPARATED_COLOR, alpha=0.15, lw=0)
+    starts, ends = t[edges[::2]], t[edges[1::2] - 1] + dt
+    merge = (float(t[-1]) - float(t[0])) / buckets
+    spans: list[tuple[float, float]] = []
+    for a, b in zip(starts.tolist(), ends.tolist(), strict=True):
+        if spans and a - spans[-1][1] <= merge:
+            spans[-1] = (spans[-1][0], b)
+        else:
+            spans.append((a, b))
+    return spans
+
+
+def _shade_separation(ax, t: NDArray[np.float64], sep: NDArray[np.bool_]) -> None:
+    """Shade the intervals in which a palm is off the object."""
+    for a, b in separation_spans(t, sep):
+        ax.axvspan(a, b, color=SEPARATED_COLOR, alpha=0.15, lw=0)
+
+
+#: Most time buckets a curve is drawn with (:func:`envelope`).
+PLOT_BUCKETS = 2000
+
+
+def envelope(
+    columns: Mapping[str, NDArray[np.float64]], buckets: int = PLOT_BUCKETS
+) -> dict[str, NDArray[np.float64]]:
+    """The rows a figure needs: per time bucket, the first row and each column's extremes.
+
+    A figure a few inches wide cannot show more than a few thousand samples per
+    curve; drawing a million costs gigabytes in the renderer. Keeping, per
+    bucket, the row of every column's minimum and maximum (and the bucket's
+    first and the last row) draws the same envelope, every spike included,
+    with at most ``buckets * (2 * columns + 1) + 1`` rows. Shorter runs are
+    returned whole.
+    """
+    names = list(columns)
+    n = len(columns[names[0]])
+    if n <= buckets * (2 * len(names) + 1):
+        return dict(columns)
+    size = n // buckets
+    keep = [np.arange(0, buckets * size, size), np.arange(buckets * size, n)]
+    for name in names:
+        blocks = np.asarray(columns[name][: buckets * size]).reshape(buckets, size)
+        with np.errstate(invalid="ignore"):
+            for arg in (np.nanargmin, np.nanargmax):
+                finite = np.isfinite(blocks).any(axis=1)
+                idx = np.zeros(buckets, dtype=np.int64)
+                if finite.any():
+                    idx[finite] = arg(blocks[finite], axis=1)
+                keep.append(np.arange(buckets) * size + idx)
+    rows = np.unique(np.concatenate(keep))
+    return {name: np.asarray(col)[rows] for name, col in columns.items()}
 
 
 def _figures(run: RunData) -> dict[str, Figure]:
     plt = pyplot()
-    c = run.columns
+    sep_t, sep = run.columns["t"], separated(run.columns)  # shading from every sample
+    c = envelope(run.columns)
     t = c["t"]
-    sep = separated(c)
     figs: dict[str, Figure] = {}
 
     fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(2 * COLUMN_WIDTH_IN, 2.0))
@@ -136,7 +212,7 @@ def _figures(run: RunData) -> dict[str, Figure]:
     ax2.axhline(0.0, color="k", lw=0.5)
     ax2.set(xlabel="t [s]")
     for ax in (ax1, ax2):
-        _shade_separation(ax, t, sep)
+        _shade_separation(ax, sep_t, sep)
     figs["plot_position"] = fig
 
     fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(2 * COLUMN_WIDTH_IN, 2.0))
@@ -152,18 +228,18 @@ def _figures(run: RunData) -> dict[str, Figure]:
     ax2.set(xlabel="t [s]", ylabel="interaction force [N]", title="interaction force")
     ax2.legend(loc="lower right", framealpha=0.8)
     for ax in (ax1, ax2):
-        _shade_separation(ax, t, sep)
+        _shade_separation(ax, sep_t, sep)
     figs["plot_forces"] = fig
 
     fig, ax = plt.subplots(1, 1, figsize=(2 * COLUMN_WIDTH_IN, 1.8))
     fig.subplots_adjust(left=0.09, right=0.985, bottom=0.21, top=0.87)
     ax.plot(t, c["gap1"] * 1e3, label="gap 1 (palm 1 - object)")
     ax.plot(t, c["gap2"] * 1e3, label="gap 2 (object - palm 2)")
-    _shade_separation(ax, t, sep)
+    _shade_separation(ax, sep_t, sep)
     ax.set(
         xlabel="t [s]",
         ylabel="gap [mm]",
-        title=f"{run.label}: palm-object gaps (shaded: separated, {sep.sum() * _dt(t):.3g} s)",
+        title=f"{run.label}: palm-object gaps (shaded: separated, {sep.sum() * _dt(sep_t):.3g} s)",
     )
     ax.legend(loc="upper right", framealpha=0.8)
     figs["plot_gaps"] = fig
