@@ -125,8 +125,12 @@ for v in range(1, 10**6):
         write_text_atomic(tmp / "b.txt", f"{{v}}\\n")
 """
     versions = set()
-    for delay in (0.6, 0.8, 1.0, 1.2, 1.4):  # after the child's imports, inside its write loop
+    for delay in (0.0, 0.013, 0.05, 0.11, 0.2):  # once the child is inside its write loop
+        before = (target / "a.txt").read_text()
         p = subprocess.Popen([sys.executable, "-c", code])
+        deadline = time.monotonic() + 120  # a loaded machine may take long to import
+        while (target / "a.txt").read_text() == before and time.monotonic() < deadline:
+            time.sleep(0.005)
         time.sleep(delay)
         p.kill()
         p.wait()
