@@ -7,6 +7,16 @@ batches, each one transaction (all of the batch or none of it, also when the
 process is killed); the file is in WAL mode, so a reader (pandas, polars,
 the ``sqlite3`` shell) may query it while a sweep writes.
 
+Several writers (processes or connections) may share one store: the tables
+are created in one transaction (``IF NOT EXISTS``), and each batch re-reads
+the metric columns and metric sets under the write lock before it adds to
+them.  A writer that finds the store locked by another process for more than
+a second says so once (``notify``), waits up to :func:`lock_timeout` seconds
+in all, then raises :class:`StoreLockedError` with nothing of its own written.
+The file and its ``-wal``/``-shm``/``-journal`` companions are never followed
+through a symlink: a symlink at any of those names is refused, the file is
+opened with ``O_NOFOLLOW`` before SQLite opens it, and checked again after.
+
 Tables (``docs/sweeps.md`` shows how to read them):
 
 ``runs``
@@ -32,23 +42,97 @@ Tables (``docs/sweeps.md`` shows how to read them):
 
 from __future__ import annotations
 
+import errno
 import itertools
 import json
+import math
+import os
 import sqlite3
+import stat
+import time
 import zlib
-from collections.abc import Iterable, Iterator, Sequence
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import dataclass
 from hashlib import sha256
 from pathlib import Path
 from types import TracebackType
-from typing import Any
+from typing import Any, TypeVar
 
-from mpc_push.errors import OutputError
+from mpc_push.errors import ConfigError, OutputError
 
-__all__ = ["STORE_FILE", "RunRecord", "RunStore", "StoredResult"]
+__all__ = [
+    "STORE_FILE",
+    "STORE_LOCK_TIMEOUT",
+    "STORE_LOCK_TIMEOUT_ENV",
+    "RunRecord",
+    "RunStore",
+    "StoreLockedError",
+    "StoredResult",
+    "env_seconds",
+    "lock_timeout",
+    "refuse_symlink",
+]
 
 STORE_FILE = "runs.sqlite"
 """The store's file name inside ``OUT/<name>/``."""
+
+STORE_COMPANIONS = ("-wal", "-shm", "-journal")
+"""Suffixes of the files SQLite keeps next to the store (``runs.sqlite-wal`` ...)."""
+
+STORE_LOCK_TIMEOUT = 60.0
+"""Seconds a writer waits for a store another process holds locked (default of :func:`lock_timeout`)."""
+
+STORE_LOCK_TIMEOUT_ENV = "MPC_PUSH_STORE_LOCK_TIMEOUT"
+"""Environment variable: seconds to wait for a locked store (default :data:`STORE_LOCK_TIMEOUT`)."""
+
+_BUSY_STEP = 1.0  # SQLite's own busy wait per attempt [s]: a shorter lock is waited for silently
+
+
+def env_seconds(var: str, default: float) -> float:
+    """A positive number of seconds from the environment variable ``var``, else ``default``.
+
+    Raises
+    ------
+    ConfigError
+        The variable is set to anything but a finite number > 0 (one line naming it).
+    """
+    text = os.environ.get(var)
+    if text is None or not text.strip():
+        return default
+    try:
+        value = float(text)
+    except ValueError:
+        value = math.nan
+    if not (math.isfinite(value) and value > 0):
+        raise ConfigError(
+            f"expected a positive number of seconds, got {text[:40]!r}", source=f"environment variable {var}"
+        )
+    return value
+
+
+def lock_timeout() -> float:
+    """Seconds to wait for a locked store: ``MPC_PUSH_STORE_LOCK_TIMEOUT`` or :data:`STORE_LOCK_TIMEOUT`."""
+    return env_seconds(STORE_LOCK_TIMEOUT_ENV, STORE_LOCK_TIMEOUT)
+
+
+def refuse_symlink(path: Path) -> None:
+    """Raise OutputError if ``path`` is a symlink (a write there would go wherever it points)."""
+    try:
+        st = os.lstat(path)
+    except FileNotFoundError:
+        return
+    except OSError as exc:
+        raise OutputError(f"cannot check {path}: {exc.strerror or exc}") from None
+    if stat.S_ISLNK(st.st_mode):
+        try:
+            target = os.readlink(path)
+        except OSError:
+            target = "?"
+        raise OutputError(
+            f"{path} is a symlink (to {target}); refusing to write through it: remove it, "
+            "or choose another --out"
+        )
+
 
 SCHEMA_VERSION = "1"
 
@@ -123,6 +207,57 @@ class StoreWriteError(OutputError):
     exit_code = 1
 
 
+class StoreLockedError(OutputError):
+    """Another process held the store locked for longer than the wait: exit 1, nothing of this
+    writer's half-written (the batch it was storing is not stored; the runs stored before are)."""
+
+    exit_code = 1
+
+
+def _busy(exc: sqlite3.Error) -> bool:
+    name = getattr(exc, "sqlite_errorname", "")
+    return name.startswith(("SQLITE_BUSY", "SQLITE_LOCKED")) or "database is locked" in str(exc)
+
+
+_T = TypeVar("_T")
+
+_NOFOLLOW = getattr(os, "O_NOFOLLOW", 0) | getattr(os, "O_CLOEXEC", 0)
+
+
+def _open_regular(path: Path, *, required: bool) -> tuple[int, int] | None:
+    """Open (create) ``path`` without following a symlink; ``(st_dev, st_ino)`` of the regular file.
+
+    A file that cannot be opened for writing is opened read-only (a store on a read-only
+    mount is read); one that cannot be opened at all is an OutputError when ``required``,
+    else ``None``.
+    """
+    fd = None
+    for flags in (os.O_RDWR | os.O_CREAT, os.O_RDONLY):
+        try:  # the umask applies; O_NONBLOCK: a FIFO there does not block the open
+            fd = os.open(path, flags | _NOFOLLOW | os.O_NONBLOCK, 0o666)
+            break
+        except OSError as exc:
+            if exc.errno == errno.ELOOP:
+                refuse_symlink(path)  # a symlink made since the first check
+            error = exc
+    if fd is None:
+        if not required:
+            return None
+        raise OutputError(f"cannot open the run store {path}: {_os_reason(error)}") from None
+    try:
+        st = os.fstat(fd)
+    finally:
+        os.close(fd)
+    if not stat.S_ISREG(st.st_mode):
+        raise OutputError(f"{path} is not a regular file; delete it or choose another --out")
+    return st.st_dev, st.st_ino
+
+
+def _os_reason(exc: OSError) -> str:
+    name = errno.errorcode.get(exc.errno or 0)
+    return f"{exc.strerror or exc} ({name})" if name else str(exc.strerror or exc)
+
+
 def _machine_error(path: Path, exc: sqlite3.Error) -> StoreWriteError | None:
     """A :class:`StoreWriteError` when ``exc`` is the machine's fault, else ``None``."""
     name = getattr(exc, "sqlite_errorname", "")
@@ -144,40 +279,155 @@ class RunStore:
     Parameters
     ----------
     path : Path
-        The file; created with its tables when missing.
+        The file; created with its tables when missing.  Neither it nor its
+        ``-wal``/``-shm``/``-journal`` companions may be a symlink.
+    lock_timeout : float, optional
+        Seconds to wait for a store another process holds locked (default
+        :func:`lock_timeout`).
+    notify : callable, optional
+        ``notify(line)`` is told once per wait that the store is locked.
 
     Raises
     ------
     OutputError
-        The file is not a run store of this schema, or cannot be opened.
+        The file is not a run store of this schema, cannot be opened, or is a
+        symlink; :class:`StoreLockedError` when it stayed locked.
     """
 
-    def __init__(self, path: Path) -> None:
+    def __init__(
+        self,
+        path: Path,
+        *,
+        lock_timeout: float | None = None,
+        notify: Callable[[str], None] | None = None,
+    ) -> None:
         self.path = Path(path)
+        self.lock_timeout = (
+            env_seconds(STORE_LOCK_TIMEOUT_ENV, STORE_LOCK_TIMEOUT)
+            if lock_timeout is None
+            else float(lock_timeout)
+        )
+        self._notify = notify
+        self._sets: dict[str, int] = {}
+        self._metric_columns: set[str] = set()
+        self._dicts: dict[str, bytes] = {}
+        identity = self._open_nofollow()
         try:
-            self._db = sqlite3.connect(self.path, timeout=60, isolation_level=None)
-            self._db.execute("PRAGMA journal_mode=WAL")
-            self._db.execute("PRAGMA synchronous=NORMAL")  # WAL: never corrupt; a power cut may lose a batch
-            self._db.executescript(_SCHEMA)
-            row = self._db.execute("SELECT value FROM meta WHERE key = 'schema'").fetchone()
-            if row is None:
-                self._db.execute("INSERT INTO meta VALUES ('schema', ?)", (SCHEMA_VERSION,))
-            elif row[0] != SCHEMA_VERSION:
-                raise OutputError(
-                    f"{self.path} is a run store of schema {row[0]}, this mpc-push reads {SCHEMA_VERSION}: "
-                    "delete it to recompute, or choose another --out"
-                )
+            self._db = sqlite3.connect(
+                self.path, timeout=min(_BUSY_STEP, self.lock_timeout), isolation_level=None
+            )
         except sqlite3.DatabaseError as exc:
+            raise self._unreadable(exc) from None
+        try:
+            self._check_same_file(identity)
+            self._setup()
+        except BaseException:
+            self._db.close()
+            raise
+
+    def _open_nofollow(self) -> tuple[int, int]:
+        """Refuse symlinks at the store's names; open (create) the file, then the WAL's
+        companions, with ``O_NOFOLLOW``, so SQLite finds regular files there; return the
+        file's ``(st_dev, st_ino)``."""
+        companions = [self.path.with_name(self.path.name + s) for s in STORE_COMPANIONS]
+        for name in (self.path, *companions):
+            refuse_symlink(name)
+        identity = _open_regular(self.path, required=True)
+        for name in companions[:2]:  # -wal, -shm: SQLite creates them at its first write
+            _open_regular(name, required=False)
+        assert identity is not None
+        return identity
+
+    def _check_same_file(self, identity: tuple[int, int]) -> None:
+        """The file SQLite opened is the one checked: not swapped for a symlink in between."""
+        refuse_symlink(self.path)
+        st = os.lstat(self.path)
+        if (st.st_dev, st.st_ino) != identity:
+            raise OutputError(f"{self.path} was replaced while it was being opened; rerun the command")
+
+    def _unreadable(self, exc: BaseException) -> OutputError:
+        if isinstance(exc, sqlite3.Error):
             machine = _machine_error(self.path, exc)
             if machine is not None:
-                raise machine from None
-            raise OutputError(
-                f"{self.path} is not a readable run store ({exc}); delete it or choose another --out"
-            ) from None
-        self._metric_columns = {r[1] for r in self._db.execute("PRAGMA table_info(metrics)")} - {"run_id"}
-        self._sets = {names: i for i, names in self._db.execute("SELECT id, names FROM metric_sets")}
-        self._dicts: dict[str, bytes] = {}
-        self._create_view()
+                return machine
+        return OutputError(
+            f"{self.path} is not a readable run store ({exc}); delete it or choose another --out"
+        )
+
+    def _setup(self) -> None:
+        """WAL mode, the tables (created once, in one transaction), the caches, the view."""
+        try:
+            self._retry(lambda: self._db.execute("PRAGMA journal_mode=WAL"), "open")
+            self._db.execute("PRAGMA synchronous=NORMAL")  # WAL: never corrupt; a power cut may lose a batch
+            version = self._retry(self._schema_version, "open")
+            if version is None:
+                self._retry(self._create_schema, "create")
+                version = self._retry(self._schema_version, "open")
+            if version != SCHEMA_VERSION:
+                raise OutputError(
+                    f"{self.path} is a run store of schema {version}, this mpc-push reads {SCHEMA_VERSION}: "
+                    "delete it to recompute, or choose another --out"
+                )
+            self._retry(self._reload, "open")
+            if self._retry(self._view_sql, "open") != self._wanted_view():
+                self._retry(self._replace_view, "create")
+        except sqlite3.DatabaseError as exc:
+            raise self._unreadable(exc) from None
+
+    def _schema_version(self) -> str | None:
+        try:
+            row = self._db.execute("SELECT value FROM meta WHERE key = 'schema'").fetchone()
+        except sqlite3.OperationalError as exc:
+            if _busy(exc) or "no such table" not in str(exc):
+                raise
+            return None
+        return None if row is None else str(row[0])
+
+    def _create_schema(self) -> None:
+        db = self._db
+        try:
+            db.executescript(
+                f"BEGIN IMMEDIATE;{_SCHEMA}"
+                f"INSERT OR IGNORE INTO meta VALUES ('schema', '{SCHEMA_VERSION}');COMMIT;"
+            )
+        except BaseException:
+            if db.in_transaction:
+                db.execute("ROLLBACK")
+            raise
+
+    def _retry(self, op: Callable[[], _T], what: str) -> _T:
+        """``op()``, again while the store is locked by another process, up to ``lock_timeout`` s."""
+        deadline: float | None = None
+        while True:
+            try:
+                return op()
+            except sqlite3.OperationalError as exc:
+                if not _busy(exc):
+                    raise
+                if self._db.in_transaction:
+                    self._db.execute("ROLLBACK")
+                now = time.monotonic()
+                if deadline is None:
+                    deadline = now + max(0.0, self.lock_timeout - _BUSY_STEP)
+                    if self._notify is not None:
+                        self._notify(
+                            f"{self.path} is locked by another process; waiting up to {self.lock_timeout:g} s"
+                        )
+                if now >= deadline:
+                    raise self._locked(what) from None
+                time.sleep(min(0.05, max(0.0, deadline - now)))
+
+    def _locked(self, what: str) -> StoreLockedError:
+        kept = {
+            "open": "nothing was written",
+            "create": "nothing was written",
+            "code": "nothing was written",
+            "append": "this batch of runs is not stored, the runs stored before are kept",
+        }[what]
+        return StoreLockedError(
+            f"{self.path} stayed locked by another process for {self.lock_timeout:g} s; {kept}: rerun "
+            f"the same command when it is released ({STORE_LOCK_TIMEOUT_ENV} sets the wait)"
+        )
 
     # -- lifetime -----------------------------------------------------------
 
@@ -196,23 +446,26 @@ class RunStore:
 
     def register_code(self, identity: dict[str, Any], details: dict[str, Any]) -> None:
         """Record a code identity (``CodeIdentity.as_dict()``) and, e.g., package versions."""
-        self._db.execute(
-            "INSERT OR REPLACE INTO code VALUES (?, ?, ?, ?, ?, ?)",
-            (
-                identity["code_id"],
-                identity["version"],
-                identity["source_hash"],
-                identity["git_commit"],
-                None if identity["dirty"] is None else int(identity["dirty"]),
-                json.dumps(details, sort_keys=True),
-            ),
+        row = (
+            identity["code_id"],
+            identity["version"],
+            identity["source_hash"],
+            identity["git_commit"],
+            None if identity["dirty"] is None else int(identity["dirty"]),
+            json.dumps(details, sort_keys=True),
+        )
+        self._write(
+            lambda: self._db.execute("INSERT OR REPLACE INTO code VALUES (?, ?, ?, ?, ?, ?)", row), "code"
         )
 
     def scenario_dictionary(self, text: str) -> str:
         """Register ``text`` (a typical scenario of the sweep) as a compression dictionary; its id."""
         data = text.encode()
         key = sha256(data).hexdigest()[:16]
-        self._db.execute("INSERT OR IGNORE INTO scenario_dicts VALUES (?, ?)", (key, data))
+        self._write(
+            lambda: self._db.execute("INSERT OR IGNORE INTO scenario_dicts VALUES (?, ?)", (key, data)),
+            "code",
+        )
         self._dicts[key] = data
         return key
 
@@ -221,12 +474,29 @@ class RunStore:
         if not records:
             return
         zdict = self._dictionary(scenario_dict)
+        self._write(lambda: self._append_once(records, scenario_dict, zdict), "append")
+
+    def _write(self, op: Callable[[], _T], what: str) -> _T:
+        """``op()`` with :meth:`_retry`; a machine's failure as :class:`StoreWriteError`."""
+        try:
+            return self._retry(op, what)
+        except sqlite3.Error as exc:
+            machine = _machine_error(self.path, exc)
+            if machine is not None:
+                raise machine from None
+            raise
+
+    def _append_once(
+        self, records: Sequence[RunRecord], scenario_dict: str | None, zdict: bytes | None
+    ) -> None:
         db = self._db
         db.execute("BEGIN IMMEDIATE")
         try:
+            self._reload()  # what other writers committed: their columns and metric sets
             new = sorted({k for r in records for k in r.metrics} - self._metric_columns)
             for name in new:
                 db.execute(f"ALTER TABLE metrics ADD COLUMN {_quote(name)} REAL")
+            self._metric_columns.update(new)
             run_rows, by_set = [], {}
             for r in records:
                 names = sorted(r.metrics)
@@ -263,18 +533,17 @@ class RunStore:
                     f"INSERT OR REPLACE INTO metrics ({mcols}) VALUES ({', '.join('?' * (len(names) + 1))})",
                     rows,
                 )
+            if new:
+                self._create_view()
             db.execute("COMMIT")
-        except BaseException as exc:
-            db.execute("ROLLBACK")
-            self._metric_columns = {r[1] for r in db.execute("PRAGMA table_info(metrics)")} - {"run_id"}
-            self._sets = {names: i for i, names in db.execute("SELECT id, names FROM metric_sets")}
-            machine = _machine_error(self.path, exc) if isinstance(exc, sqlite3.Error) else None
-            if machine is not None:
-                raise machine from None
+        except BaseException:
+            if db.in_transaction:
+                db.execute("ROLLBACK")
+            try:
+                self._reload()  # forget the ids and columns of the rolled-back transaction
+            except sqlite3.Error:
+                self._sets, self._metric_columns = {}, set()
             raise
-        if new:
-            self._metric_columns.update(new)
-            self._create_view()
 
     # -- reading ------------------------------------------------------------
 
@@ -294,7 +563,7 @@ class RunStore:
 
     def results(self, code_id: str | None = None) -> Iterator[tuple[str, StoredResult]]:
         """``(run_id, StoredResult)`` of every stored run (of ``code_id`` only, if given)."""
-        sets = {i: json.loads(names) for names, i in self._sets.items()}
+        sets = self._set_names()
         where = "WHERE r.code_id = ?" if code_id is not None else ""
         cur = self._db.execute(
             f"SELECT r.run_id, r.status, r.error, r.code_id, r.git_commit, r.metric_set, m.* FROM runs r "
@@ -313,7 +582,7 @@ class RunStore:
         """``(run_id, StoredResult or None)`` for each of ``run_ids`` in their order: the run as
         ``code_id`` stored it, None when it is not stored by that code.  Reads ``chunk`` ids
         at a time, so memory does not grow with the number of runs."""
-        sets = {i: json.loads(names) for names, i in self._sets.items()}
+        sets = self._set_names()
         it = iter(run_ids)
         while True:
             ids = list(itertools.islice(it, chunk))
@@ -366,16 +635,64 @@ class RunStore:
         return self._dicts[key]
 
     def _metric_set(self, names: str) -> int:
+        """The id of a metric set (inside a write transaction, after :meth:`_reload`)."""
         if names not in self._sets:
             cur = self._db.execute("INSERT INTO metric_sets (names) VALUES (?)", (names,))
             self._sets[names] = int(cur.lastrowid or 0)
         return self._sets[names]
 
-    def _create_view(self) -> None:
+    def _reload(self) -> None:
+        """The metric columns and metric sets as stored (other writers may have added some)."""
+        self._metric_columns = {r[1] for r in self._db.execute("PRAGMA table_info(metrics)")} - {"run_id"}
+        self._sets = {names: i for i, names in self._db.execute("SELECT id, names FROM metric_sets")}
+
+    def _set_names(self) -> _SetNames:
+        """Metric set id -> names, for a reader (a set another writer added is read when met)."""
+        return _SetNames(self._db, {i: json.loads(names) for names, i in self._sets.items()})
+
+    def _wanted_view(self) -> str:
         metric_cols = ", ".join(f"m.{_quote(n)}" for n in sorted(self._metric_columns))
         cols = ", ".join(f"r.{c}" for c in _RUN_COLUMNS)
-        self._db.execute("DROP VIEW IF EXISTS runs_table")
-        self._db.execute(
+        return (
             f"CREATE VIEW runs_table AS SELECT {cols}{', ' if metric_cols else ''}{metric_cols} "
             "FROM runs r LEFT JOIN metrics m ON m.run_id = r.run_id"
         )
+
+    def _view_sql(self) -> str | None:
+        row = self._db.execute(
+            "SELECT sql FROM sqlite_master WHERE type = 'view' AND name = 'runs_table'"
+        ).fetchone()
+        return None if row is None else str(row[0])
+
+    def _create_view(self) -> None:
+        """(Re)create the view ``runs_table`` over every metric column (inside a transaction)."""
+        self._db.execute("DROP VIEW IF EXISTS runs_table")
+        self._db.execute(self._wanted_view())
+
+    def _replace_view(self) -> None:
+        """:meth:`_create_view` in its own transaction, over the columns stored now."""
+        db = self._db
+        db.execute("BEGIN IMMEDIATE")
+        try:
+            self._reload()
+            self._create_view()
+            db.execute("COMMIT")
+        except BaseException:
+            if db.in_transaction:
+                db.execute("ROLLBACK")
+            raise
+
+
+class _SetNames(dict[int, list[str]]):
+    """``{metric set id: names}`` that reads a set it does not know from the store."""
+
+    def __init__(self, db: sqlite3.Connection, known: dict[int, list[str]]) -> None:
+        super().__init__(known)
+        self._db = db
+
+    def __missing__(self, key: int) -> list[str]:
+        row = self._db.execute("SELECT names FROM metric_sets WHERE id = ?", (key,)).fetchone()
+        if row is None:
+            raise KeyError(key)
+        self[key] = names = json.loads(row[0])
+        return names
