@@ -19,8 +19,12 @@ def _early_exit(signum: int, _frame: object) -> None:
 
 
 # Only as the command itself (the console script, ``python -m mpc_push``): a program that
-# imports the package, a test runner or a worker that ignores SIGINT, keeps its handlers.
-if os.path.basename(sys.argv[0] if sys.argv else "") in ("mpc-push", "__main__.py"):
+# imports the package, a test runner or a worker that ignores SIGINT, keeps its handlers. A
+# spawn-started worker imports the command's main module with the command's sys.argv; it is told
+# apart by its own command line (``--multiprocessing-fork``) and keeps the default handlers.
+if os.path.basename(sys.argv[0] if sys.argv else "") in ("mpc-push", "__main__.py") and (
+    "--multiprocessing-fork" not in getattr(sys, "orig_argv", ())
+):
     # One BLAS thread, as in the sweep workers (mpc_push/experiments/executors.py), unless the
     # user set otherwise: every matrix here is small (at most a few hundred rows), so threads only
     # add their synchronisation, which on a busy machine costs milliseconds per call (measured: a

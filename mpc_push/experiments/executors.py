@@ -6,49 +6,62 @@ same function runs in a local spawn-started process pool (:func:`local_pool`)
 or on a Dask cluster.  Each executor yields ``(spec, outcome)`` pairs as runs
 finish, with at most ``max_in_flight`` runs submitted and not yet returned
 (:func:`in_flight_bound`): the client holds a bounded number of tasks,
-whatever the size of the sweep.  A run the executor itself lost (a crashed
-worker, a Dask task that failed on every retry) comes back marked ``lost``
-and is not stored, so rerunning the sweep retries it.  A worker whose code
-differs from the client's refuses the run (:class:`CodeIdentityError`), and
-the sweep stops.  Nothing here writes files.
+whatever the size of the sweep.  A local worker process that dies costs the
+run it was running (:class:`~mpc_push.experiments.processes.WorkerPool`),
+which is submitted again, once (:data:`WORKER_DEATH_RETRIES`).  A run the
+executor itself lost (its worker died on the retry too, a Dask task that
+failed on every retry) comes back marked ``lost`` and is not stored, so
+rerunning the sweep retries it.  A worker whose code differs from the
+client's refuses the run (:class:`CodeIdentityError`), and the sweep stops.
+A Dask scheduler is probed before use (:func:`probe_scheduler`): it must
+answer Dask's handshake as a scheduler within :func:`scheduler_timeout`
+seconds.  Nothing here writes files.
 """
 
 from __future__ import annotations
 
+import asyncio
+import collections
 import math
-import multiprocessing
 import os
 import re
 import socket
+import threading
 import time
 from collections.abc import Callable, Iterator, Sequence
-from concurrent.futures import FIRST_COMPLETED, Executor, Future, ProcessPoolExecutor, wait
+from concurrent.futures import FIRST_COMPLETED, BrokenExecutor, Executor, Future, wait
 from contextlib import contextmanager
-from typing import Any
+from typing import Any, TypeVar
 
 from mpc_push.config.safe_yaml import excerpt
 from mpc_push.config.scenario import parse_scenario
 from mpc_push.errors import MpcPushError, install_hint
 from mpc_push.experiments.identity import worker_code_id
-from mpc_push.experiments.processes import worker_initializer
+from mpc_push.experiments.processes import WorkerDied, WorkerPool
+from mpc_push.experiments.store import env_seconds
 from mpc_push.experiments.sweep_definition import RunSpec
 
 __all__ = [
     "DASK_CONNECT_TIMEOUT",
     "DASK_RETRIES",
     "IN_FLIGHT_PER_WORKER",
+    "SCHEDULER_TIMEOUT_ENV",
+    "WORKER_DEATH_RETRIES",
     "WORKER_ENVIRONMENT",
     "CodeIdentityError",
     "SweepError",
+    "WorkerStartError",
     "check_scheduler",
     "check_scheduler_address",
     "default_workers",
     "execute_run",
     "in_flight_bound",
     "local_pool",
+    "probe_scheduler",
     "run_dask",
     "run_local",
     "run_on_executor",
+    "scheduler_timeout",
     "worker_environment",
 ]
 
@@ -61,6 +74,12 @@ class CodeIdentityError(SweepError):
     """A worker runs other mpc-push code than the client that sent it a run."""
 
 
+class WorkerStartError(SweepError):
+    """The local worker processes could not start (the machine, not the input): exit 1."""
+
+    exit_code = 1
+
+
 IN_FLIGHT_PER_WORKER = 2
 """Runs submitted and not yet returned, per worker: one running, one queued behind it."""
 
@@ -69,7 +88,15 @@ DASK_RETRIES = 3
 (a task on a worker that died is rescheduled by the scheduler itself)."""
 
 DASK_CONNECT_TIMEOUT = 10.0
-"""Seconds to reach a Dask scheduler (``--scheduler``) before the sweep gives up with one line."""
+"""Seconds a Dask scheduler (``--scheduler``) has to answer before the sweep gives up with one
+line (default of :func:`scheduler_timeout`)."""
+
+SCHEDULER_TIMEOUT_ENV = "MPC_PUSH_SCHEDULER_TIMEOUT"
+"""Environment variable: seconds a Dask scheduler has to answer (default :data:`DASK_CONNECT_TIMEOUT`)."""
+
+WORKER_DEATH_RETRIES = 1
+"""A run whose local worker process died is submitted again this many times (to a new worker);
+then it is lost (not stored, reported with the cause)."""
 
 Notify = Callable[[str], None]
 """``notify(line)``: a one-line message for the user (e.g. the Dask dashboard's address)."""
@@ -170,11 +197,15 @@ def capped_workers(requested: int | None, runs: int) -> tuple[int, str | None]:
     return n, None
 
 
-def _lost(exc: BaseException) -> dict[str, Any]:
+def _lost(exc: BaseException, tries: int = 1) -> dict[str, Any]:
     """An outcome for a run the executor could not complete (not stored: retried next time)."""
+    if isinstance(exc, WorkerDied):
+        why = f"{exc} while running it" + (f", on each of {tries} tries" if tries > 1 else "")
+    else:
+        why = f"{type(exc).__name__}: {exc}"
     return {
         "status": "error",
-        "error": f"not run ({type(exc).__name__}: {exc}); rerun the sweep to retry",
+        "error": f"not run ({why}); rerun the sweep to retry",
         "metrics": {},
         "lost": True,
     }
@@ -190,10 +221,11 @@ def in_flight_bound(workers: int, max_in_flight: int | None = None) -> int:
 
 
 def _result(fut: Any) -> dict[str, Any]:
-    """A finished task's outcome; a lost run as :func:`_lost`; a code mismatch raises."""
+    """A finished task's outcome; a lost run as :func:`_lost`; a code mismatch and a dead
+    local worker (:class:`~mpc_push.experiments.processes.WorkerDied`) raise."""
     try:
         return fut.result()
-    except CodeIdentityError:
+    except (CodeIdentityError, WorkerDied):
         raise
     except TypeError as exc:
         if "execute_run()" in str(exc):  # a worker whose execute_run predates the code check
@@ -217,23 +249,46 @@ def run_on_executor(
 
     At most ``max_in_flight`` runs are submitted at a time (default
     :func:`in_flight_bound` of the pool's worker count); the next is submitted
-    as one returns.
+    as one returns.  A run whose worker died (:class:`WorkerDied`, from a
+    :class:`~mpc_push.experiments.processes.WorkerPool`) is submitted again up
+    to :data:`WORKER_DEATH_RETRIES` times, then lost; its outcome says
+    ``retried: n`` when it was.  A broken executor (e.g. a
+    ``ProcessPoolExecutor`` whose worker died) loses the runs it is given.
     """
     bound = in_flight_bound(getattr(pool, "_max_workers", None) or default_workers(), max_in_flight)
     pending = iter(specs)
-    futures: dict[Future[dict[str, Any]], RunSpec] = {}
+    again: collections.deque[tuple[RunSpec, int]] = collections.deque()  # (spec, tries so far)
+    futures: dict[Future[dict[str, Any]], tuple[RunSpec, int]] = {}
     try:
         while True:
-            for spec in pending:
-                futures[pool.submit(execute_run, spec.scenario_yaml, spec.controller, code_id)] = spec
-                if len(futures) >= bound:
-                    break
+            while len(futures) < bound:
+                if again:
+                    spec, tries = again.popleft()
+                else:
+                    spec, tries = next(pending, None), 0  # type: ignore[assignment]
+                    if spec is None:
+                        break
+                try:
+                    fut = pool.submit(execute_run, spec.scenario_yaml, spec.controller, code_id)
+                except BrokenExecutor as exc:
+                    yield spec, _lost(exc, tries + 1)
+                    continue
+                futures[fut] = (spec, tries)
             if not futures:
                 return
             done, _ = wait(futures, return_when=FIRST_COMPLETED)
             for fut in done:
-                spec = futures.pop(fut)
-                yield spec, _result(fut)
+                spec, tries = futures.pop(fut)
+                try:
+                    outcome = _result(fut)
+                except WorkerDied as exc:
+                    if tries < WORKER_DEATH_RETRIES:
+                        again.append((spec, tries + 1))
+                        continue
+                    outcome = _lost(exc, tries + 1)
+                if tries:
+                    outcome["retried"] = tries
+                yield spec, outcome
     finally:
         for fut in futures:  # interrupted: drop what has not started (nothing left when all are done)
             fut.cancel()
@@ -270,32 +325,21 @@ def _warm_worker() -> None:
     worker_code_id()
 
 
-def local_pool(workers: int) -> ProcessPoolExecutor:
+def local_pool(workers: int) -> WorkerPool:
     """A process pool for sweeps: spawn-started, every worker running and warm.
 
-    ``spawn``: each worker starts from a clean interpreter on every platform
-    (no forked state, threads or locks).  The workers are started here, under
-    :data:`WORKER_ENVIRONMENT`, by one warm-up task each (a pool started from
-    spawn starts a process per submit while none is idle), so they are
+    A :class:`~mpc_push.experiments.processes.WorkerPool`: ``spawn``, so each
+    worker starts from a clean interpreter on every platform (no forked state,
+    threads or locks); each runs one run at a time, and one that dies costs
+    only that run (its future fails with :class:`WorkerDied`) and is replaced.
+    The workers start under :data:`WORKER_ENVIRONMENT`, so they are
     single-threaded in BLAS; this returns when each has imported the runner.
     Pass it to :func:`mpc_push.experiments.sweep.run_sweep` as ``executor`` to share it between sweeps;
     shut it down when done.
     """
-    with worker_environment():
-        pool = ProcessPoolExecutor(
-            max_workers=workers,
-            mp_context=multiprocessing.get_context("spawn"),
-            initializer=worker_initializer,
-            initargs=(os.getpid(),),
-        )
-        try:
-            warm = [pool.submit(_warm_worker) for _ in range(workers)]
-        except BaseException:
-            pool.shutdown(wait=False, cancel_futures=True)
-            raise
+    pool = WorkerPool(workers, warm=_warm_worker, environment=worker_environment)
     try:
-        for fut in warm:
-            fut.result()
+        pool.wait_ready()
     except BaseException:
         pool.shutdown(wait=False, cancel_futures=True)
         raise
@@ -309,8 +353,16 @@ def run_local(
     code_id: str | None = None,
     max_in_flight: int | None = None,
 ) -> Iterator[tuple[RunSpec, dict[str, Any]]]:
-    """Run ``specs`` on a new :func:`local_pool` of ``workers`` processes (shut down at the end)."""
-    pool = local_pool(workers)
+    """Run ``specs`` on a new :func:`local_pool` of ``workers`` processes (shut down at the end).
+
+    A pool whose workers cannot start is a :class:`WorkerStartError` (one line, exit 1).
+    """
+    try:
+        pool = local_pool(workers)
+    except Exception as exc:  # noqa: BLE001 - BrokenExecutor, or what a worker's start-up raised
+        raise WorkerStartError(
+            f"the local worker processes could not start: {type(exc).__name__}: {exc}"
+        ) from None
     clean = False
     try:
         yield from run_on_executor(specs, pool, code_id=code_id, max_in_flight=max_in_flight)
@@ -363,13 +415,116 @@ def check_scheduler_address(address: str) -> str:
     return address
 
 
-def _connect(address: str, timeout: float = DASK_CONNECT_TIMEOUT) -> Any:
-    """A Dask client connected to ``address`` within ``timeout`` s; one SweepError otherwise."""
-    check_scheduler_address(address)
+def scheduler_timeout() -> float:
+    """Seconds a Dask scheduler has to answer: ``MPC_PUSH_SCHEDULER_TIMEOUT`` or
+    :data:`DASK_CONNECT_TIMEOUT`; a bad value is a one-line error naming the variable."""
+    return env_seconds(SCHEDULER_TIMEOUT_ENV, DASK_CONNECT_TIMEOUT)
+
+
+_T = TypeVar("_T")
+
+
+def _in_thread(fn: Callable[[], _T], seconds: float, late: Callable[[], SweepError]) -> _T:
+    """``fn()`` in a daemon thread, waited for at most ``seconds``; ``late()`` is raised after that
+    (the thread is left to finish on its own): no call into Dask blocks the command for longer."""
+    box: dict[str, Any] = {}
+
+    def target() -> None:
+        try:
+            box["value"] = fn()
+        except BaseException as exc:  # noqa: BLE001 - re-raised in the caller's thread
+            box["error"] = exc
+
+    thread = threading.Thread(target=target, name="mpc-push-dask-connect", daemon=True)
+    thread.start()
+    thread.join(seconds)
+    if thread.is_alive():
+        raise late()
+    if "error" in box:
+        raise box["error"]
+    return box["value"]
+
+
+async def _identity(address: str, timeout: float) -> Any:
+    """Dask's handshake and an ``identity`` call to ``address``; the reply (any object)."""
+    from distributed.comm import connect
+    from distributed.security import Security
+
+    args = Security().get_connection_args("client")
+    comm = await connect(address, timeout=timeout, **args)
     try:
-        from distributed import Client
+        await comm.write({"op": "identity", "reply": True})
+        return await comm.read()
+    finally:
+        comm.abort()
+
+
+def probe_scheduler(address: str, timeout: float | None = None) -> None:
+    """Check that a Dask scheduler answers at ``address`` within ``timeout`` seconds (default
+    :func:`scheduler_timeout`); one :class:`SweepError` line otherwise.
+
+    Dask's own client waits without a bound for the handshake of a server that
+    accepts the connection and never answers; this probe bounds the whole
+    exchange (connect, handshake, an ``identity`` call) and tells apart: nothing
+    listening or reachable, a server that accepts and stays silent, a server
+    that answers something else (an HTTP server such as the dashboard's port),
+    and a Dask process that is not a scheduler (a worker).
+    """
+    check_scheduler_address(address)
+    timeout = scheduler_timeout() if timeout is None else timeout
+    try:
+        import distributed  # noqa: F401
+        from distributed.comm.core import FatalCommClosedError
     except ImportError:
         raise SweepError(f"--scheduler needs the 'dask' extra: {install_hint('dask')}") from None
+
+    def run() -> Any:
+        return asyncio.run(asyncio.wait_for(_identity(address, timeout), timeout))
+
+    def silent() -> SweepError:
+        return SweepError(
+            f"the Dask scheduler at {address!r} did not answer within {timeout:g} s: something accepts "
+            f"connections there but does not speak Dask's protocol, or the scheduler is stuck "
+            f"({SCHEDULER_TIMEOUT_ENV} sets the wait)"
+        )
+
+    try:
+        reply = _in_thread(run, timeout + 2.0, silent)
+    except (TimeoutError, asyncio.TimeoutError):
+        raise silent() from None
+    except FatalCommClosedError as exc:  # e.g. TLS configuration
+        raise SweepError(f"cannot connect to the Dask scheduler at {address!r}: {exc}") from None
+    except OSError as exc:
+        if type(exc) is OSError:  # Dask's "Timed out trying to connect": nothing reachable listens
+            reason = str(exc) or type(exc).__name__
+            raise SweepError(
+                f"cannot connect to the Dask scheduler at {address!r} (timeout {timeout:g} s): {reason}"
+            ) from None
+        raise _not_dask(address) from None  # connected, then the peer closed or reset
+    except Exception:  # noqa: BLE001 - its answer did not decode as Dask's protocol
+        raise _not_dask(address) from None
+    kind = reply.get("type") if isinstance(reply, dict) else None
+    if kind != "Scheduler":
+        if isinstance(kind, str):
+            raise SweepError(
+                f"{address!r} is a Dask {kind}, not a scheduler: give the scheduler's address "
+                "(dask scheduler prints it, port 8786 by default)"
+            )
+        raise _not_dask(address)
+
+
+def _not_dask(address: str) -> SweepError:
+    return SweepError(
+        f"{address!r} is not a Dask scheduler: it answered, but not in Dask's protocol "
+        "(an HTTP server, e.g. the dashboard's port 8787? the scheduler listens on 8786 by default)"
+    )
+
+
+def _connect(address: str, timeout: float | None = None) -> Any:
+    """A Dask client connected to ``address`` within ``timeout`` s; one SweepError otherwise."""
+    timeout = scheduler_timeout() if timeout is None else timeout
+    probe_scheduler(address, timeout)
+    from distributed import Client
 
     class _Client(Client):
         """A client that was never connected has nothing to close: its ``__del__``
@@ -379,8 +534,18 @@ def _connect(address: str, timeout: float = DASK_CONNECT_TIMEOUT) -> Any:
             if getattr(self, "status", None) == "running":
                 super().__del__()
 
+    def late() -> SweepError:
+        return SweepError(
+            f"the Dask scheduler at {address!r} answered a probe but its client connection did not "
+            f"complete within {timeout:g} s ({SCHEDULER_TIMEOUT_ENV} sets the wait)"
+        )
+
     try:
-        return _Client(address, timeout=timeout, set_as_default=False)
+        return _in_thread(
+            lambda: _Client(address, timeout=timeout, set_as_default=False), timeout + 2.0, late
+        )
+    except SweepError:
+        raise
     except Exception as exc:  # noqa: BLE001 - OSError, TimeoutError, TLS configuration, ...
         reason = str(exc) or type(exc).__name__
         raise SweepError(
@@ -388,14 +553,15 @@ def _connect(address: str, timeout: float = DASK_CONNECT_TIMEOUT) -> Any:
         ) from None
 
 
-def check_scheduler(address: str, timeout: float = DASK_CONNECT_TIMEOUT) -> None:
+def check_scheduler(address: str, timeout: float | None = None) -> None:
     """Reach the Dask scheduler at ``address`` once (then disconnect), before anything is written.
 
     Raises
     ------
     SweepError
         The address is malformed (:func:`check_scheduler_address`), Dask is not
-        installed, or no scheduler answered within ``timeout`` seconds.
+        installed, or no scheduler answered within ``timeout`` seconds (default
+        :func:`scheduler_timeout`): see :func:`probe_scheduler`.
     """
     _connect(address, timeout).close()
 
@@ -415,7 +581,7 @@ def run_dask(
     workers that join later are used); each task is retried
     :data:`DASK_RETRIES` times.  ``notify`` receives the dashboard's address
     when the scheduler serves one.  A scheduler that does not answer within
-    :data:`DASK_CONNECT_TIMEOUT` seconds is a :class:`SweepError`.
+    :func:`scheduler_timeout` seconds is a :class:`SweepError`.
     """
     client = _connect(address)
     from distributed import as_completed as dask_as_completed
