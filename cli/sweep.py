@@ -34,8 +34,9 @@ from mpc_push_cli.common import EXIT_SIGINT, EXIT_SIGTERM, UserError, check_out,
     metavar="ADDRESS",
     default=None,
     help="Run on the Dask distributed scheduler at ADDRESS ([scheme://]host:port, e.g. "
-    "tcp://host:8786) instead of local processes; it must answer within 10 s, before anything "
-    "is written; needs mpc-push[dask] here and on the workers.",
+    "tcp://host:8786) instead of local processes; it must answer as a Dask scheduler within 10 s "
+    "(MPC_PUSH_SCHEDULER_TIMEOUT), before anything is written; needs mpc-push[dask] here and on "
+    "the workers.",
 )
 @click.option(
     "--max-in-flight",
@@ -77,8 +78,8 @@ def _sweep(
     )
     from rich.table import Table
 
-    from mpc_push.experiments.executors import DASK_CONNECT_TIMEOUT, check_scheduler, check_scheduler_address
-    from mpc_push.experiments.sweep import default_workers, load_sweep, run_sweep
+    from mpc_push.experiments.executors import check_scheduler, check_scheduler_address
+    from mpc_push.experiments.sweep import check_sweep_folder, default_workers, load_sweep, run_sweep
     from mpc_push.reporting.sweep import write_sweep_report
 
     if workers is not None and scheduler is not None:
@@ -87,8 +88,9 @@ def _sweep(
         check_scheduler_address(scheduler)  # the form first: no file is read or written for a typo
     spec = load_sweep(file)
     check_out(out)  # before anything runs or is written
+    check_sweep_folder(spec, out, force=force)  # symlinks, another sweep, another definition
     if scheduler is not None:
-        check_scheduler(scheduler, DASK_CONNECT_TIMEOUT)
+        check_scheduler(scheduler)
     where = f"Dask scheduler {scheduler}" if scheduler else f"{workers or default_workers()} local worker(s)"
     console = Console(stderr=True)
     console.print(
@@ -147,6 +149,7 @@ def _sweep(
         f"{outcome.executed} run(s) executed, {outcome.cached} reused from "
         f"{outcome.store}; "
         f"{outcome.errors} with an error"
+        + (f"; {outcome.retried} retried after their worker process died" if outcome.retried else "")
     )
     table = Table(title=f"{spec.name}: success ({outcome.runs.rule.short})")
     table.add_column("controller")

@@ -23,21 +23,31 @@ from the store in run order: ``runs.csv`` row by row, the report from a
 memory grows by about a hundred bytes per run.  Success is the sweep file's
 rule (:class:`SuccessRule`).  The names
 of the executors module are importable from here too.
+
+One sweep at a time writes a sweep folder: :func:`run_sweep` holds an
+exclusive lock (``flock`` on ``OUT/<name>/.sweep.lock``, released when the
+process ends, however it ends) and a second sweep into the folder stops with
+one line before any work.  Nothing is written through a symlink: a symlink at
+any name the sweep writes in its folder (:data:`SWEEP_OUTPUTS`) is refused
+before any work.
 """
 
 from __future__ import annotations
 
 import csv
 import datetime as _dt
+import errno
 import io
 import json
 import math
 import os
+import secrets
 import time
 from array import array
 from collections import Counter
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from concurrent.futures import Executor
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -55,6 +65,7 @@ from mpc_push.experiments.executors import (
     default_workers,
     execute_run,
     local_pool,
+    probe_scheduler,
     run_dask,
     run_local,
     run_on_executor,
@@ -70,7 +81,7 @@ from mpc_push.experiments.outputs import (
     typed_command,
     write_text_atomic,
 )
-from mpc_push.experiments.store import STORE_FILE, RunRecord, RunStore
+from mpc_push.experiments.store import STORE_COMPANIONS, STORE_FILE, RunRecord, RunStore, refuse_symlink
 from mpc_push.experiments.sweep_definition import (
     MAX_RUNS,
     Axis,
@@ -94,6 +105,9 @@ __all__ = [
     "SweepError",
     "SweepOutcome",
     "SweepRun",
+    "SWEEP_LOCK",
+    "SWEEP_OUTPUTS",
+    "check_sweep_folder",
     "csv_cell",
     "default_workers",
     "execute_run",
@@ -311,6 +325,8 @@ class SweepOutcome:
     compact arrays; iterating reads the rows back from the store).
     ``stale`` of the ``executed`` runs were stored but computed by other code
     (:mod:`mpc_push.experiments.identity`); ``store`` is the run store's file.
+    ``retried`` runs were submitted again because their local worker process
+    died (each is among ``executed``, or among ``lost`` if it died again).
     """
 
     folder: Path
@@ -321,6 +337,7 @@ class SweepOutcome:
     report_files: list[Path]
     stale: int = 0
     store: Path | None = None
+    retried: int = 0
 
     @property
     def errors(self) -> int:
@@ -361,6 +378,106 @@ def _check_folder(folder: Path, sweep: Sweep, force: bool) -> None:
         raise OutputError(
             f"{folder} exists and is not a sweep folder (no sweep.json); choose another --out or use --force"
         )
+
+
+SWEEP_LOCK = ".sweep.lock"
+"""The lock file in ``OUT/<name>/`` a running sweep holds (``flock``; it holds the pid)."""
+
+SWEEP_OUTPUTS = (
+    "sweep.json",
+    "runs.csv",
+    "summary.csv",
+    "report.md",
+    "report.html",
+    "figures",
+    STORE_FILE,
+    *(STORE_FILE + s for s in STORE_COMPANIONS),
+    SWEEP_LOCK,
+)
+"""Every name a sweep writes in ``OUT/<name>/``: none may be a symlink."""
+
+
+def check_sweep_folder(sweep: Sweep, out_root: Path, *, force: bool = False) -> Path:
+    """Check, before any work and writing nothing, that ``sweep`` may write ``out_root/<name>/``;
+    return the folder.
+
+    Refused (OutputError, one line): a symlink at any of :data:`SWEEP_OUTPUTS`;
+    a folder another sweep holds (its :data:`SWEEP_LOCK`); a folder of a
+    different definition (without ``force``) or that is no sweep folder.
+    :func:`run_sweep` checks the same again under the folder's lock.
+    """
+    folder = inside(Path(out_root), sweep.name)
+    _refuse_symlinks(folder)
+    try:
+        _check_folder(folder, sweep, force)
+    except OutputError:
+        _refuse_if_in_use(folder)  # a sweep that is writing the folder explains its state
+        raise
+    _refuse_if_in_use(folder)
+    return folder
+
+
+def _refuse_symlinks(folder: Path) -> None:
+    """One line (OutputError) if any of :data:`SWEEP_OUTPUTS` in ``folder`` is a symlink."""
+    for name in SWEEP_OUTPUTS:
+        refuse_symlink(folder / name)
+
+
+def _in_use(folder: Path, holder: str) -> OutputError:
+    return OutputError(
+        f"{folder} is in use by another mpc-push sweep (pid {holder or 'unknown'}); wait for it to "
+        "finish (then rerun to reuse its runs), or choose another --out"
+    )
+
+
+def _refuse_if_in_use(folder: Path) -> None:
+    """OutputError if another process holds ``folder``'s :data:`SWEEP_LOCK` (nothing is created)."""
+    try:
+        import fcntl
+    except ImportError:  # pragma: no cover - not POSIX
+        return
+    try:
+        fd = os.open(folder / SWEEP_LOCK, os.O_RDONLY | getattr(os, "O_NOFOLLOW", 0) | os.O_CLOEXEC)
+    except OSError:  # no lock file (or no folder): nobody holds it
+        return
+    try:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            raise _in_use(folder, os.pread(fd, 32, 0).decode(errors="replace").strip()) from None
+    finally:
+        os.close(fd)
+
+
+@contextmanager
+def _sweep_lock(folder: Path) -> Iterator[None]:
+    """Hold ``folder``'s :data:`SWEEP_LOCK` (exclusive, not waited for) while the sweep runs.
+
+    Raises OutputError naming the holder's pid when another sweep holds it.
+    The kernel releases the lock when this process ends, however it ends.
+    """
+    try:
+        import fcntl
+    except ImportError:  # pragma: no cover - not POSIX: no lock
+        yield
+        return
+    path = folder / SWEEP_LOCK
+    try:
+        fd = os.open(path, os.O_RDWR | os.O_CREAT | getattr(os, "O_NOFOLLOW", 0) | os.O_CLOEXEC, 0o666)
+    except OSError as exc:
+        if exc.errno == errno.ELOOP:
+            refuse_symlink(path)
+        raise WriteError(path, exc) from None
+    try:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            raise _in_use(folder, os.pread(fd, 32, 0).decode(errors="replace").strip()) from None
+        os.ftruncate(fd, 0)
+        os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)
+        yield
+    finally:
+        os.close(fd)  # releases the lock
 
 
 BATCH_RUNS = 256
@@ -513,31 +630,85 @@ def run_sweep(
         raise SweepError("give one of workers, scheduler and executor")
     if workers is not None and workers < 1:
         raise SweepError(f"workers must be >= 1, got {workers}")
-    folder = inside(Path(out_root), sweep.name)
-    _check_folder(folder, sweep, force)
-    folder.mkdir(parents=True, exist_ok=True)
+    folder = check_sweep_folder(sweep, Path(out_root), force=force)
+    if scheduler is not None:
+        probe_scheduler(scheduler)  # before anything is written
     say = notify or (lambda line: None)
+    made = not folder.exists()
+    folder.mkdir(parents=True, exist_ok=True)
+    with _sweep_lock(folder):
+        try:
+            return _run_locked(
+                sweep,
+                folder,
+                force=force,
+                say=say,
+                workers=workers,
+                scheduler=scheduler,
+                executor=executor,
+                progress=progress,
+                summary=summary,
+                report=report,
+                max_in_flight=max_in_flight,
+                notify=notify,
+            )
+        except BaseException:
+            if made:  # a sweep stopped before it wrote anything leaves no folder behind
+                _remove_if_only_lock(folder)
+            raise
+
+
+def _remove_if_only_lock(folder: Path) -> None:
+    """Remove ``folder`` if it holds nothing but the lock (called with the lock held)."""
+    try:
+        names = {e.name for e in os.scandir(folder)}
+        if names <= {SWEEP_LOCK}:
+            for name in names:
+                os.unlink(folder / name)
+            os.rmdir(folder)
+    except OSError:
+        pass
+
+
+def _run_locked(
+    sweep: Sweep,
+    folder: Path,
+    *,
+    force: bool,
+    say: Notify,
+    workers: int | None,
+    scheduler: str | None,
+    executor: Executor | None,
+    progress: ProgressCallback | None,
+    summary: bool,
+    report: SweepReporter | None,
+    max_in_flight: int | None,
+    notify: Notify | None,
+) -> SweepOutcome:
+    """:func:`run_sweep` once the folder's lock is held: checks again, then stores and summarises."""
+    _check_folder(folder, sweep, force)  # again under the lock: another sweep may have just written it
+    _refuse_symlinks(folder)
     identity = code_identity()
     code_id, commit = identity.code_id, git_commit()
-    write_text_atomic(
-        folder / "sweep.json",
-        dumps_json(
-            {
-                **sweep.definition(),
-                "git_commit": commit,
-                "code": identity.as_dict(),
-                "versions": package_versions(),
-                "command": typed_command(),
-            }
-        ),
-    )
-    if _legacy_runs(folder):
-        say(
-            f"{folder / 'runs'} holds JSON run files of an earlier mpc-push: not read "
-            "(they record no code identity); delete the folder"
+    with RunStore(folder / STORE_FILE, notify=say) as store:
+        store.register_code(identity.as_dict(), {"versions": package_versions()})  # waits if locked
+        write_text_atomic(
+            folder / "sweep.json",
+            dumps_json(
+                {
+                    **sweep.definition(),
+                    "git_commit": commit,
+                    "code": identity.as_dict(),
+                    "versions": package_versions(),
+                    "command": typed_command(),
+                }
+            ),
         )
-    with RunStore(folder / STORE_FILE) as store:
-        store.register_code(identity.as_dict(), {"versions": package_versions()})
+        if _legacy_runs(folder):
+            say(
+                f"{folder / 'runs'} holds JSON run files of an earlier mpc-push: not read "
+                "(they record no code identity); delete the folder"
+            )
         todo, cached, stale, missing = _plan(sweep, store, code_id)
         if cached or stale:
             say(_resume_line(cached, stale, missing, identity.describe()))
@@ -545,13 +716,14 @@ def run_sweep(
         if progress is not None:
             progress(cached, total)
 
-        executed = lost = 0
+        executed = lost = retried = 0
         lost_runs: dict[str, dict[str, Any]] = {}
         if todo:
             stream, where = _stream(todo, workers, scheduler, executor, code_id, max_in_flight, notify)
             batcher = _Batcher(store, store.scenario_dictionary(todo[0].scenario_yaml))
             try:
                 for spec, outcome in stream:
+                    retried += outcome.pop("retried", 0) > 0
                     if outcome.pop("lost", False):
                         lost += 1
                         lost_runs[spec.run_id] = outcome
@@ -574,7 +746,15 @@ def run_sweep(
         if report is not None:
             files += report(folder, sweep, table, sorted(table.commits))
     return SweepOutcome(
-        folder, table, executed, cached, lost, files, stale=sum(stale.values()), store=folder / STORE_FILE
+        folder,
+        table,
+        executed,
+        cached,
+        lost,
+        files,
+        stale=sum(stale.values()),
+        store=folder / STORE_FILE,
+        retried=retried,
     )
 
 
@@ -669,9 +849,12 @@ def runs_csv(sweep: Sweep, rows: Sequence[SweepRun]) -> str:
 def write_runs_csv(path: Path, sweep: Sweep, table: RunTable) -> None:
     """:func:`runs_csv` of ``table``, streamed from the store into ``path`` (via a temporary
     file and a rename): memory does not grow with the number of runs."""
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    tmp = path.with_name(f".{path.name}.{os.getpid()}-{secrets.token_hex(4)}.tmp")
+    try:  # a new file (O_EXCL: never one planted there, nor through a symlink); the umask applies
+        fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL | os.O_CLOEXEC, 0o666)
+    except OSError as exc:
+        raise WriteError(path, exc) from None
     try:
-        fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o666)  # the umask applies
         with os.fdopen(fd, "w", encoding="utf-8", newline="\n") as fh:
             csv.writer(fh, lineterminator="\n").writerows(_csv_rows(sweep, table, sorted(table.metric_names)))
         os.replace(tmp, path)
