@@ -310,7 +310,7 @@ class FigurePool:
 
 
 #: Blocked while the zygote starts (:class:`_ForkedWorkers`).
-_STOP_SIGNALS = {signal.SIGINT, signal.SIGTERM}
+_STOP_SIGNALS = {signal.SIGINT, signal.SIGTERM, signal.SIGHUP}
 
 
 class _JobFailed(Exception):
