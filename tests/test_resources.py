@@ -358,3 +358,26 @@ def test_a_full_temporary_folder_is_one_line_naming_it_and_nothing_is_written(
         f"{tmp_path} (the run's temporary log): No space left on device"
     )
     assert not out.exists()
+
+
+@pytest.mark.parametrize(("horizons", "budget"), [((5, 9, 13), 100), ((25, 6, 6, 22), 181), ((7,) * 6, 99)])
+def test_controllers_kept_from_the_check_fit_one_largest_qp(monkeypatch, horizons, budget) -> None:
+    """Memory does not grow with the number of controllers: the check keeps at most one QP's worth."""
+    import yaml
+
+    monkeypatch.setenv(ENVIRONMENT["max_qp_variables"], str(budget))
+    tree = yaml.safe_load((ROOT / "configs" / "paper_nominal.yaml").read_text())
+    mpc = tree["controllers"]["mpc"]
+    tree["controllers"] = {f"m{i}": {**mpc, "horizon": h} for i, h in enumerate(horizons)}
+    tree["duration"] = 0.01
+    sc = parse_scenario(yaml.safe_dump(tree), "many.yaml")
+    kept = runner.check_buildable(sc, list(sc.controllers))
+    assert sum(qp_variables(horizons[int(n[1:])]) for n in kept) <= budget
+    held = 0  # greedy in order: a controller is dropped only when it does not fit next to the kept ones
+    for i, h in enumerate(horizons):
+        fits = held + qp_variables(h) <= budget
+        assert (f"m{i}" in kept) == fits
+        held += qp_variables(h) if fits else 0
+    assert len(kept) < len(horizons)  # the case really drops some
+    for name in sc.controllers:  # the dropped ones are built again for their run
+        assert runner.run_controller(sc, name, kept.pop(name, None)).log.failure is None

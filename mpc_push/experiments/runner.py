@@ -13,6 +13,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from mpc_push.config.limits import Limits, qp_variables
 from mpc_push.config.scenario import Scenario
 from mpc_push.controllers.base import Controller
 from mpc_push.controllers.registry import controller_class
@@ -147,10 +148,29 @@ def check_buildable(scenario: Scenario, names: Sequence[str]) -> dict[str, Contr
     refuses): found here, that is one error before anything is simulated or
     written, instead of after the other controllers' runs.  The controllers
     are not used yet (``simulate`` resets them), so :func:`run_controller`
-    takes them instead of building each twice.
+    takes them instead of building each twice; so that memory does not grow
+    with the number of controllers, only as many are kept as one QP of the
+    largest allowed size holds (``MPC_PUSH_MAX_QP_VARIABLES``, counted in QP
+    variables); the others are built again for their run.
     """
     build_plant(scenario)
-    return {name: build_controller(scenario, name) for name in names}
+    budget = Limits.from_env().max_qp_variables  # what one largest allowed MPC holds
+    kept: dict[str, Controller] = {}
+    held = 0
+    for name in names:
+        ctrl = build_controller(scenario, name)
+        size = _qp_size(scenario, name)
+        if held + size <= budget:  # kept for its run; a larger one is built again then
+            kept[name] = ctrl
+            held += size
+        del ctrl
+    return kept
+
+
+def _qp_size(scenario: Scenario, name: str) -> int:
+    """Variables of the QP controller ``name`` solves per step (0 for a controller without one)."""
+    horizon = getattr(scenario.controllers[name], "horizon", None)
+    return qp_variables(int(horizon)) if isinstance(horizon, int) else 0
 
 
 def run_controller(scenario: Scenario, name: str, controller: Controller | None = None) -> RunResult:
