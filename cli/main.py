@@ -240,7 +240,7 @@ def _compare(
     failed_names: list[str] = []  # scenarios in which no controller finished
     for i, (f, sc) in enumerate(scenarios, 1):
         names = wanted or list(sc.controllers)
-        t0 = time.perf_counter()
+        t0, started = time.perf_counter(), time.time()
         results = []
         note = _short_run_note(sc)
         if note:
@@ -258,7 +258,12 @@ def _compare(
         sim_wall = time.perf_counter() - t0
         click.echo(f"[file {i}/{len(scenarios)}] {sc.name}: writing report", err=True)
         path, cmp = write_comparison(
-            results, out, figures, {"scenario_file": str(f), "overrides": list(overrides)}
+            results,
+            out,
+            figures,
+            {"scenario_file": str(f), "overrides": list(overrides)},
+            started=started,
+            notify=lambda line: click.echo(f"note: {line}", err=True),
         )
         if animate:
             from mpc_push.reporting.animation import animate_columns

@@ -141,3 +141,50 @@ for v in range(1, 10**6):
     write_version(target, 7)
     assert (target / "a.txt").read_text() == "7\n"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["run"]
+
+
+def test_before_swap_runs_under_the_lock_a_child_writer_takes(tmp_path: Path) -> None:
+    """What compare reads of its folder (to carry it over) cannot change before its swap."""
+    import fcntl
+
+    target = tmp_path / "scenario"
+    write_version(target, 0)
+    seen = []
+
+    def hook(tmp: Path) -> None:
+        for folder in (target, tmp_path):  # a child's writer locks ``target``; a sibling's, the parent
+            fd = os.open(folder, os.O_RDONLY)
+            try:
+                with pytest.raises(BlockingIOError):
+                    fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            finally:
+                os.close(fd)
+        seen.append(sorted(p.name for p in tmp.iterdir()))
+
+    with atomic_dir(target, hook) as tmp:
+        write_text_atomic(tmp / "a.txt", "1\n")
+    assert seen == [["a.txt"]]
+    assert (target / "a.txt").read_text() == "1\n"
+
+
+@pytest.mark.slow
+def test_compare_keeps_a_run_written_while_it_ran_and_names_one_it_replaces(tmp_path: Path) -> None:
+    import time as _time
+
+    from mpc_push.config.scenario import load_scenario
+    from mpc_push.experiments.runner import run_controller, write_run
+    from mpc_push.reporting.compare import write_comparison
+
+    root = Path(__file__).resolve().parents[1]
+    sc = load_scenario(root / "configs" / "paper_nominal.yaml", ["duration=0.07"])
+    started = _time.time()
+    ours = [run_controller(sc, name) for name in ("paper-desired", "mpc")]  # the comparison's runs
+    other = load_scenario(root / "configs" / "paper_nominal.yaml", ["duration=0.05", "seed=9"])
+    _time.sleep(0.01)
+    write_run(run_controller(other, "paper-actual"), tmp_path)  # another command, meanwhile
+    write_run(run_controller(other, "mpc"), tmp_path)
+    notes: list[str] = []
+    folder, _ = write_comparison(ours, tmp_path, started=started, notify=notes.append)
+    assert "seed: 9" in (folder / "paper-actual" / "scenario.yaml").read_text()  # kept, not lost
+    assert "seed: 9" not in (folder / "mpc" / "scenario.yaml").read_text()  # compare's own run
+    assert len(notes) == 1 and str(folder / "mpc") in notes[0]

@@ -28,7 +28,7 @@ import shutil
 import subprocess
 import sys
 import tempfile
-from collections.abc import Iterable, Iterator, Mapping, Sequence
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from contextlib import contextmanager
 from importlib import metadata
 from pathlib import Path
@@ -203,7 +203,7 @@ def check_targets(root: Path, scenario: str, controllers: Sequence[str]) -> None
 
 
 @contextmanager
-def atomic_dir(target: Path) -> Iterator[Path]:
+def atomic_dir(target: Path, before_swap: Callable[[Path], None] | None = None) -> Iterator[Path]:
     """Yield a temporary folder; on success it replaces ``target`` whole, with no window.
 
     * The new folder is assembled in a hidden sibling ``.<name>.tmp-<pid>-*``.
@@ -218,6 +218,13 @@ def atomic_dir(target: Path) -> Iterator[Path]:
       neither fails.
     * Hidden ``.tmp-``/``.old-`` siblings left by interrupted writers (their
       process is gone) are removed at the next swap.
+
+    * ``before_swap(tmp)``, if given, runs just before the swap with the
+      parent's lock held and ``target``'s own lock too (the lock a writer of
+      ``target/<child>`` takes): what it reads of ``target`` (``compare``
+      carries over the folders of other commands) cannot change until the
+      swap, so a child folder written meanwhile is either carried over or
+      written after the swap, never lost.
 
     On an exception the temporary folder is removed and ``target`` is left as
     it was; an ``OSError`` of the writes (a full disk) becomes a
@@ -240,9 +247,11 @@ def atomic_dir(target: Path) -> Iterator[Path]:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
     try:
-        with _locked(target.parent):
+        with _locked(target.parent), _locked_if_folder(target if before_swap is not None else None):
             if target.is_symlink():
                 raise OutputError(f"{target} is a symlink; refusing to replace it")
+            if before_swap is not None:
+                before_swap(tmp)
             _chmod_public(tmp, 0o777)
             if not target.exists():
                 os.replace(tmp, target)
@@ -285,6 +294,16 @@ def _locked(folder: Path) -> Iterator[None]:
         yield
     finally:
         os.close(fd)  # releases the lock
+
+
+@contextmanager
+def _locked_if_folder(folder: Path | None) -> Iterator[None]:
+    """:func:`_locked` on ``folder`` if it is an existing folder (not a symlink); else nothing."""
+    if folder is None or folder.is_symlink() or not folder.is_dir():
+        yield
+        return
+    with _locked(folder):
+        yield
 
 
 _RENAME_EXCHANGE = 2  # linux/fs.h

@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import math
 import os
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -52,7 +52,7 @@ from mpc_push.reporting.compare_figures import (
     FigurePool,
     curves_of,
 )
-from mpc_push.reporting.layout import WRITTEN_KEY, carry_over, write_controller_folders
+from mpc_push.reporting.layout import WRITTEN_KEY, carry_over, replaced_since, write_controller_folders
 from mpc_push.reporting.markdown import code, escape, fmt, image, metric_text, render_html, round_off, table
 
 __all__ = [
@@ -524,6 +524,9 @@ def write_comparison(
     out_root: Path,
     figures: FigurePool | None = None,
     run_manifest: dict[str, Any] | None = None,
+    *,
+    started: float | None = None,
+    notify: Callable[[str], None] | None = None,
 ) -> tuple[Path, Comparison]:
     """Write ``out_root/<scenario>/`` (report.md, report.html, metrics.csv, PNG + SVG figures) atomically.
 
@@ -534,6 +537,13 @@ def write_comparison(
     holds that compare did not write is kept (:mod:`mpc_push.reporting.layout`).
     A figure that cannot be rendered raises :class:`FigureError` naming it and
     ``out_root/<scenario>/``, which is then left as it was.
+
+    What is carried over is read under the lock a ``run`` of this scenario takes
+    for its swap, so a controller folder another command writes meanwhile is
+    kept, or is written after this one. ``started`` (a ``time.time()``): when
+    the comparison's runs began; a folder of one of its controllers that
+    another command wrote since then is replaced by this comparison's run, and
+    ``notify`` is told so, naming it (last to finish wins, and says so).
     """
     results = list(results)
     sc = results[0].scenario
@@ -542,7 +552,18 @@ def write_comparison(
     pool.submit_overlay(results)  # renders while the per-run figures finish
     cmp = Comparison(sc.name, results, {r.controller: augment_metrics(r) for r in results})
     commit = git_commit()
-    with atomic_dir(target) as tmp:
+    ours = [r.controller for r in results]
+
+    def swap_in(tmp: Path) -> None:  # under the locks of the swap
+        carry_over(target, tmp)
+        if started is not None and notify is not None:
+            for name in replaced_since(target, ours, started):
+                notify(
+                    f"{target / name} was written by another command while this compare ran; "
+                    "it now holds this comparison's run"
+                )
+
+    with atomic_dir(target, swap_in) as tmp:
         # what needs no figure first, while the figure workers render
         write_text_atomic(tmp / "metrics.csv", tidy_csv(cmp))
         write_text_atomic(tmp / "scenario.yaml", sc.to_yaml())
@@ -569,5 +590,4 @@ def write_comparison(
                 manifest(sc.seed, {"controllers": [r.controller for r in results], WRITTEN_KEY: written})
             ),
         )
-        carry_over(target, tmp)
     return target, cmp

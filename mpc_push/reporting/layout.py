@@ -84,3 +84,15 @@ def carry_over(target: Path, new: Path) -> list[str]:
             shutil.copy2(entry, new / name)
         kept.append(name)
     return kept
+
+
+def replaced_since(target: Path, controllers: Sequence[str], since: float) -> list[str]:
+    """The controller folders of ``target`` written (their manifest) after ``since`` (``time.time()``)."""
+    out = []
+    for name in controllers:
+        try:
+            if os.stat(target / name / "manifest.json").st_mtime > since:
+                out.append(name)
+        except OSError:
+            continue
+    return out
