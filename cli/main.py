@@ -6,6 +6,7 @@ as one message (file, line, key) with exit code 2, never as a traceback.
 
 from __future__ import annotations
 
+import math
 import sys
 import time
 from collections.abc import Sequence
@@ -16,7 +17,7 @@ import click
 from mpc_push_cli.common import UserError, check_out, check_out_file, user_errors
 from mpc_push_cli.sweep import sweep
 
-from mpc_push.errors import MpcPushError
+from mpc_push.errors import ConfigError, MpcPushError
 from mpc_push.metrics.registry import RUN_SUMMARY, spec
 
 if TYPE_CHECKING:
@@ -75,6 +76,8 @@ def validate(files: Sequence[Path], overrides: Sequence[str]) -> None:
 
             try:  # the rule run and compare apply: every controller accepts its model
                 check_buildable(sc, list(sc.controllers))
+            except ConfigError:
+                raise  # names the file, the line and the key already
             except MpcPushError as exc:
                 raise MpcPushError(f"{path}: {exc}") from None
         except MpcPushError as exc:
@@ -359,6 +362,34 @@ run_dir_argument = click.argument(
 )
 
 
+class Bounded(click.FloatRange):
+    """click's FloatRange (its bounds in --help), refused in one line like every other bad input.
+
+    A value outside the range (or not a number) is a :class:`UserError` (``Error: --fps: ...``,
+    exit 2) instead of click's usage block of four lines.
+    """
+
+    def convert(self, value: Any, param: click.Parameter | None, ctx: click.Context | None) -> Any:
+        name = "/".join(param.opts) if param is not None and param.opts else "value"
+        try:
+            number = float(value)
+        except (TypeError, ValueError):
+            raise UserError(f"{name}: expected a number, got {str(value)[:80]!r}") from None
+        if math.isnan(number):
+            raise UserError(f"{name}: expected a number, got {value!r}")
+        try:
+            return super().convert(number, param, ctx)
+        except click.BadParameter as exc:
+            raise UserError(f"{name}: {exc.message}") from None
+
+
+#: Frames per second of an animation.  A GIF stores each frame's delay in whole hundredths of a
+#: second (at most 655.35 s): 100 fps is its fastest, 0.01 fps (100 s a frame) well inside.
+FPS_RANGE = Bounded(min=0.01, max=100.0)
+#: Seconds of run per second of video: a microsecond per second (slow motion) to 1e6 s per second.
+SPEED_RANGE = Bounded(min=1e-6, max=1e6)
+
+
 @main.command()
 @run_dir_argument
 @click.option(
@@ -368,10 +399,16 @@ run_dir_argument = click.argument(
     default=None,
     help="Animation file, .gif or .mp4 (.mp4 needs ffmpeg on PATH). Default: RUN_DIR/animation.gif.",
 )
-@click.option("--fps", type=float, default=20.0, show_default=True, help="Frames per second of the video.")
+@click.option(
+    "--fps",
+    type=FPS_RANGE,
+    default=20.0,
+    show_default=True,
+    help="Frames per second of the video (a GIF's frame delay is in hundredths of a second).",
+)
 @click.option(
     "--speed",
-    type=float,
+    type=SPEED_RANGE,
     default=1.0,
     show_default=True,
     help="Seconds of run per second of video (0.2: five times slower than real time).",

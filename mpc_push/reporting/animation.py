@@ -100,12 +100,14 @@ def frame_indices(
         raise AnimationError(f"span {a:g}..{b:g} s is outside the run's {t0:g}..{t1:g} s")
     if b < a:
         raise AnimationError(f"--end {b:g} is before --start {a:g}")
-    n = int(math.floor((b - a) * fps / speed + 1e-9)) + 1
+    frames = (b - a) * fps / speed  # inf for --fps 1e308 or --speed 5e-324: no int of it
+    n: float = math.floor(frames + 1e-9) + 1 if math.isfinite(frames) else math.inf
     if n > MAX_FRAMES:
         raise AnimationError(
             f"{n} frames (span {b - a:g} s at --fps {fps:g} --speed {speed:g}) exceeds {MAX_FRAMES}; "
             "use a shorter span, a higher --speed or a lower --fps"
         )
+    n = int(n)
     times = a + np.arange(n) * (speed / fps)
     idx = np.clip(np.searchsorted(t, times + eps, side="right") - 1, 0, len(t) - 1)
     return Clip(idx.astype(np.int64), float(fps), float(speed), a, b)

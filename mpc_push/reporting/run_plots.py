@@ -15,6 +15,7 @@ import io
 import json
 import os
 import tempfile
+import warnings
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -78,9 +79,13 @@ def read_run(folder: Path) -> RunData:
     try:
         with path.open(encoding="utf-8") as fh:
             header = fh.readline().strip().split(",")
-            data = np.loadtxt(fh, delimiter=",", ndmin=2)
+            with warnings.catch_warnings():  # no rows: numpy warns, the check below says it in one line
+                warnings.simplefilter("ignore", UserWarning)
+                data = np.loadtxt(fh, delimiter=",", ndmin=2)
     except (OSError, ValueError) as exc:
         raise RunFolderError(f"{path}: not a readable trajectory ({exc})") from None
+    if header == [""]:
+        raise RunFolderError(f"{path}: empty (no header, no rows): not a trajectory a run wrote")
     missing = [c for c in REQUIRED_COLUMNS if c not in header]
     if missing:
         raise RunFolderError(f"{path}: missing column(s) {', '.join(missing)}")
