@@ -13,7 +13,18 @@ class MpcPushError(Exception):
 
 
 class ParameterError(MpcPushError, ValueError):
-    """A physical or controller parameter is out of range."""
+    """A physical or controller parameter is out of range.
+
+    ``key``, when the raiser knows it, is the key path of the setting at fault as a scenario
+    file spells it, relative to what was being built: a controller's settings
+    (``("weights",)``, ``("estimator", "identification", "bandwidth")``), or ``("model", ...)``
+    for the model the controller believes.  Building a scenario's controllers names that key
+    with the file and the line (:func:`mpc_push.config.scenario.located_build_error`).
+    """
+
+    def __init__(self, message: str, *, key: tuple[str | int, ...] | None = None) -> None:
+        super().__init__(message)
+        self.key = key
 
 
 class ConfigError(MpcPushError):

@@ -553,13 +553,26 @@ def test_no_message_line_quotes_a_huge_command_line_value(tmp_path: Path) -> Non
     assert max(len(line) for line in res.output.splitlines()) < 600
 
 
+#: MPC weights each within their range whose spread gives a QP the solvers refuse.
+SPREAD_WEIGHTS = "{position: 1.0e-12, velocity: 1.0e-12, acceleration: 1.0e-12, input: [1.0e12, 1.0e12]}"
+
+
 @pytest.mark.parametrize("command", ["validate", "run", "compare"])
 def test_a_model_a_controller_refuses_is_one_error_before_any_run(command: str, tmp_path: Path) -> None:
-    """mo = 1e308 validates as a number but the MPC's QP refuses it: exit 2, nothing written."""
-    args = [command, str(ROOT / "configs" / "paper_nominal.yaml"), "--set", "model.params.mo=1e308"]
+    """Weights that validate one by one but give an unsound QP: one line naming the weights
+    (not the model), exit 2, nothing written."""
+    args = [
+        command,
+        str(ROOT / "configs" / "paper_nominal.yaml"),
+        "--set",
+        f"controllers.mpc.weights={SPREAD_WEIGHTS}",
+    ]
     if command != "validate":
         args += ["--out", str(tmp_path / "out")]
     res = CliRunner().invoke(main, args)
     assert res.exit_code == 2, res.output
-    assert "mo=1e+308" in res.output and "Traceback" not in res.output
+    assert len(res.output.strip().splitlines()) == 1, res.output
+    assert "--set controllers.mpc.weights: the QP's P has non-finite or huge entries" in res.output
+    assert "default weights" in res.output and "check the model" not in res.output
+    assert "Traceback" not in res.output
     assert not (tmp_path / "out").exists()  # not even the paper controllers' runs

@@ -116,8 +116,8 @@ def test_rest_start_has_zero_contact_force() -> None:
 @pytest.mark.parametrize(
     ("kwargs", "match"),
     [
-        ({"m1": 0.0}, "m1: mass must be > 0"),
-        ({"mo": -1.0}, "mo: mass must be > 0"),
+        ({"m1": 0.0}, "m1: mass must be >= 1e-06"),
+        ({"mo": -1.0}, "mo: mass must be >= 1e-06"),
         ({"b2": -0.1}, "b2: must be >= 0"),
         ({"c1": float("nan")}, "c1: must be finite"),
         ({"m2": "1"}, "m2: expected a number"),

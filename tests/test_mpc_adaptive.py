@@ -136,15 +136,9 @@ def test_features_that_read_the_estimate_need_an_estimator() -> None:
             Settings(adaptive=AdaptiveSettings(robust=True)),
             EstimatorSettings(identification=IdentificationSettings(enabled=False)),
         )
-    with pytest.raises(ParameterError, match="mass_uncertainty"):
-        MpcController(
-            Params(),
-            sc.task_object(),
-            1e-3,
-            Settings(
-                constraints=MpcConstraints(mass_uncertainty=0.2), adaptive=AdaptiveSettings(robust=True)
-            ),
-        )
+    # a rule of the settings alone: refused where they are validated (a scenario names its key)
+    with pytest.raises(ValidationError, match="mass_uncertainty"):
+        Settings(constraints=MpcConstraints(mass_uncertainty=0.2), adaptive=AdaptiveSettings(robust=True))
 
 
 def test_the_cvxpy_controller_refuses_the_adaptive_block() -> None:

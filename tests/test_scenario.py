@@ -510,7 +510,8 @@ BAD = [
         "negative-mass",
         "mo: 1.0, b1",
         "mo: -1.0, b1",
-        rf"^x\.yaml:{L_PARAMS} plant\.params\.mo: Input should be greater than 0, got -1\.0$",
+        rf"^x\.yaml:{L_PARAMS} plant\.params\.mo: Input should be greater than or equal to 0\.000001, "
+        r"got -1\.0$",
     ),
     (
         "negative-damping",
@@ -522,7 +523,7 @@ BAD = [
         "model-mass-zero",
         "{mo: 1.2}",
         "{mo: 0}",
-        rf"^x\.yaml:{L_MODEL} model\.params\.mo: Input should be greater than 0",
+        rf"^x\.yaml:{L_MODEL} model\.params\.mo: Input should be greater than or equal to 0\.000001",
     ),
     (
         "zero-force",
@@ -778,7 +779,8 @@ def test_missing_key_names_the_parent_mapping_line() -> None:
     text = MINIMAL + "task:\n  trajectory: {type: min_jerk, duration: 0}\n"
     with pytest.raises(
         ConfigError,
-        match=r"^x\.yaml:6 task\.trajectory\.duration: Input should be greater than 0, got 0$",
+        match=r"^x\.yaml:6 task\.trajectory\.duration: Input should be greater than or equal to 0\.000001, "
+        r"got 0$",
     ):
         parse(text)
     with pytest.raises(ConfigError, match=r"^x\.yaml:4 controllers\.p\.type: required key is missing"):
@@ -1187,9 +1189,9 @@ def test_sections_are_the_value_objects_the_loop_uses() -> None:
 SAME_BAD_VALUE = [
     (
         "plant.params.mo=-1.0",
-        r"^--set plant\.params\.mo: Input should be greater than 0, got -1\.0$",
+        r"^--set plant\.params\.mo: Input should be greater than or equal to 0\.000001, got -1\.0$",
         lambda: Params(mo=-1.0),
-        r"^mo: mass must be > 0, got -1\.0$",
+        r"^mo: mass must be >= 1e-06, got -1\.0$",
     ),
     (
         "model.params.b2=-0.5",

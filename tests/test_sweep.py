@@ -147,7 +147,7 @@ BAD = [
         "axes:\n  - key: plant.params.mo\n    values: [1.0, -2.0]\n",
         "values: [1.0, -2.0]",
         "axes[0].values[1]",
-        "plant.params.mo: Input should be greater than 0",
+        "plant.params.mo: Input should be greater than or equal to 0.000001",
     ),
     (
         "axes:\n  - key: plant.params.mo\n    values: [1.0, 1.0]\n",

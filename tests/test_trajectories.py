@@ -44,7 +44,7 @@ def test_min_jerk_is_rest_to_rest() -> None:
 
 
 def test_bad_trajectory_settings() -> None:
-    with pytest.raises(ValidationError, match="greater than 0"):
+    with pytest.raises(ValidationError, match="greater than or equal to 0.000001"):
         MinJerkTrajectory(duration=0.0)
     with pytest.raises(ValidationError, match="Extra inputs"):
         SineTrajectory(amplitud=1.0)

@@ -146,7 +146,7 @@ def require_mapping(root: type[BaseModel], doc: Document) -> None:
 
 def validation_error(exc: ValidationError, doc: Document, root: type[BaseModel]) -> ConfigError:
     """One ConfigError for all of pydantic's errors, in line order; the first one leads."""
-    problems = [_problem(err, doc, root) for err in exc.errors()]
+    problems = [_problem(err, doc, root) for err in _own_errors(exc.errors())]
     problems.sort(key=lambda p: (p.source != doc.source, p.line if p.line is not None else math.inf))
     first, rest = problems[0], problems[1:]
     error = ConfigError(
@@ -157,6 +157,18 @@ def validation_error(exc: ValidationError, doc: Document, root: type[BaseModel])
     )
     error.problems = problems  # type: ignore[attr-defined]
     return error
+
+
+def _own_errors(errors: list[Any]) -> list[Any]:
+    """pydantic's errors without the echo of a bad item: a list whose item fails is also "too
+    short" once the item is dropped (``seeds: [1.5]`` is ``seeds[0]: expected an integer`` and
+    ``seeds: should have at least 1 item``); the item's error says it all."""
+    locs = [tuple(e["loc"]) for e in errors]
+    return [
+        e
+        for e, loc in zip(errors, locs, strict=True)
+        if not (e["type"] == "too_short" and any(o[: len(loc)] == loc and len(o) > len(loc) for o in locs))
+    ]
 
 
 _EXPECTED = {

@@ -27,6 +27,11 @@ which have at most 8000 control steps, 40,000 plant steps and a horizon of 20):
     (:class:`mpc_push.controllers.mpc.layout.DecisionLayout`): a horizon of
     at most 500.  Building the QP grows with ``N^2``.
 
+An estimator's model-trust monitor (``estimator.monitor``) counts against
+``MPC_PUSH_MAX_STEPS`` too: its set-up takes one matrix product per control
+step of its ``horizon``, and it keeps one residual per ``horizon`` of its
+``window`` (:mod:`mpc_push.estimation.monitor`).
+
 Each environment variable takes a positive integer; a bad one is a
 :class:`~mpc_push.errors.ConfigError` naming it.  Raise a limit for one
 command with e.g. ``MPC_PUSH_MAX_STEPS=5000000 mpc-push run long.yaml``.
@@ -46,7 +51,12 @@ from mpc_push.sim.log import COLUMNS
 if TYPE_CHECKING:
     from mpc_push.config.scenario import Scenario
 
-__all__ = ["ENVIRONMENT", "QP_VARIABLES_PER_STEP", "Limits", "check_limits", "qp_variables"]
+__all__ = ["ENVIRONMENT", "QP_VARIABLES_PER_STEP", "SEED_MAX", "Limits", "check_limits", "qp_variables"]
+
+SEED_MAX = 2**63 - 1
+"""Largest seed (a scenario's ``seed``, a sweep's ``seeds`` and ``seed``): a signed 64-bit
+integer, as a sweep's run table (``array('q')``, :mod:`mpc_push.experiments.sweep_definition`)
+and its SQLite store (:mod:`mpc_push.experiments.store`) hold it."""
 
 #: Decision variables of the MPC's QP per predicted step: 4 state errors, 2 input
 #: errors, 1 grip slack (``DecisionLayout.n = 7 N``; ``tests/test_resources.py`` checks it).
@@ -143,6 +153,7 @@ def check_limits(scenario: Scenario, limits: Limits | None = None) -> None:
             f"more than the limit of {lim.max_plant_steps} ({ENVIRONMENT['max_plant_steps']})",
         )
     for name, settings in scenario.controllers.items():
+        _check_monitor(name, getattr(settings, "estimator", None), dt, lim)
         horizon = getattr(settings, "horizon", None)
         if isinstance(horizon, int) and qp_variables(horizon) > lim.max_qp_variables:
             most = lim.max_qp_variables // QP_VARIABLES_PER_STEP
@@ -151,3 +162,25 @@ def check_limits(scenario: Scenario, limits: Limits | None = None) -> None:
                 f"{horizon} gives a QP of {qp_variables(horizon)} variables, more than the limit of "
                 f"{lim.max_qp_variables} (a horizon of at most {most}; {ENVIRONMENT['max_qp_variables']})",
             )
+
+
+def _check_monitor(name: str, estimator: object, dt: float, lim: Limits) -> None:
+    """The model-trust monitor's set-up (``horizon / dt`` steps), memory (``window / horizon`` residuals)."""
+    monitor = getattr(estimator, "monitor", None)
+    if monitor is None:
+        return
+    path = ("controllers", name, "estimator", "monitor")
+    steps = monitor.horizon / dt
+    if steps > lim.max_steps:
+        raise LocatedError(
+            (*path, "horizon"),
+            f"{monitor.horizon!r} s is {steps:.4g} control steps of open-loop prediction per residual "
+            f"(dt = {dt!r} s), more than the limit of {lim.max_steps} ({ENVIRONMENT['max_steps']})",
+        )
+    blocks = monitor.window / monitor.horizon
+    if blocks > lim.max_steps:
+        raise LocatedError(
+            (*path, "window"),
+            f"{monitor.window!r} s keeps {blocks:.4g} residuals of {monitor.horizon!r} s, more than the "
+            f"limit of {lim.max_steps} ({ENVIRONMENT['max_steps']})",
+        )

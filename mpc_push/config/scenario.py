@@ -39,8 +39,8 @@ from typing import Annotated, Any, Literal, Union
 
 from pydantic import BaseModel, ConfigDict, Field, create_model, model_validator
 
-from mpc_push.config.diagnostics import require_mapping, validate_document
-from mpc_push.config.limits import check_limits
+from mpc_push.config.diagnostics import error_at, require_mapping, validate_document
+from mpc_push.config.limits import SEED_MAX, check_limits
 from mpc_push.config.names import Name
 from mpc_push.config.overrides import override_document
 from mpc_push.config.safe_yaml import Document, dump_yaml, load_yaml, read_yaml_file
@@ -48,8 +48,8 @@ from mpc_push.controllers.registry import CONTROLLER_TYPES
 from mpc_push.core.model import Params
 from mpc_push.core.numbers import whole_steps
 from mpc_push.core.task import Task
-from mpc_push.core.validated import LocatedError
-from mpc_push.errors import install_hint, missing_extra
+from mpc_push.core.validated import QUANTITY_MAX, KeyPath, LocatedError, Quantity, format_path
+from mpc_push.errors import ConfigError, ParameterError, install_hint, missing_extra
 from mpc_push.sim.disturbances import Disturbance
 from mpc_push.sim.sensors import Sensors
 
@@ -63,7 +63,9 @@ __all__ = [
     "PlantConfig",
     "Scenario",
     "apply_overrides",
+    "document_of",
     "load_scenario",
+    "located_build_error",
     "parse_scenario",
     "scenario_json_schema",
 ]
@@ -129,8 +131,12 @@ class PlantConfig(_Config):
 class GripConfig(_Config):
     """Palm friction and gravity (perpendicular to the line): whether the squeeze holds the object up."""
 
-    mu: PositiveFloat = Field(description="Coulomb friction coefficient between palms and object, > 0")
-    gravity: PositiveFloat = Field(9.81, description="gravitational acceleration [m/s^2], > 0")
+    mu: PositiveFloat = Field(
+        le=QUANTITY_MAX, description="Coulomb friction coefficient between palms and object, > 0, at most 1e6"
+    )
+    gravity: PositiveFloat = Field(
+        9.81, le=QUANTITY_MAX, description="gravitational acceleration [m/s^2], > 0, at most 1e6"
+    )
 
 
 class MetricsConfig(_Config):
@@ -154,8 +160,12 @@ class InitialConfig(_Config):
     """The start: object at ``x_d(0) + position_error`` with ``v_d(0) + velocity_error``,
     both palms touching it with ``F1 = F2 = 0``."""
 
-    position_error: FiniteFloat = Field(0.0, description="initial object position error [m]")
-    velocity_error: FiniteFloat = Field(0.0, description="initial object velocity error [m/s]")
+    position_error: Quantity = Field(
+        0.0, description="initial object position error [m], at most 1e6 in magnitude"
+    )
+    velocity_error: Quantity = Field(
+        0.0, description="initial object velocity error [m/s], at most 1e6 in magnitude"
+    )
 
 
 class ControlConfig(_Config):
@@ -177,7 +187,13 @@ class Scenario(_Config):
     name: Name = Field(description="scenario name, [A-Za-z0-9_-]+ (names the results folder)")
     description: str = Field("", description="free text")
     duration: PositiveFloat = Field(description="simulated time [s], > 0, at least one control period")
-    seed: int = Field(0, ge=0, description="seed of the run's random generator (sensor noise), >= 0")
+    seed: int = Field(
+        0,
+        ge=0,
+        le=SEED_MAX,
+        description="seed of the run's random generator (sensor noise), 0 .. 2**63 - 1 (a signed 64-bit "
+        "integer: a sweep's run table holds it)",
+    )
     plant: PlantConfig = Field(default_factory=PlantConfig, description="the truth simulator")
     model: ModelConfig = Field(default_factory=ModelConfig, description="what the controllers believe")
     task: Task = Field(default_factory=Task, description="desired motion and interaction force")
@@ -201,6 +217,9 @@ class Scenario(_Config):
 
     @model_validator(mode="after")
     def _consistent(self) -> Scenario:
+        # What the run would cost first (config/limits.py): a duration of 1e308 s or a plant
+        # step of 5e-324 s is too many steps, whatever else is wrong with it.
+        check_limits(self)
         ratio = self.control.timestep / self.plant.timestep
         if whole_steps(self.control.timestep, self.plant.timestep) is None:
             raise LocatedError(
@@ -246,7 +265,6 @@ class Scenario(_Config):
                     "'measured' needs force sensors: set sensors.force_noise (0.0 for noise-free ones)",
                 )
             self._check_estimator(name, settings)
-        check_limits(self)  # what the run would cost, before anything is built (config/limits.py)
         return self
 
     def _check_estimator(self, name: str, settings: BaseModel) -> None:
@@ -270,6 +288,13 @@ class Scenario(_Config):
                 "cannot be combined with an estimator (the estimator carries the measurement delay, "
                 f"sensors.delay_steps = {self.sensors.delay_steps}): set delay_compensation to 0 "
                 "or remove the estimator",
+            )
+        ident = est.identification
+        if ident.enabled and ident.bandwidth * self.control.timestep > 1.0:
+            raise LocatedError(
+                (*path, "estimator", "identification", "bandwidth"),
+                f"lambda dt must be <= 1 for the sampled regressor filter, got {ident.bandwidth!r} rad/s "
+                f"at control.timestep = {self.control.timestep!r} s",
             )
         noise = est.noise
         if noise is not None and noise.force is not None and self.sensors.force is None:
@@ -385,4 +410,47 @@ def scenario_json_schema() -> dict[str, Any]:
 
 def _build(doc: Document, overrides: Sequence[str]) -> Scenario:
     require_mapping(Scenario, doc)
-    return validate_document(Scenario, override_document(doc, overrides, Scenario))
+    read = override_document(doc, overrides, Scenario)
+    scenario = validate_document(Scenario, read)
+    # The document it was read from, for errors found later (located_build_error).  Not a
+    # field: it is neither dumped, nor compared, nor hashed (pydantic compares fields only).
+    object.__setattr__(scenario, _DOCUMENT, read)
+    return scenario
+
+
+_DOCUMENT = "_mpc_push_document"
+
+
+def document_of(scenario: Scenario) -> Document | None:
+    """The document (with its ``--set`` overrides) ``scenario`` was read from; None if built in Python."""
+    found = scenario.__dict__.get(_DOCUMENT)
+    return found if isinstance(found, Document) else None
+
+
+def located_build_error(scenario: Scenario, exc: ParameterError, where: KeyPath) -> ConfigError:
+    """``exc``, raised building the part of ``scenario`` at ``where`` (``("plant",)``,
+    ``("controllers", name)``), as one line naming the file, the line and the key at fault.
+
+    The key is ``where`` followed by ``exc.key`` (the setting the raiser named, relative to the
+    part), or ``where`` alone; ``exc.key`` starting with ``"model"`` names the model the
+    controllers believe: ``model.params[.name]`` where the file sets it, else ``plant.params[.name]``.
+    A leading ``key: `` of the message that repeats part of the key path is dropped.
+    """
+    rel = tuple(exc.key or ())
+    if rel[:1] == ("model",):
+        believed = {k for k, v in scenario.model.params.model_dump().items() if v is not None}
+        name = rel[1] if len(rel) > 1 else None
+        block = "model" if (name in believed if name is not None else bool(believed)) else "plant"
+        path: KeyPath = (block, "params", *rel[1:2])
+    else:
+        path = (*where, *rel)
+    message = str(exc)
+    head, sep, rest = message.partition(": ")
+    parts = [str(p) for p in path]
+    spans = {".".join(parts[i:j]) for i in range(len(parts)) for j in range(i + 1, len(parts) + 1)}
+    if sep and head in spans:
+        message = rest
+    doc = document_of(scenario)
+    if doc is None:
+        return ConfigError(message, source=f"<scenario {scenario.name}>", key=format_path(path))
+    return error_at(doc, path, message)

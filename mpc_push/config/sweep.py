@@ -38,6 +38,7 @@ from pydantic import (
 from pydantic_core import PydanticKnownError
 
 from mpc_push.config.diagnostics import KeyProblem, closest, validate_document
+from mpc_push.config.limits import SEED_MAX
 from mpc_push.config.names import Name
 from mpc_push.config.safe_yaml import Document, read_yaml_file
 from mpc_push.core.validated import LocatedError
@@ -256,11 +257,14 @@ class SweepFile(_Config):
         min_length=1,
         description="names of the base's controllers to run (after overrides), distinct; omitted = all",
     )
-    seeds: tuple[Annotated[int, Field(ge=0)], ...] | None = Field(
-        None, min_length=1, description="seeds, >= 0, distinct, each applied as the scenario's seed"
+    seeds: tuple[Annotated[int, Field(ge=0, le=SEED_MAX)], ...] | None = Field(
+        None,
+        min_length=1,
+        description="seeds, 0 .. 2**63 - 1 (a signed 64-bit integer, as the run table holds it), "
+        "distinct, each applied as the scenario's seed",
     )
     repetitions: int | None = Field(None, ge=1, description="n: seeds 0 .. n-1 (instead of seeds)")
-    seed: int = Field(0, ge=0, description="seeds the random axes, >= 0")
+    seed: int = Field(0, ge=0, le=SEED_MAX, description="seeds the random axes, 0 .. 2**63 - 1")
     overrides: tuple[str, ...] = Field((), description="key.path=value items applied to the base, as --set")
     axes: tuple[AxisSpec, ...] = Field((), description="swept key paths, combined as a grid")
     metrics: tuple[str, ...] = Field((), description="metric names the report plots; empty = a standard set")
@@ -317,6 +321,12 @@ class SweepFile(_Config):
         for i, axis in enumerate(self.axes):
             if axis.key in keys:
                 raise LocatedError(("axes", i, "key"), f"{axis.key!r} is already swept by an earlier axis")
+            if axis.key == "controllers":
+                raise LocatedError(
+                    ("axes", i, "key"),
+                    "the controllers a sweep runs are its controllers list: sweep a key of one "
+                    "(e.g. controllers.mpc.horizon)",
+                )
             if axis.key == "seed" and self.seed_list is not None:
                 raise LocatedError(
                     ("axes", i, "key"), "the seed is swept by seeds/repetitions already: drop one"

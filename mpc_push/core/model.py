@@ -22,13 +22,14 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from pydantic import Field
 
-from mpc_push.core.validated import NonNegative, Positive, Validated, Wording
+from mpc_push.core.validated import Divisor, NonNegativeQuantity, Validated, Wording
 
 Array = NDArray[np.float64]
 
 
-Mass = Annotated[Positive, Wording(what="mass")]
-"""A mass [kg]: finite, > 0."""
+Mass = Annotated[Divisor, Wording(what="mass")]
+"""A mass [kg] in ``[1e-6, 1e6]`` (:data:`~mpc_push.core.validated.QUANTITY_MIN`,
+:data:`~mpc_push.core.validated.QUANTITY_MAX`: the model divides by masses)."""
 
 
 class Params(Validated):
@@ -41,22 +42,26 @@ class Params(Validated):
     Parameters
     ----------
     m1, m2 : float
-        Effective masses of palm 1 and palm 2 [kg], > 0.
+        Effective masses of palm 1 and palm 2 [kg], in ``[1e-6, 1e6]``.
     mo : float
-        Object mass [kg], > 0.
+        Object mass [kg], in ``[1e-6, 1e6]``.
     b1, b2 : float
-        Palm damping [N s/m], >= 0.
+        Palm damping [N s/m], in ``[0, 1e6]``.
     c1, c2 : float
-        Palm stiffness [N/m], >= 0 (springs about the touching position).
+        Palm stiffness [N/m], in ``[0, 1e6]`` (springs about the touching position).
+
+    The ranges (:data:`~mpc_push.core.validated.QUANTITY_MAX`) keep the ratios the
+    model forms (``1/m``, ``b/m``, ``c/m``) finite; a combination whose QP or
+    filter is still unsound is refused where the controller is built.
     """
 
-    m1: Mass = Field(1.0, description="effective mass of palm 1 [kg], > 0")
-    m2: Mass = Field(1.0, description="effective mass of palm 2 [kg], > 0")
-    mo: Mass = Field(1.0, description="object mass [kg], > 0")
-    b1: NonNegative = Field(1.0, description="damping of palm 1 [N s/m], >= 0")
-    b2: NonNegative = Field(1.0, description="damping of palm 2 [N s/m], >= 0")
-    c1: NonNegative = Field(1.0, description="stiffness of palm 1 [N/m], >= 0")
-    c2: NonNegative = Field(1.0, description="stiffness of palm 2 [N/m], >= 0")
+    m1: Mass = Field(1.0, description="effective mass of palm 1 [kg], 1e-6 .. 1e6 (the model divides by it)")
+    m2: Mass = Field(1.0, description="effective mass of palm 2 [kg], 1e-6 .. 1e6 (the model divides by it)")
+    mo: Mass = Field(1.0, description="object mass [kg], 1e-6 .. 1e6 (the model divides by it)")
+    b1: NonNegativeQuantity = Field(1.0, description="damping of palm 1 [N s/m], 0 .. 1e6")
+    b2: NonNegativeQuantity = Field(1.0, description="damping of palm 2 [N s/m], 0 .. 1e6")
+    c1: NonNegativeQuantity = Field(1.0, description="stiffness of palm 1 [N/m], 0 .. 1e6")
+    c2: NonNegativeQuantity = Field(1.0, description="stiffness of palm 2 [N/m], 0 .. 1e6")
 
     @property
     def m(self) -> float:

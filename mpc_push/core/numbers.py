@@ -20,8 +20,13 @@ WHOLE_STEPS_RTOL = 1e-9
 
 
 def periods(span: float, step: float) -> float:
-    """``span / step``, snapped to the nearest integer when within :data:`WHOLE_STEPS_RTOL`."""
+    """``span / step``, snapped to the nearest integer when within :data:`WHOLE_STEPS_RTOL`.
+
+    A ratio beyond the floats (``1e308 / 1e-3``, ``1.0 / 5e-324``) is ``inf``, returned as it is.
+    """
     r = span / step
+    if not math.isfinite(r):
+        return r
     k = round(r)
     return float(k) if abs(r - k) <= WHOLE_STEPS_RTOL * max(1.0, abs(r)) else r
 
@@ -31,7 +36,7 @@ def whole_steps(span: float, step: float) -> int | None:
     if not (step > 0.0 and math.isfinite(step) and math.isfinite(span)):
         return None
     r = periods(span, step)
-    return int(r) if r >= 1.0 and r == int(r) else None
+    return int(r) if math.isfinite(r) and r >= 1.0 and r == int(r) else None
 
 
 def finite_number(value: Any, name: str) -> float:

@@ -9,10 +9,10 @@ from numpy.typing import ArrayLike, NDArray
 from pydantic import Field, field_validator
 
 from mpc_push.core.trajectories import Reference, SineTrajectory, Trajectory
-from mpc_push.core.validated import LocatedError, NonNegative, Positive, Validated, Wording
+from mpc_push.core.validated import LocatedError, NonNegative, PositiveQuantity, Validated, Wording
 
-Force = Annotated[Positive, Wording(unit="N")]
-"""A desired interaction force [N]: finite, > 0."""
+Force = Annotated[PositiveQuantity, Wording(unit="N")]
+"""A desired interaction force [N]: > 0, at most 1e6 (:data:`~mpc_push.core.validated.QUANTITY_MAX`)."""
 
 
 class Task(Validated):
@@ -26,10 +26,10 @@ class Task(Validated):
     trajectory : SineTrajectory | MinJerkTrajectory
         Desired object motion (default: the paper's sine).
     interaction_force : float
-        Desired interaction force ``F_I_d`` [N], > 0.
+        Desired interaction force ``F_I_d`` [N], > 0, at most 1e6.
     schedule : sequence of (t, F) pairs, optional
         Piecewise-linear ``F_I_d(t)`` [s, N], ``t >= 0`` strictly increasing,
-        ``F > 0``; held constant outside its span.  Empty means the constant
+        ``0 < F <= 1e6``; held constant outside its span.  Empty means the constant
         ``interaction_force``.
     """
 
@@ -37,11 +37,13 @@ class Task(Validated):
         default_factory=SineTrajectory,
         description="reference motion of the object (type: sine | min_jerk)",
     )
-    interaction_force: Force = Field(5.0, description="desired interaction (grip) force F_I_d [N], > 0")
-    schedule: tuple[tuple[NonNegative, Positive], ...] = Field(
+    interaction_force: Force = Field(
+        5.0, description="desired interaction (grip) force F_I_d [N], > 0, at most 1e6 (a meganewton)"
+    )
+    schedule: tuple[tuple[NonNegative, Force], ...] = Field(
         (),
         description="piecewise-linear F_I_d(t) as [t, F] pairs [s, N], t >= 0 strictly "
-        "increasing, F > 0; held outside its span; empty = constant interaction_force",
+        "increasing, 0 < F <= 1e6; held outside its span; empty = constant interaction_force",
     )
 
     @field_validator("schedule")

@@ -16,7 +16,11 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from pydantic import BaseModel, ConfigDict, Field
 
+from mpc_push.core.validated import QUANTITY_MAX, QUANTITY_MIN
+
 FiniteFloat = Annotated[float, Field(allow_inf_nan=False)]
+Length = Annotated[float, Field(ge=-QUANTITY_MAX, le=QUANTITY_MAX, allow_inf_nan=False)]
+"""A position [m] of magnitude at most 1e6 (:data:`~mpc_push.core.validated.QUANTITY_MAX`)."""
 
 
 class Reference(NamedTuple):
@@ -40,10 +44,15 @@ class SineTrajectory(_Strict):
     """``x_d(t) = offset + amplitude * sin(2 pi frequency t + phase)`` (eq. 23)."""
 
     type: Literal["sine"] = "sine"
-    amplitude: FiniteFloat = Field(1.0, description="m")
-    frequency: FiniteFloat = Field(0.5, ge=0.0, description="Hz (not rad/s)")
+    amplitude: Length = Field(1.0, description="m, at most 1e6 in magnitude")
+    frequency: FiniteFloat = Field(
+        0.5,
+        ge=0.0,
+        le=QUANTITY_MAX,
+        description="Hz (not rad/s), 0 .. 1e6 (the reference's jerk grows as frequency^3)",
+    )
     phase: FiniteFloat = Field(0.0, description="rad")
-    offset: FiniteFloat = Field(0.0, description="m")
+    offset: Length = Field(0.0, description="m, at most 1e6 in magnitude")
 
     def sample(self, t: ArrayLike) -> Reference:
         t = np.asarray(t, dtype=float)
@@ -83,9 +92,14 @@ class MinJerkTrajectory(_Strict):
     """
 
     type: Literal["min_jerk"] = "min_jerk"
-    start: FiniteFloat = Field(0.0, description="m")
-    goal: FiniteFloat = Field(0.5, description="m")
-    duration: FiniteFloat = Field(1.0, gt=0.0, description="s")
+    start: Length = Field(0.0, description="m, at most 1e6 in magnitude")
+    goal: Length = Field(0.5, description="m, at most 1e6 in magnitude")
+    duration: FiniteFloat = Field(
+        1.0,
+        ge=QUANTITY_MIN,
+        le=QUANTITY_MAX,
+        description="s, 1e-6 .. 1e6 (the jerk is (goal - start) / duration^3 times a polynomial)",
+    )
     t_start: FiniteFloat = Field(0.0, ge=0.0, description="s")
 
     def sample(self, t: ArrayLike) -> Reference:

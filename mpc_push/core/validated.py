@@ -33,11 +33,19 @@ from pydantic import BaseModel, ConfigDict, Field, Strict, ValidationError
 from mpc_push.errors import ParameterError
 
 __all__ = [
+    "NOISE_MAX",
+    "QUANTITY_MAX",
+    "QUANTITY_MIN",
+    "Divisor",
     "Finite",
     "KeyPath",
     "LocatedError",
     "NonNegative",
+    "NoiseStd",
+    "NonNegativeQuantity",
     "Positive",
+    "PositiveQuantity",
+    "Quantity",
     "Validated",
     "Wording",
     "format_path",
@@ -97,6 +105,46 @@ Positive = Annotated[float, Strict(), Field(gt=0.0, allow_inf_nan=False)]
 """A finite number > 0."""
 NonNegative = Annotated[float, Strict(), Field(ge=0.0, allow_inf_nan=False)]
 """A finite number >= 0."""
+
+# ---------------------------------------------------------------------------
+# Ranges: how large (and how small) a physical quantity of a scenario may be
+# ---------------------------------------------------------------------------
+
+QUANTITY_MAX = 1e6
+"""Largest magnitude of a physical quantity, in its SI unit: a length [m], velocity [m/s], force [N],
+impulse [N s], mass [kg], damping [N s/m], stiffness [N/m] or frequency [Hz].
+
+A thousand kilometres, a meganewton, a thousand tonnes: beyond any two-arm pushing task, so no
+meaningful value is refused.  The bound is about float64: the model multiplies a few such
+numbers at once (the reference jerk ``A (2 pi f)^3``, ``c / m``, ``F / m``, their squares in a
+covariance), and with every factor within ``1e-6 .. 1e6`` those products stay below about 1e30,
+far from the 1.8e308 beyond which they overflow to inf (numpy's ``RuntimeWarning``) or a Python
+``OverflowError``.  A value of 1e308 is not a quantity, it is the end of the number line."""
+
+QUANTITY_MIN = 1e-6
+"""Smallest value of a quantity the model divides by (a mass, a force or rate limit, a move's
+duration): ``1 / QUANTITY_MAX``, so its reciprocal is a quantity too (``1 / 5e-324`` is inf)."""
+
+NOISE_MAX = 1e3
+"""Largest standard deviation of a noise [m, m/s, N, or per sqrt(s) for a random walk's intensity].
+
+The estimator squares these into covariances next to the model's entries of order one and
+inverts the sum.  Measured on the nominal model at 1 kHz (the estimator context of
+``tests/test_extreme_values.py``): an estimator noise level of 1e7 m or m/s makes the Kalman
+update's innovation covariance singular during the run, 1e6 runs.  1e3 (a kilometre, a
+kilonewton) keeps four orders of magnitude from that and is beyond any sensor a robot is
+controlled with."""
+
+Quantity = Annotated[float, Strict(), Field(ge=-QUANTITY_MAX, le=QUANTITY_MAX, allow_inf_nan=False)]
+"""A finite number of magnitude at most :data:`QUANTITY_MAX`."""
+NonNegativeQuantity = Annotated[float, Strict(), Field(ge=0.0, le=QUANTITY_MAX, allow_inf_nan=False)]
+"""A number in ``[0, QUANTITY_MAX]``."""
+PositiveQuantity = Annotated[float, Strict(), Field(gt=0.0, le=QUANTITY_MAX, allow_inf_nan=False)]
+"""A number in ``(0, QUANTITY_MAX]``."""
+Divisor = Annotated[float, Strict(), Field(ge=QUANTITY_MIN, le=QUANTITY_MAX, allow_inf_nan=False)]
+"""A number in ``[QUANTITY_MIN, QUANTITY_MAX]``: a quantity the model divides by."""
+NoiseStd = Annotated[float, Strict(), Field(ge=0.0, le=NOISE_MAX, allow_inf_nan=False)]
+"""A standard deviation in ``[0, NOISE_MAX]``."""
 
 _EXPECTED = {
     "float_type": "a number",

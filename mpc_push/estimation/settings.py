@@ -14,8 +14,16 @@ from typing import Annotated, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
+from mpc_push.core.validated import NOISE_MAX, QUANTITY_MAX, QUANTITY_MIN
+
 PositiveFloat = Annotated[float, Field(gt=0.0, allow_inf_nan=False)]
 NonNegativeFloat = Annotated[float, Field(ge=0.0, allow_inf_nan=False)]
+NoiseStd = Annotated[float, Field(ge=0.0, le=NOISE_MAX, allow_inf_nan=False)]
+"""A noise level in ``[0, 1e3]`` (:data:`~mpc_push.core.validated.NOISE_MAX`: the filter squares
+and inverts it next to the model's entries)."""
+Fraction = Annotated[float, Field(ge=QUANTITY_MIN, le=QUANTITY_MAX, allow_inf_nan=False)]
+"""A multiple of the model's ``m_o`` in ``[1e-6, 1e6]``: the mass it gives is a mass the model
+can divide by (:data:`~mpc_push.core.validated.QUANTITY_MIN`, ``QUANTITY_MAX``)."""
 
 
 class _Frozen(BaseModel):
@@ -29,10 +37,10 @@ class NoiseLevels(_Frozen):
     contact forces are then ignored even if a measurement carries them.
     """
 
-    position: NonNegativeFloat = Field(description="std of the object position measurement [m]")
-    velocity: NonNegativeFloat = Field(description="std of the object velocity measurement [m/s]")
-    force: NonNegativeFloat | None = Field(
-        None, description="std of each contact force measurement [N]; null = no force sensors"
+    position: NoiseStd = Field(description="std of the object position measurement [m], 0 .. 1e3")
+    velocity: NoiseStd = Field(description="std of the object velocity measurement [m/s], 0 .. 1e3")
+    force: NoiseStd | None = Field(
+        None, description="std of each contact force measurement [N], 0 .. 1e3; null = no force sensors"
     )
 
 
@@ -51,19 +59,23 @@ class IdentificationSettings(_Frozen):
     bandwidth: PositiveFloat = Field(
         20.0, description="lambda of the regressor filter lambda^2/(s + lambda)^2 [rad/s]"
     )
-    mass_prior_std: PositiveFloat = Field(0.5, description="prior std of m_o [fraction of the model's m_o]")
-    force_prior_std: PositiveFloat = Field(10.0, description="prior std of the constant external force f [N]")
-    mass_drift: NonNegativeFloat = Field(
+    mass_prior_std: PositiveFloat = Field(
+        0.5, le=NOISE_MAX, description="prior std of m_o [fraction of the model's m_o], > 0, at most 1e3"
+    )
+    force_prior_std: PositiveFloat = Field(
+        10.0, le=QUANTITY_MAX, description="prior std of the constant external force f [N], > 0, at most 1e6"
+    )
+    mass_drift: NoiseStd = Field(
         0.01,
-        description="random-walk intensity of m_o [fraction of the model's m_o per sqrt(s)]; "
+        description="random-walk intensity of m_o [fraction of the model's m_o per sqrt(s)], 0 .. 1e3; "
         "0 = a constant mass (no re-adaptation)",
     )
-    force_drift: NonNegativeFloat = Field(
-        0.1, description="random-walk intensity of f [N/sqrt(s)]; 0 = a constant force"
+    force_drift: NoiseStd = Field(
+        0.1, description="random-walk intensity of f [N/sqrt(s)], 0 .. 1e3; 0 = a constant force"
     )
-    mass_range: tuple[PositiveFloat, PositiveFloat] = Field(
+    mass_range: tuple[Fraction, Fraction] = Field(
         (0.1, 10.0),
-        description="the estimate of m_o is kept in [lo, hi] [fractions of the model's m_o]",
+        description="the estimate of m_o is kept in [lo, hi] [fractions of the model's m_o, 1e-6 .. 1e6]",
     )
     contact_gate: float = Field(
         0.0,
@@ -133,16 +145,20 @@ class EstimatorSettings(_Frozen):
         le=1000,
         description="measurement delay carried forward [control periods]; null = the scenario's",
     )
-    process_force: NonNegativeFloat = Field(
+    process_force: NoiseStd = Field(
         0.05,
-        description="intensity of a white unmodelled force on the moving bodies [N sqrt(s)]",
+        description="intensity of a white unmodelled force on the moving bodies [N sqrt(s)], 0 .. 1e3",
     )
     disturbance: bool = Field(True, description="estimate a force on the object as a random-walk state")
     disturbance_drift: PositiveFloat = Field(
-        0.5, description="random-walk intensity of the disturbance force [N/sqrt(s)]"
+        0.5,
+        ge=QUANTITY_MIN,
+        le=NOISE_MAX,
+        description="random-walk intensity of the disturbance force [N/sqrt(s)], 1e-6 .. 1e3 "
+        "(the filter's steady gain needs some drift: measured, 1e-16 has no Riccati solution)",
     )
     disturbance_initial_std: PositiveFloat = Field(
-        10.0, description="prior std of the disturbance force at reset [N]"
+        10.0, le=QUANTITY_MAX, description="prior std of the disturbance force at reset [N], > 0, at most 1e6"
     )
     identification: IdentificationSettings = Field(default_factory=IdentificationSettings)
     monitor: MonitorSettings = Field(default_factory=MonitorSettings)

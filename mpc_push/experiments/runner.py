@@ -13,11 +13,11 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from mpc_push.config.scenario import Scenario
+from mpc_push.config.scenario import Scenario, located_build_error
 from mpc_push.controllers.base import Controller
 from mpc_push.controllers.registry import controller_class
 from mpc_push.core import model
-from mpc_push.errors import ConfigError
+from mpc_push.errors import ConfigError, ParameterError
 from mpc_push.estimation.settings import EstimatorSettings, NoiseLevels
 from mpc_push.experiments.outputs import (
     atomic_dir,
@@ -62,13 +62,25 @@ def build_estimator(scenario: Scenario, settings: EstimatorSettings) -> Estimato
     """
     from mpc_push.estimation.estimator import Estimator  # scipy: loaded when a run needs it
 
-    return Estimator(
-        scenario.model_params(),
-        scenario.control.timestep,
-        settings,
-        noise=sensor_noise_levels(scenario),
-        delay=scenario.sensors.delay_steps,
-    )
+    try:
+        with np.errstate(all="ignore"):  # unusable numbers end in the error below, not in warnings
+            return Estimator(
+                scenario.model_params(),
+                scenario.control.timestep,
+                settings,
+                noise=sensor_noise_levels(scenario),
+                delay=scenario.sensors.delay_steps,
+            )
+    except ParameterError as exc:
+        if exc.key is not None:
+            raise
+        raise ParameterError(str(exc), key=("estimator",)) from None
+    except (np.linalg.LinAlgError, ValueError, ArithmeticError) as exc:
+        raise ParameterError(
+            f"estimator: its filter cannot be built on these noise levels and this model "
+            f"({type(exc).__name__}: {exc})",
+            key=("estimator",),
+        ) from None
 
 
 def build_plant(scenario: Scenario) -> Plant:
@@ -140,15 +152,30 @@ def simulate_scenario(scenario: Scenario, plant: Plant, controller: Controller) 
 def check_buildable(scenario: Scenario, names: Sequence[str]) -> dict[str, Controller]:
     """Build the plant and each named controller before any run; return the controllers.
 
-    Values that validate one by one can still make a controller refuse its
-    model (e.g. ``model.params.mo: 1e308`` gives the MPC a QP that OSQP
-    refuses): found here, that is one error before anything is simulated or
-    written, instead of after the other controllers' runs.  The controllers
-    are not used yet (``simulate`` resets them), so :func:`run_controller`
-    takes them instead of building each twice.
+    Values that validate one by one can still make a controller refuse them
+    together (e.g. MPC weights each within ``1e-12 .. 1e12`` whose spread
+    gives a QP with entries of 1e23, beyond what a solver takes): found here,
+    that is one error before anything is simulated or written, instead of
+    after the other controllers' runs.  The controllers are not used yet (``simulate`` resets
+    them), so :func:`run_controller` takes them instead of building each twice.
+
+    Raises
+    ------
+    ConfigError
+        One line naming the file, the line and the key at fault
+        (:func:`~mpc_push.config.scenario.located_build_error`).
     """
-    build_plant(scenario)
-    return {name: build_controller(scenario, name) for name in names}
+    try:
+        build_plant(scenario)
+    except ParameterError as exc:
+        raise located_build_error(scenario, exc, ("plant",)) from None
+    built: dict[str, Controller] = {}
+    for name in names:
+        try:
+            built[name] = build_controller(scenario, name)
+        except ParameterError as exc:
+            raise located_build_error(scenario, exc, ("controllers", name)) from None
+    return built
 
 
 def run_controller(scenario: Scenario, name: str, controller: Controller | None = None) -> RunResult:

@@ -10,7 +10,7 @@ the point's axis values + ``seed``, as ``--set`` items
 and validated exactly like the same value in a scenario file.  Every problem
 names the sweep file, the line and the key, like the schema's own errors::
 
-    configs/sweeps/x.yaml:8 axes[0].values[1]: plant.params.mo: Input should be greater than 0, got -2.0
+    configs/sweeps/x.yaml:8 axes[0].values[1]: seed: Input should be greater than or equal to 0, got -2
 
 A run is identified by :func:`run_hash`: the SHA-256 of its resolved scenario
 (reduced to its one controller) and the controller's name.
@@ -398,7 +398,9 @@ def axis_values(axis: AxisSpec, sweep_seed: int, index: int) -> tuple[Any, ...]:
         if isinstance(a, int) and isinstance(b, int) and (b - a) % (n - 1) == 0:
             step = (b - a) // (n - 1)  # integer end points on an integer step stay integers (a horizon)
             return tuple(a + i * step for i in range(n))
-        return tuple(_clean_float(x) for x in np.linspace(a, b, n))
+        with np.errstate(all="ignore"):  # ends of +-1e308: inf steps, refused as values of the key
+            points = np.linspace(float(a), float(b), n)  # floats: an int past int64 is no dtype
+        return tuple(_clean_float(x) for x in points)
     if axis.random is None or axis.count is None:  # pragma: no cover - excluded by the schema
         raise ValueError(f"axis {axis.key!r} has no values")
     rng = np.random.default_rng([sweep_seed, index])

@@ -81,6 +81,27 @@ VARIANTS = ("slide", "held")
 INTEGRATORS = ("Euler", "implicitfast", "implicit", "RK4")
 
 
+class _Warnings:
+    """MuJoCo's warning handler while this module is loaded: keep the text, print nothing.
+
+    MuJoCo's own handler prints each warning ("Nan, Inf or huge value in QACC ...") to stdout
+    and appends it to ``MUJOCO_LOG.TXT`` in the working directory.  The plant reads the
+    warnings from ``MjData.warning`` after every call and ends the run with a
+    :class:`~mpc_push.errors.SimulationError` naming them, so their text is kept here (the
+    last one, for that message) instead.  The handler is process-wide (MuJoCo has one); it is
+    installed when the module is imported.
+    """
+
+    last = ""
+
+    @classmethod
+    def handle(cls, text: str) -> None:
+        cls.last = " ".join(str(text).split())[:200]
+
+
+mujoco.set_mju_user_warning(_Warnings.handle)
+
+
 @dataclass(frozen=True)
 class Geometry:
     """Sizes [m].  Only ``palm_half_width`` and ``object_half_length`` (along
@@ -308,6 +329,7 @@ class MujocoPlant(Plant):
         t0, x, v = (_finite(t0, "t0"), _finite(x_o, "x_o"), _finite(v_o, "v_o"))
         m, d = self.model, self.data
         mujoco.mj_resetData(m, d)
+        _Warnings.last = ""
         d.qpos[[self._q1, self._qo, self._q2]] = x
         dofs = [int(m.jnt_dofadr[m.joint(n).id]) for n in ("palm1_x", "object_x", "palm2_x")]
         d.qvel[dofs] = v
@@ -459,7 +481,8 @@ class MujocoPlant(Plant):
             # e.g. mjWARN_BADQACC: MuJoCo would silently reset the state
             bad = np.flatnonzero(d.warning.number)
             names = ", ".join(mujoco.mjtWarning(int(i)).name for i in bad)
-            raise SimulationError(f"mujoco plant: MuJoCo warned ({names}) by t = {self.t:.9g} s")
+            said = f" ({_Warnings.last})" if _Warnings.last else ""
+            raise SimulationError(f"mujoco plant: MuJoCo warned ({names}) by t = {self.t:.9g} s{said}")
         return StepReport(
             separated_time=n_sep * h,
             max_gap=max_gap,

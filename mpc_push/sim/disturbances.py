@@ -16,7 +16,7 @@ from numpy.typing import NDArray
 from pydantic import Field
 
 from mpc_push.core.numbers import periods
-from mpc_push.core.validated import Finite, NonNegative, Positive, Validated, Wording
+from mpc_push.core.validated import Finite, NonNegative, PositiveQuantity, Quantity, Validated, Wording
 from mpc_push.errors import ParameterError
 
 
@@ -31,11 +31,14 @@ class Impulse(Validated):
     time: Annotated[NonNegative, Wording(label="impulse time", unit="s")] = Field(
         description="start of the control period that receives it [s], >= 0"
     )
-    impulse: Finite = Field(description="impulse on the object along +x [N s]")
+    impulse: Quantity = Field(description="impulse on the object along +x [N s], at most 1e6 in magnitude")
 
     def period_means(self, n: int, dt: float, start: int = 0) -> NDArray[np.float64]:
         out = np.zeros(n)
-        k = math.floor(periods(self.time, dt)) - start
+        at = periods(self.time, dt)
+        if not math.isfinite(at):  # a time beyond the last float period: never
+            return out
+        k = math.floor(at) - start
         if 0 <= k < n:
             out[k] = self.impulse / dt
         return out
@@ -46,8 +49,8 @@ class StepForce(Validated):
 
     type: Literal["step"] = Field("step", description="disturbance kind: a step force")
     time: Annotated[NonNegative, Wording(label="step time", unit="s")] = Field(description="onset [s], >= 0")
-    force: Annotated[Finite, Wording(label="step force")] = Field(
-        description="force on the object along +x [N]"
+    force: Annotated[Quantity, Wording(label="step force")] = Field(
+        description="force on the object along +x [N], at most 1e6 in magnitude"
     )
 
     def period_means(self, n: int, dt: float, start: int = 0) -> NDArray[np.float64]:
@@ -60,11 +63,11 @@ class SineForce(Validated):
     """``amplitude sin(2 pi frequency t + phase)`` [N] on the object along +x."""
 
     type: Literal["sine"] = Field("sine", description="disturbance kind: a sine force")
-    amplitude: Annotated[Finite, Wording(label="sine amplitude")] = Field(
-        description="force amplitude along +x [N]"
+    amplitude: Annotated[Quantity, Wording(label="sine amplitude")] = Field(
+        description="force amplitude along +x [N], at most 1e6 in magnitude"
     )
-    frequency: Annotated[Positive, Wording(label="sine frequency", unit="Hz")] = Field(
-        description="frequency [Hz], > 0"
+    frequency: Annotated[PositiveQuantity, Wording(label="sine frequency", unit="Hz")] = Field(
+        description="frequency [Hz], > 0, at most 1e6"
     )
     phase: Annotated[Finite, Wording(label="sine phase")] = Field(0.0, description="phase [rad]")
 
@@ -73,8 +76,11 @@ class SineForce(Validated):
         #   = A sin(w (t_k + dt/2) + phi) sin(w dt/2) / (w dt/2)   (no cancellation)
         w = 2.0 * math.pi * self.frequency
         half = 0.5 * w * dt
+        # sin(h)/h -> 1 as h -> 0; below 1e-8 the series 1 - h^2/6 is 1 in float64 (and a
+        # frequency of 5e-324 Hz would make h exactly 0)
+        shape = math.sin(half) / half if half > 1e-8 else 1.0
         mid = (np.arange(start, start + n) + 0.5) * dt
-        return self.amplitude * (math.sin(half) / half) * np.sin(w * mid + self.phase)
+        return self.amplitude * shape * np.sin(w * mid + self.phase)
 
 
 Disturbance = Annotated[Union[Impulse, StepForce, SineForce], Field(discriminator="type")]  # noqa: UP007

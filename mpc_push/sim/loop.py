@@ -24,8 +24,9 @@ adds the estimate it acted on at each step to the log, as the columns
 :data:`~mpc_push.sim.log.COLUMNS`; the log of a controller without one has
 exactly :data:`~mpc_push.sim.log.COLUMNS`.
 
-Faults: a non-finite value (observation, command, plant state) or any other
-:class:`~mpc_push.errors.SimulationError` ends the run at that step;
+Faults: a non-finite value (observation, command, plant state), any other
+:class:`~mpc_push.errors.SimulationError`, or a step whose arithmetic fails
+(``LinAlgError``, ``ArithmeticError``) ends the run at that step;
 :attr:`RunLog.failure` names the step and time, the rows logged so far stay,
 and no exception leaves :func:`simulate`.
 """
@@ -174,23 +175,31 @@ def simulate(
         buf[index["F_I"], :m] = model.interaction_force(buf[index["F1"], :m], buf[index["F2"], :m])
         log_file.write(k0, buf[:, :m])
 
-    chunk_noise: list[list[float]] = []
-    m = fill(0)
-    c_t, c_f = buf[index["t"]], buf[index["f_ext"]]
+    # From here on the log file is open: any error closes it.  Every float operation runs
+    # under np.errstate(all='ignore'): a value that overflows ends the run at the finiteness
+    # checks below (a failure naming the step), not in numpy's warnings on the terminal.
+    try:
+        with np.errstate(all="ignore"):
+            chunk_noise: list[list[float]] = []
+            m = fill(0)
+            c_t, c_f = buf[index["t"]], buf[index["f_ext"]]
 
-    # the controller's actuator forces (for the log) and the plant's, as floats
-    tau = tuple(np.asarray(tau0, dtype=float).reshape(2).tolist())
-    applied = clip_pair(tau[0], tau[1], limit) if limit is not None else tau
-    obs = plant.reset(0.0, x0, v0, applied)
-    if external:
-        obs = plant.observe(applied, f_ext=float(c_f[0]))
-    first = measure(obs, chunk_noise[0], has_force)
-    controller.reset(0.0, first, tau)
+            # the controller's actuator forces (for the log) and the plant's, as floats
+            tau = tuple(np.asarray(tau0, dtype=float).reshape(2).tolist())
+            applied = clip_pair(tau[0], tau[1], limit) if limit is not None else tau
+            obs = plant.reset(0.0, x0, v0, applied)
+            if external:
+                obs = plant.observe(applied, f_ext=float(c_f[0]))
+            first = measure(obs, chunk_noise[0], has_force)
+            controller.reset(0.0, first, tau)
 
-    # Delay line: slot k % (d + 1) holds the measurement of step k; the slot
-    # read at step k, (k + 1) % (d + 1), holds step k - d (or ``first``).
-    size = delay_steps + 1
-    delayed = [first] * size
+            # Delay line: slot k % (d + 1) holds the measurement of step k; the slot
+            # read at step k, (k + 1) % (d + 1), holds step k - d (or ``first``).
+            size = delay_steps + 1
+            delayed = [first] * size
+    except BaseException:
+        log_file.close()
+        raise
 
     # The loop writes into the chunk's rows through local names.
     c_xo, c_vo, c_ao = buf[index["x_o"]], buf[index["v_o"]], buf[index["a_o"]]
@@ -217,75 +226,82 @@ def simulate(
     rows = 0
     k = 0
     k0 = 0
-    try:
-        while k0 < n:
-            if k0:
-                m = fill(k0)
-            times = c_t[:m].tolist()
-            forces = c_f[:m].tolist()
-            for j in range(m):
-                k = k0 + j
-                t = times[j]
-                f = forces[j]
-                obs = observe(applied, f_ext=f) if external else observe(applied)
-                if not isfinite(obs.x_o + obs.v_o + obs.a_o + obs.F1 + obs.F2 + obs.x1 + obs.x2):
-                    raise SimulationError(f"non-finite plant observation {obs}")
-                if k:
-                    delayed[k % size] = measure(obs, chunk_noise[j], has_force)
-                meas = delayed[(k + 1) % size]
-                c_xo[j], c_vo[j], c_ao[j] = obs.x_o, obs.v_o, obs.a_o
-                c_xm[j], c_vm[j] = meas.x_o, meas.v_o
-                c_F1[j], c_F2[j] = obs.F1, obs.F2
-                c_x1[j], c_x2[j], c_g1[j], c_g2[j] = obs.x1, obs.x2, obs.gap1, obs.gap2
-                c_zo[j] = obs.z_o
-                c_tau1[j], c_tau2[j] = tau[0], tau[1]
-                if limit is not None:
-                    c_ta1[j], c_ta2[j] = applied
-                rows = k + 1
+    with np.errstate(all="ignore"):  # as above
+        try:
+            while k0 < n:
+                if k0:
+                    m = fill(k0)
+                times = c_t[:m].tolist()
+                forces = c_f[:m].tolist()
+                for j in range(m):
+                    k = k0 + j
+                    t = times[j]
+                    f = forces[j]
+                    obs = observe(applied, f_ext=f) if external else observe(applied)
+                    if not isfinite(obs.x_o + obs.v_o + obs.a_o + obs.F1 + obs.F2 + obs.x1 + obs.x2):
+                        raise SimulationError(f"non-finite plant observation {obs}")
+                    if k:
+                        delayed[k % size] = measure(obs, chunk_noise[j], has_force)
+                    meas = delayed[(k + 1) % size]
+                    c_xo[j], c_vo[j], c_ao[j] = obs.x_o, obs.v_o, obs.a_o
+                    c_xm[j], c_vm[j] = meas.x_o, meas.v_o
+                    c_F1[j], c_F2[j] = obs.F1, obs.F2
+                    c_x1[j], c_x2[j], c_g1[j], c_g2[j] = obs.x1, obs.x2, obs.gap1, obs.gap2
+                    c_zo[j] = obs.z_o
+                    c_tau1[j], c_tau2[j] = tau[0], tau[1]
+                    if limit is not None:
+                        c_ta1[j], c_ta2[j] = applied
+                    rows = k + 1
 
-                cmd = step(t, meas)
-                if est_names:
-                    e = controller.estimate
-                    if e is not None:
-                        buf[est_block, j] = est_of(e)
-                u = cmd.u
-                # the period's end in floats: the same numbers as cmd.tau + u * dt, elementwise
-                (k1, k2), (u1, u2) = cmd.tau.tolist(), u.tolist()
-                tau = (k1 + u1 * dt, k2 + u2 * dt)
-                if limit is None:
-                    rep = advance(cmd.tau, u, dt, f_ext=f) if external else advance(cmd.tau, u, dt)
-                    applied = tau
-                else:
-                    if not isfinite(tau[0] + tau[1]):
-                        raise SimulationError(f"non-finite actuator force {list(tau)}")
-                    s1, r1, e1 = ramp(k1, u1, tau[0], limit, dt)
-                    s2, r2, e2 = ramp(k2, u2, tau[1], limit, dt)
-                    applied = (e1, e2)
-                    if external:
-                        rep = advance((s1, s2), (r1, r2), dt, f_ext=f)
+                    cmd = step(t, meas)
+                    if est_names:
+                        e = controller.estimate
+                        if e is not None:
+                            buf[est_block, j] = est_of(e)
+                    u = cmd.u
+                    # the period's end in floats: the same numbers as cmd.tau + u * dt, elementwise
+                    (k1, k2), (u1, u2) = cmd.tau.tolist(), u.tolist()
+                    tau = (k1 + u1 * dt, k2 + u2 * dt)
+                    if limit is None:
+                        rep = advance(cmd.tau, u, dt, f_ext=f) if external else advance(cmd.tau, u, dt)
+                        applied = tau
                     else:
-                        rep = advance((s1, s2), (r1, r2), dt)
-                c_u1[j], c_u2[j] = u1, u2
-                info = cmd.info
-                c_F1d[j] = info.get("F1_d", nan)
-                c_pull[j] = pull = info.get("pull_demand", nan)
-                c_pull_raw[j] = info.get("pull_demand_unprojected", pull)
-                c_sep[j], c_gap[j] = rep.separated_time, rep.max_gap
-                c_mF1[j], c_mF2[j], c_imp[j] = rep.min_F1, rep.max_F2, rep.impacts
-                if rep.dropped:
-                    drop_time = t + dt
+                        if not isfinite(tau[0] + tau[1]):
+                            raise SimulationError(f"non-finite actuator force {list(tau)}")
+                        s1, r1, e1 = ramp(k1, u1, tau[0], limit, dt)
+                        s2, r2, e2 = ramp(k2, u2, tau[1], limit, dt)
+                        applied = (e1, e2)
+                        if external:
+                            rep = advance((s1, s2), (r1, r2), dt, f_ext=f)
+                        else:
+                            rep = advance((s1, s2), (r1, r2), dt)
+                    c_u1[j], c_u2[j] = u1, u2
+                    info = cmd.info
+                    c_F1d[j] = info.get("F1_d", nan)
+                    c_pull[j] = pull = info.get("pull_demand", nan)
+                    c_pull_raw[j] = info.get("pull_demand_unprojected", pull)
+                    c_sep[j], c_gap[j] = rep.separated_time, rep.max_gap
+                    c_mF1[j], c_mF2[j], c_imp[j] = rep.min_F1, rep.max_F2, rep.impacts
+                    if rep.dropped:
+                        drop_time = t + dt
+                        break
+                if drop_time is not None:
                     break
-            if drop_time is not None:
-                break
-            flush(k0, m)
-            k0 += m
-    except SimulationError as exc:
-        failure = f"step {k}, t = {k * dt:.9g} s: {exc}"
-    except BaseException:
-        log_file.close()
-        raise
-    wall = time.perf_counter() - start
-    if k0 < rows:  # the run ended inside a chunk: its rows so far
-        flush(k0, rows - k0)
-    cols = log_file.columns(rows)
-    return RunLog(cols, dt, controller.metrics(), wall, failure, drop_time)
+                flush(k0, m)
+                k0 += m
+        except SimulationError as exc:
+            failure = f"step {k}, t = {k * dt:.9g} s: {exc}"
+        except (np.linalg.LinAlgError, ArithmeticError) as exc:
+            # the numbers of a step failed (an estimator's innovation covariance singular, a
+            # float overflowing in Python arithmetic): the run ends there, as on a non-finite value
+            why = f"{type(exc).__name__}: {exc}"
+            failure = f"step {k}, t = {k * dt:.9g} s: the step's arithmetic failed ({why})"
+        except BaseException:
+            log_file.close()
+            raise
+        wall = time.perf_counter() - start
+        if k0 < rows:  # the run ended inside a chunk: its rows so far
+            flush(k0, rows - k0)
+        cols = log_file.columns(rows)
+        metrics = controller.metrics()
+    return RunLog(cols, dt, metrics, wall, failure, drop_time)

@@ -16,28 +16,30 @@ from typing import Annotated
 from pydantic import Field, Strict
 
 from mpc_push.controllers.base import Measurement
-from mpc_push.core.validated import NonNegative, Validated
+from mpc_push.core.validated import NoiseStd, Validated
 from mpc_push.plants.base import Observation
 
 
 class SensorNoise(Validated):
-    """Standard deviations of the measurement noise (SI units), >= 0.
+    """Standard deviations of the measurement noise (SI units), in ``[0, 1e3]``
+    (:data:`~mpc_push.core.validated.NOISE_MAX`: an estimator squares and inverts them).
 
     ``force`` is ``None`` when the robot has no force sensors (the measured
     contact forces are then ``nan``).  ``SensorNoise(position="0.1")`` raises
     :class:`~mpc_push.errors.ParameterError`.
     """
 
-    position: NonNegative = Field(
-        0.0, alias="position_noise", description="std of the object position measurement [m]"
+    position: NoiseStd = Field(
+        0.0, alias="position_noise", description="std of the object position measurement [m], 0 .. 1e3"
     )
-    velocity: NonNegative = Field(
-        0.0, alias="velocity_noise", description="std of the object velocity measurement [m/s]"
+    velocity: NoiseStd = Field(
+        0.0, alias="velocity_noise", description="std of the object velocity measurement [m/s], 0 .. 1e3"
     )
-    force: NonNegative | None = Field(
+    force: NoiseStd | None = Field(
         None,
         alias="force_noise",
-        description="std of the contact force measurements [N]; null = no force sensors (F1, F2 read nan)",
+        description="std of the contact force measurements [N], 0 .. 1e3; null = no force sensors "
+        "(F1, F2 read nan)",
     )
 
 

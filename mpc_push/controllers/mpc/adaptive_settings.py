@@ -69,14 +69,18 @@ class AdaptiveSettings(BaseModel):
         0.02, description="smallest half-width of the mass interval [fraction of the m_o in use]"
     )
     robust_max: PositiveFloat = Field(
-        3.0, description="largest half-width on the heavy side [fraction of the m_o in use]"
+        3.0,
+        le=1e3,
+        description="largest half-width on the heavy side [fraction of the m_o in use], > 0, at most 1e3 "
+        "(the heavy end is a mass the QP's rows divide by)",
     )
     lightest: float = Field(
         0.1,
-        gt=0.0,
+        ge=1e-6,
         lt=1.0,
         allow_inf_nan=False,
-        description="the light end of the mass interval is at least this [fraction of the m_o in use]",
+        description="the light end of the mass interval is at least this [fraction of the m_o in use], "
+        "1e-6 .. < 1 (the light end is a mass the QP's rows divide by)",
     )
     robust_grip: float = Field(
         1.0,

@@ -54,8 +54,8 @@ from mpc_push.controllers.mpc.policy import MpcBase
 from mpc_push.controllers.mpc.preview import Preview, ReferenceTable
 from mpc_push.controllers.mpc.problem import MpcProblem, QpSolution, SolutionReader
 from mpc_push.controllers.mpc.projection import PushProjection
-from mpc_push.controllers.mpc.settings import MpcSettings
-from mpc_push.controllers.mpc.solver import OsqpSession
+from mpc_push.controllers.mpc.settings import MpcConstraints, MpcSettings, MpcWeights
+from mpc_push.controllers.mpc.solver import OsqpSession, QpDataError
 from mpc_push.controllers.mpc.stats import GRIP_SLACK_REPORT, PlanBuffer
 from mpc_push.controllers.mpc.status import STATUS_NAMES
 from mpc_push.controllers.paper import PaperController, PaperSettings
@@ -66,6 +66,58 @@ from mpc_push.errors import ParameterError
 #: Length of the bound-table block built inside the step of an in-place update [control
 #: steps]: a fifth of a normal block, so the step pays less; the next block is a full one.
 UPDATE_BLOCK_STEPS = 200
+
+#: What building the QP raises on numbers it cannot use: the guards' QpDataError, the terminal
+#: cost's Riccati solver (LinAlgError, ValueError on non-finite input), float arithmetic.
+_SETUP_ERRORS = (QpDataError, np.linalg.LinAlgError, ValueError, ArithmeticError)
+
+
+def _sound(params: Params, task: Task, dt: float, settings: MpcSettings) -> bool:
+    """Whether the QP of ``settings`` on ``params`` builds (a probe: no diagnosis of its own)."""
+    probe = MpcController.__new__(MpcController)
+    try:
+        with np.errstate(all="ignore"):
+            probe._build(params, task, dt, settings)
+    except _SETUP_ERRORS:
+        return False
+    return True
+
+
+def _blamed(exc: BaseException, params: Params, task: Task, dt: float, s: MpcSettings) -> ParameterError:
+    """The QP set-up's failure ``exc`` as a ParameterError naming the settings that cause it.
+
+    The culprit is found by substitution: if the default weights give a sound QP on this model,
+    the weights are at fault (``key = ("weights",)``); else the default constraints
+    (``("constraints",)``); else both together (the controller's block, ``()``); else the
+    model the controller believes (``("model",)``).
+    """
+    what = (
+        str(exc)
+        if isinstance(exc, QpDataError)
+        else f"mpc: the QP could not be built ({type(exc).__name__}: {exc})"
+    )
+    weights, constraints = MpcWeights(), MpcConstraints()
+    trials: tuple[tuple[tuple[str, ...], dict[str, object], str], ...] = (
+        (
+            ("weights",),
+            {"weights": weights},
+            "with the default weights it is sound: narrow the weights' spread",
+        ),
+        (
+            ("constraints",),
+            {"constraints": constraints},
+            "with the default constraints it is sound: check tau_max, rate_max, F_min",
+        ),
+        (
+            (),
+            {"weights": weights, "constraints": constraints},
+            "with the default weights and constraints it is sound",
+        ),
+    )
+    for key, change, why in trials:
+        if _sound(params, task, dt, s.model_copy(update=change)):
+            return ParameterError(f"{what}; {why}", key=key)
+    return ParameterError(f"{what}: check the model parameters", key=("model",))
 
 
 class MpcController(MpcBase[tuple[Array, Array]]):
@@ -100,6 +152,16 @@ class MpcController(MpcBase[tuple[Array, Array]]):
 
     def __init__(self, params: Params, task: Task, dt: float, settings: MpcSettings | None = None) -> None:
         s = settings or MpcSettings()
+        try:
+            # unsound data end in a guard's error (check_qp_data), not in numpy's warnings
+            with np.errstate(all="ignore"):
+                self._build(params, task, dt, s)
+        except _SETUP_ERRORS as exc:
+            if isinstance(exc, ParameterError) and not isinstance(exc, QpDataError):
+                raise  # a settings rule, not the numbers
+            raise _blamed(exc, params, task, dt, s) from None
+
+    def _build(self, params: Params, task: Task, dt: float, s: MpcSettings) -> None:
         super().__init__(params, task, dt, s, solve_time_key=f"{s.solver.backend}_run_time_us")
         ad = adaptive_settings(s)
         self.adaptation: Adaptation | None = None

@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import math
 import time
+import warnings
 from dataclasses import dataclass
 
 import cvxpy as cp
@@ -38,7 +39,7 @@ from mpc_push.controllers.mpc.layout import Scales
 from mpc_push.controllers.mpc.policy import MpcBase
 from mpc_push.controllers.mpc.preview import Preview, reference_preview
 from mpc_push.controllers.mpc.problem import sampled_z_model
-from mpc_push.controllers.mpc.settings import MpcCvxpySettings, MpcSettings
+from mpc_push.controllers.mpc.settings import MpcCvxpySettings, MpcSettings, MpcWeights
 from mpc_push.controllers.mpc.stats import GRIP_SLACK_REPORT
 from mpc_push.controllers.mpc.status import (
     CVXPY_STATUS,
@@ -200,7 +201,10 @@ class ReferenceMpc:
         defaults: dict[str, object] = {"warm_start": False}
         if solver == "CLARABEL":
             defaults.update(CLARABEL_TOLERANCES)
-        self.problem.solve(solver=solver, **{**defaults, **solver_options})
+        with warnings.catch_warnings():
+            # cvxpy's "Solution may be inaccurate" says what the status (optimal_inaccurate) says
+            warnings.filterwarnings("ignore", message="Solution may be inaccurate", category=UserWarning)
+            self.problem.solve(solver=solver, **{**defaults, **solver_options})
         if self._v.value is None:
             nan = np.full(2, np.nan)
             return ReferenceSolution(
@@ -223,6 +227,26 @@ class ReferenceMpc:
             float(self.problem.value),
             float(max(duals)) if duals else math.nan,
         )
+
+
+def _reference_qp(params: Params, dt: float, s: MpcSettings) -> ReferenceMpc:
+    """:class:`ReferenceMpc` of ``s``; numbers its terminal cost cannot use are a ParameterError
+    naming the weights when the default weights build on this model, else the model."""
+    try:
+        with np.errstate(all="ignore"):
+            return ReferenceMpc(params, dt, s)
+    except (np.linalg.LinAlgError, ValueError, ArithmeticError) as exc:
+        if isinstance(exc, ParameterError):
+            raise
+        what = f"mpc-cvxpy: the QP could not be built ({type(exc).__name__}: {exc})"
+        try:
+            with np.errstate(all="ignore"):
+                ReferenceMpc(params, dt, s.model_copy(update={"weights": MpcWeights()}))
+        except (np.linalg.LinAlgError, ValueError, ArithmeticError):
+            raise ParameterError(f"{what}: check the model parameters", key=("model",)) from None
+        raise ParameterError(
+            f"{what}; with the default weights it is sound: narrow the weights' spread", key=("weights",)
+        ) from None
 
 
 class MpcCvxpyController(MpcBase[Array]):
@@ -265,7 +289,7 @@ class MpcCvxpyController(MpcBase[Array]):
                 "adaptive: the adaptive MPC runs on OSQP only (type: mpc); mpc-cvxpy writes the default QP"
             )
         super().__init__(params, task, dt, s, solve_time_key="cvxpy_solve_time_us")
-        self.qp = ReferenceMpc(params, dt, s)
+        self.qp = _reference_qp(params, dt, s)
         self.cvxpy_solver = solver
         self._accepted = accepted_statuses(s.solver.accept_inaccurate)
         # the preview is the OSQP path's, on the same model

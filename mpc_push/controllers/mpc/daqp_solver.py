@@ -83,6 +83,7 @@ from mpc_push.controllers.mpc.solver import (
     MAX_BOUND,
     OSQP_INFTY,
     OsqpMessages,
+    QpDataError,
     _model_text,
     bounds_valid,
     check_matrix_values,
@@ -316,14 +317,12 @@ class DaqpSession:
         try:
             flag, _ = model.setup(*args)
         except (ValueError, RuntimeError, TypeError) as exc:
-            raise ParameterError(
-                f"mpc: DAQP could not set up the QP on the model {_model_text(qp)} ({exc}): "
-                "check the model parameters"
+            raise QpDataError(
+                f"mpc: DAQP could not set up the QP on the model {_model_text(qp)} ({exc})"
             ) from None
         if flag < 0:
-            raise ParameterError(
-                f"mpc: DAQP could not set up the QP on the model {_model_text(qp)} "
-                f"(exit flag {flag}): check the model parameters"
+            raise QpDataError(
+                f"mpc: DAQP could not set up the QP on the model {_model_text(qp)} (exit flag {flag})"
             )
         self.prob = model
         self._checked = (None, None)

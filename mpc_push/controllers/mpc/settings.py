@@ -13,10 +13,39 @@ from typing import Annotated, Any, Literal
 from pydantic import BaseModel, ConfigDict, Field, ValidationInfo, field_validator, model_validator
 
 from mpc_push.controllers.mpc.adaptive_settings import AdaptiveSettings
+from mpc_push.core.validated import QUANTITY_MAX, QUANTITY_MIN, LocatedError
 from mpc_push.estimation.settings import EstimatorSettings
 
 PositiveFloat = Annotated[float, Field(gt=0.0, allow_inf_nan=False)]
 NonNegativeFloat = Annotated[float, Field(ge=0.0, allow_inf_nan=False)]
+
+WEIGHT_MIN = 1e-12
+"""Smallest cost weight (a quadratic weight, or ``grip_l1``)."""
+WEIGHT_MAX = 1e12
+"""Largest cost weight.
+
+A quadratic weight ``w`` scales its QP variable by ``S = 1/sqrt(w)`` (:class:`MpcWeights`), and
+the QP's matrices hold ratios of those scales times the sampled model (and the terminal cost,
+the Riccati solution of that scaled model).  Weights within ``1e-12 .. 1e12`` keep every scale
+within ``1e-6 .. 1e6`` of its unit, the range of the model's quantities
+(:data:`~mpc_push.core.validated.QUANTITY_MAX`), and the products of a few of them far inside
+float64.  The default weights span ``4e-4 .. 1e6``.  Measured on the nominal model with the
+other weights at their defaults: at 1 kHz an acceleration weight of 1e13 leaves the terminal
+cost's Riccati solver without a solution ("eigenvalues too close to the unit circle"; 1e12
+builds), a velocity weight of 1e-16 gives a ``P`` with entries of 2.5e21, beyond the solver's
+:data:`~mpc_push.controllers.mpc.solver.MAX_BOUND` (1e-14 builds).  Weights within the range
+whose QP is still unsound together are refused where the controller is built, at the
+``weights`` key (:mod:`mpc_push.controllers.mpc.controller`)."""
+
+Weight = Annotated[float, Field(ge=WEIGHT_MIN, le=WEIGHT_MAX, allow_inf_nan=False)]
+"""A cost weight in ``[1e-12, 1e12]`` (:data:`WEIGHT_MAX`)."""
+
+RATE_MAX = 1e9
+"""Largest actuator rate limit [N/s]: :data:`~mpc_push.core.validated.QUANTITY_MAX` N per millisecond."""
+
+#: Largest iteration count a solver takes: OSQP and DAQP hold ``max_iter`` (and OSQP
+#: ``check_termination``) in a C ``int``.
+C_INT_MAX = 2**31 - 1
 
 
 # ---------------------------------------------------------------------------
@@ -32,29 +61,33 @@ class MpcWeights(_Frozen):
     """Cost weights, natural units; the cost ``J`` is dimensionless.
 
     Each quadratic weight ``w`` also fixes the scaling of its QP variable,
-    ``S = 1/sqrt(w)``: a deviation of ``S`` costs 1.  The defaults weight the
+    ``S = 1/sqrt(w)``: a deviation of ``S`` costs 1.  Every weight lies in
+    ``[1e-12, 1e12]`` (:data:`WEIGHT_MAX` says why).  The defaults weight the
     motion error's derivatives equally at 31.6 rad/s (1 mm ~ 31.6 mm/s ~
     1 m/s^2 ~ 31.6 m/s^3) and put the force loop at 50 rad/s (1 N ~ 50 N/s).
     """
 
-    position: PositiveFloat = Field(1.0e6, description="on (x_o - x_d)^2 [1/m^2]")
-    velocity: PositiveFloat = Field(1.0e3, description="on (x_o' - x_d')^2 [s^2/m^2]")
-    acceleration: PositiveFloat = Field(1.0, description="on (x_o'' - x_d'')^2 [s^4/m^2]")
-    force: PositiveFloat = Field(
+    position: Weight = Field(1.0e6, description="on (x_o - x_d)^2 [1/m^2], 1e-12 .. 1e12")
+    velocity: Weight = Field(1.0e3, description="on (x_o' - x_d')^2 [s^2/m^2], 1e-12 .. 1e12")
+    acceleration: Weight = Field(1.0, description="on (x_o'' - x_d'')^2 [s^4/m^2], 1e-12 .. 1e12")
+    force: Weight = Field(
         1.0,
-        description="on (F1 - F1_d)^2, F1_d = eq. 21 on the reference acceleration [1/N^2]",
+        description="on (F1 - F1_d)^2, F1_d = eq. 21 on the reference acceleration [1/N^2], 1e-12 .. 1e12",
     )
-    input: tuple[PositiveFloat, PositiveFloat] = Field(
+    input: tuple[Weight, Weight] = Field(
         (1.0e-3, 4.0e-4),
-        description="on (v1 - v1_ref)^2 [s^6/m^2] (jerk), (v2 - v2_ref)^2 [s^2/N^2] (F1 rate)",
+        description="on (v1 - v1_ref)^2 [s^6/m^2] (jerk), (v2 - v2_ref)^2 [s^2/N^2] (F1 rate), "
+        "each 1e-12 .. 1e12",
     )
-    grip_l1: PositiveFloat = Field(
+    grip_l1: Weight = Field(
         500.0,
-        description="exact L1 penalty on each grip slack, per step [1/N]; "
+        description="exact L1 penalty on each grip slack, per step [1/N], 1e-12 .. 1e12; "
         "see mpc_push/controllers/mpc/problem.py",
     )
     grip_quadratic: NonNegativeFloat = Field(
-        0.1, description="small quadratic penalty on each grip slack, per step [1/N^2]"
+        0.1,
+        le=WEIGHT_MAX,
+        description="small quadratic penalty on each grip slack, per step [1/N^2], 0 .. 1e12",
     )
 
 
@@ -62,16 +95,28 @@ class MpcConstraints(_Frozen):
     """Hard constraints (forces in N, rates in N/s)."""
 
     F_min: NonNegativeFloat = Field(
-        0.0, description="push-only bound: F1 >= F_min and -F2 >= F_min at every predicted step [N]"
+        0.0,
+        le=QUANTITY_MAX,
+        description="push-only bound: F1 >= F_min and -F2 >= F_min at every predicted step [N], 0 .. 1e6",
     )
     back_off: NonNegativeFloat = Field(
-        0.02, description="added to F_min on the first predicted step, for the solver tolerance [N]"
+        0.02,
+        le=QUANTITY_MAX,
+        description="added to F_min on the first predicted step, for the solver tolerance [N], 0 .. 1e6",
     )
     tau_max: PositiveFloat | None = Field(
-        None, description="actuator force limit |tau_i| <= tau_max [N]; null = none"
+        None,
+        ge=QUANTITY_MIN,
+        le=QUANTITY_MAX,
+        description="actuator force limit |tau_i| <= tau_max [N], 1e-6 .. 1e6 (the QP divides by it); "
+        "null = none",
     )
     rate_max: PositiveFloat | None = Field(
-        None, description="actuator rate limit |u_i| = |tau_i'| <= rate_max [N/s]; null = none"
+        None,
+        ge=QUANTITY_MIN,
+        le=RATE_MAX,
+        description="actuator rate limit |u_i| = |tau_i'| <= rate_max [N/s], 1e-6 .. 1e9 (the QP divides "
+        "by it; 1e9 N/s is a meganewton per millisecond); null = none",
     )
     mass_uncertainty: NonNegativeFloat = Field(
         0.0,
@@ -117,7 +162,9 @@ class MpcSolverSettings(_Frozen):
     )
     eps_abs: PositiveFloat = Field(1e-3, description="absolute tolerance [scaled units]")
     eps_rel: NonNegativeFloat = Field(1e-3, description="relative tolerance [-]")
-    max_iter: int = Field(200, ge=1, description="iteration limit per solve [-]")
+    max_iter: int = Field(
+        200, ge=1, le=C_INT_MAX, description="iteration limit per solve [-], 1 .. 2**31 - 1 (a C int)"
+    )
     polish: bool = Field(
         False, description="polish the ADMM solution (near-exact, slower: benchmarks/bench_mpc.py)"
     )
@@ -125,12 +172,39 @@ class MpcSolverSettings(_Frozen):
     rho: PositiveFloat | None = Field(None, description="ADMM step size rho [-]; null = OSQP's default")
     adaptive_rho: bool = Field(True, description="let OSQP adapt rho (refactorises when it does)")
     check_termination: int = Field(
-        5, ge=0, description="check convergence every this many iterations [-]; 0 = never"
+        5,
+        ge=0,
+        le=C_INT_MAX,
+        description="check convergence every this many iterations [-], 0 .. max_iter (a check less "
+        "often than the iteration limit never happens; the default is capped at max_iter); 0 = never",
     )
     warm_start: bool = Field(True, description="start each solve from the previous solution")
     accept_inaccurate: bool = Field(
         True, description="apply a 'solved inaccurate' result (first move still projected)"
     )
+
+    @model_validator(mode="before")
+    @classmethod
+    def _cap_default_check(cls, data: Any) -> Any:
+        # The default check_termination (5) cannot apply to an OSQP limit of fewer iterations:
+        # it is capped at max_iter here, as a value, so that the resolved settings read back
+        # (with daqp the key must stay at its default: it is OSQP's).
+        if isinstance(data, dict) and "check_termination" not in data:
+            max_iter = data.get("max_iter")
+            default = cls.model_fields["check_termination"].default
+            if data.get("backend", "osqp") == "osqp" and type(max_iter) is int and 1 <= max_iter < default:
+                return {**data, "check_termination": max_iter}
+        return data
+
+    @model_validator(mode="after")
+    def _check_within_limit(self) -> MpcSolverSettings:
+        if self.backend == "osqp" and self.check_termination > self.max_iter:
+            raise LocatedError(
+                ("check_termination",),
+                f"must be <= max_iter ({self.max_iter}): a check every {self.check_termination} "
+                "iterations never happens",
+            )
+        return self
 
     @field_validator(*OSQP_ONLY_KEYS)
     @classmethod
@@ -237,6 +311,11 @@ class MpcSettings(_Frozen):
         if "plan_fresh_steps" in self.model_fields_set and self.plan_fresh_steps >= self.horizon:
             raise ValueError(
                 f"plan_fresh_steps must be < horizon ({self.horizon}), got {self.plan_fresh_steps}"
+            )
+        if self.adaptive.robust and self.constraints.mass_uncertainty > 0.0:
+            raise LocatedError(
+                ("constraints", "mass_uncertainty"),
+                "adaptive.robust sets the mass interval itself: leave this at 0",
             )
         return self
 

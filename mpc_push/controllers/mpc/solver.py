@@ -30,9 +30,13 @@ in that window writes into the sink too.
 Before OSQP sees them, the bounds are validated: each bound-table block
 once (no NaN, every finite entry below :data:`MAX_BOUND` in magnitude, ``l <= u``),
 and per step the state part ``Mx x`` (finite and below :data:`MAX_BOUND`);
-data that fails is a solver failure without a call.  A setup that OSQP
-refuses (e.g. an object mass of 1e308: the KKT factorisation fails) raises
-:class:`~mpc_push.errors.ParameterError` with OSQP's message in one line.
+data that fails is a solver failure without a call.  A QP whose ``P``, ``A``
+or ``q`` hold entries beyond :data:`MAX_BOUND` (weights that each lie in their
+range but spread too far, :data:`~mpc_push.controllers.mpc.settings.WEIGHT_MAX`),
+or a setup that OSQP refuses (the KKT factorisation fails), raises
+:class:`QpDataError` (a :class:`~mpc_push.errors.ParameterError`) in one line
+with OSQP's message; the controller then names the settings at fault
+(:mod:`.controller`).
 
 Matrices in place (the adaptive MPC, :mod:`.adaptive`): :meth:`OsqpSession.update_matrices`
 hands OSQP new values of ``P`` and ``A`` on the pattern of the setup
@@ -77,7 +81,8 @@ from mpc_push.errors import ParameterError
 #: OSQP's infinity (``OSQP_INFTY``): bounds beyond it are clamped to it, as ``OSQP.update`` does.
 OSQP_INFTY = float(osqp.constant("OSQP_INFTY"))
 #: The largest finite bound (and ``Mx x`` entry) handed to OSQP [scaled units]; beyond it the
-#: data is garbage (a reference of 1e300 m), refused before OSQP sees it.
+#: data is garbage (the jerk of the largest sine a scenario takes, 1e6 m at 1e6 Hz, is
+#: 2.5e26 m/s^3), refused before OSQP sees it.
 MAX_BOUND = 1e20
 _MAX_BOUND_SQ = MAX_BOUND * MAX_BOUND
 
@@ -140,6 +145,10 @@ class OsqpMessages:
         return " / ".join(self.recent)
 
 
+class QpDataError(ParameterError):
+    """The QP's data are unusable (non-finite or huge entries), or the solver refused its set-up."""
+
+
 def bounds_valid(lower: Array, upper: Array) -> bool:
     """Whether a bound table (or one row) is data OSQP may see.
 
@@ -166,9 +175,9 @@ def check_qp_data(qp: MpcProblem) -> None:
     for name, vals in (("P", qp.P.data), ("A", qp.A.data), ("q", qp.q)):
         big = float(np.abs(vals).max()) if vals.size else 0.0
         if not big < MAX_BOUND:  # NaN compares False
-            raise ParameterError(
-                f"mpc: the QP's {name} has non-finite or huge entries (max |.| {big:.3g}) "
-                f"on the model {_model_text(qp)}: check the model parameters"
+            raise QpDataError(
+                f"mpc: the QP's {name} has non-finite or huge entries (max |.| {big:.3g}, the limit "
+                f"{MAX_BOUND:g}) on the model {_model_text(qp)}"
             )
 
 
@@ -279,9 +288,8 @@ class OsqpSession:
             self.prob.setup(qp.P, qp.q, qp.A, lo, hi, **osqp_settings(qp.settings.solver))
         except (osqp.OSQPException, ValueError, RuntimeError) as exc:
             said = self.messages.last or repr(exc)
-            raise ParameterError(
-                f"mpc: OSQP could not set up the QP on the model {_model_text(qp)} "
-                f"(OSQP: {said}): check the model parameters"
+            raise QpDataError(
+                f"mpc: OSQP could not set up the QP on the model {_model_text(qp)} (OSQP: {said})"
             ) from None
         finally:
             sys.stdout = saved
