@@ -267,7 +267,8 @@ def _drift_pairs() -> tuple[tuple[str, str, str, float | None, float | None], ..
             want = {} if "/" in case else committed_metrics(case, ctrl)  # a drawn variant: none
             for key, w in want.items():
                 for label, t in tables:
-                    out.append((key, f"{case}/{ctrl}", f"committed vs {label}", w, t.get(key)))
+                    if key in t:  # a metric the measured code did not have yet is not a drift
+                        out.append((key, f"{case}/{ctrl}", f"committed vs {label}", w, t[key]))
     return tuple(out)
 
 

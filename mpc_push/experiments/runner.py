@@ -14,11 +14,11 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from mpc_push.config.limits import Limits, qp_variables
-from mpc_push.config.scenario import Scenario
+from mpc_push.config.scenario import Scenario, located_build_error
 from mpc_push.controllers.base import Controller
 from mpc_push.controllers.registry import controller_class
 from mpc_push.core import model
-from mpc_push.errors import ConfigError
+from mpc_push.errors import ConfigError, ParameterError
 from mpc_push.estimation.settings import EstimatorSettings, NoiseLevels
 from mpc_push.experiments.outputs import (
     atomic_dir,
@@ -65,13 +65,25 @@ def build_estimator(scenario: Scenario, settings: EstimatorSettings) -> Estimato
     """
     from mpc_push.estimation.estimator import Estimator  # scipy: loaded when a run needs it
 
-    return Estimator(
-        scenario.model_params(),
-        scenario.control.timestep,
-        settings,
-        noise=sensor_noise_levels(scenario),
-        delay=scenario.sensors.delay_steps,
-    )
+    try:
+        with np.errstate(all="ignore"):  # unusable numbers end in the error below, not in warnings
+            return Estimator(
+                scenario.model_params(),
+                scenario.control.timestep,
+                settings,
+                noise=sensor_noise_levels(scenario),
+                delay=scenario.sensors.delay_steps,
+            )
+    except ParameterError as exc:
+        if exc.key is not None:
+            raise
+        raise ParameterError(str(exc), key=("estimator",)) from None
+    except (np.linalg.LinAlgError, ValueError, ArithmeticError) as exc:
+        raise ParameterError(
+            f"estimator: its filter cannot be built on these noise levels and this model "
+            f"({type(exc).__name__}: {exc})",
+            key=("estimator",),
+        ) from None
 
 
 def build_plant(scenario: Scenario) -> Plant:
@@ -143,22 +155,35 @@ def simulate_scenario(scenario: Scenario, plant: Plant, controller: Controller) 
 def check_buildable(scenario: Scenario, names: Sequence[str]) -> dict[str, Controller]:
     """Build the plant and each named controller before any run; return the controllers.
 
-    Values that validate one by one can still make a controller refuse its
-    model (e.g. ``model.params.mo: 1e308`` gives the MPC a QP that OSQP
-    refuses): found here, that is one error before anything is simulated or
-    written, instead of after the other controllers' runs.  The controllers
-    are not used yet (``simulate`` resets them), so :func:`run_controller`
-    takes them instead of building each twice; so that memory does not grow
-    with the number of controllers, only as many are kept as one QP of the
-    largest allowed size holds (``MPC_PUSH_MAX_QP_VARIABLES``, counted in QP
-    variables); the others are built again for their run.
+    Values that validate one by one can still make a controller refuse them
+    together (e.g. MPC weights each within ``1e-12 .. 1e12`` whose spread
+    gives a QP with entries of 1e23, beyond what a solver takes): found here,
+    that is one error before anything is simulated or written, instead of
+    after the other controllers' runs.  The controllers are not used yet
+    (``simulate`` resets them), so :func:`run_controller` takes them instead
+    of building each twice; so that memory does not grow with the number of
+    controllers, only as many are kept as one QP of the largest allowed size
+    holds (``MPC_PUSH_MAX_QP_VARIABLES``, counted in QP variables); the others
+    are built again for their run.
+
+    Raises
+    ------
+    ConfigError
+        One line naming the file, the line and the key at fault
+        (:func:`~mpc_push.config.scenario.located_build_error`).
     """
-    build_plant(scenario)
+    try:
+        build_plant(scenario)
+    except ParameterError as exc:
+        raise located_build_error(scenario, exc, ("plant",)) from None
     budget = Limits.from_env().max_qp_variables  # what one largest allowed MPC holds
     kept: dict[str, Controller] = {}
     held = 0
     for name in names:
-        ctrl = build_controller(scenario, name)
+        try:
+            ctrl = build_controller(scenario, name)
+        except ParameterError as exc:
+            raise located_build_error(scenario, exc, ("controllers", name)) from None
         size = _qp_size(scenario, name)
         if held + size <= budget:  # kept for its run; a larger one is built again then
             kept[name] = ctrl

@@ -15,6 +15,7 @@ import io
 import json
 import os
 import tempfile
+import warnings
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -98,7 +99,9 @@ def read_run(folder: Path) -> RunData:
                     f"({rows} rows of {len(header)} columns: at most {biggest} bytes; "
                     f"{ENVIRONMENT['max_steps']} raises the row limit)"
                 )
-            data = np.loadtxt(fh, delimiter=",", ndmin=2, max_rows=rows + 1)
+            with warnings.catch_warnings():  # no rows: numpy warns, the check below says it in one line
+                warnings.simplefilter("ignore", UserWarning)
+                data = np.loadtxt(fh, delimiter=",", ndmin=2, max_rows=rows + 1)
             if data.shape[0] > rows:
                 raise RunFolderError(
                     f"{path}: more rows than any trajectory.csv mpc-push writes ({rows}; "
@@ -106,6 +109,8 @@ def read_run(folder: Path) -> RunData:
                 )
     except (OSError, ValueError) as exc:
         raise RunFolderError(f"{path}: not a readable trajectory ({exc})") from None
+    if header == [""]:
+        raise RunFolderError(f"{path}: empty (no header, no rows): not a trajectory a run wrote")
     missing = [c for c in REQUIRED_COLUMNS if c not in header]
     if missing:
         raise RunFolderError(f"{path}: missing column(s) {', '.join(missing)}")
