@@ -2,8 +2,8 @@
 
 Importing the command pulls in numpy, pydantic and the rest, a fraction of a
 second in which Ctrl-C or SIGTERM would print an import traceback.  Until the
-command's own handlers take over (``cli/common.py``), both end the process at
-once with the shell's codes (130, 143) and one line: nothing has been written
+command's own handlers take over (``cli/common.py``), they and SIGHUP end the
+process at once with the shell's codes (130, 143, 129) and one line: nothing has been written
 yet, so there is nothing to keep.
 """
 
@@ -38,3 +38,5 @@ if os.path.basename(sys.argv[0] if sys.argv else "") in ("mpc-push", "__main__.p
         signal.signal(signal.SIGINT, _early_exit)
     if signal.getsignal(signal.SIGTERM) is signal.SIG_DFL:
         signal.signal(signal.SIGTERM, _early_exit)
+    if signal.getsignal(signal.SIGHUP) is signal.SIG_DFL:  # under nohup it stays ignored
+        signal.signal(signal.SIGHUP, _early_exit)

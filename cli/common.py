@@ -81,11 +81,11 @@ def unique_names(names: Sequence[str], option: str) -> list[str]:
     return list(names)
 
 
-def check_out_file(out: Path) -> Path:
-    """Check a command's ``--out FILE`` before any work: its folder exists and takes a new file."""
+def check_out_file(out: Path, what: str = "--out") -> Path:
+    """Check a command's ``--out FILE`` (or a file it writes by default) before any work."""
     from mpc_push.experiments.outputs import check_output_file
 
-    return check_output_file(out)
+    return check_output_file(out, what=what)
 
 
 class Terminated(KeyboardInterrupt):
@@ -154,8 +154,7 @@ class _PipeSafe:
 
 def install_process_handlers() -> None:
     """SIGTERM as :class:`Terminated` and a pipe-safe stdout; call once per command."""
-    if not isinstance(sys.stdout, _PipeSafe) and sys.stdout is not None:
-        sys.stdout = _PipeSafe(sys.stdout)
+    guard_stdout()
     try:
         signal.signal(signal.SIGTERM, _on_sigterm)
         if signal.getsignal(signal.SIGHUP) is not signal.SIG_IGN:  # nohup keeps it ignored
@@ -183,8 +182,17 @@ def _short(message: str) -> str:
     return "\n".join(lines)
 
 
-def _stdout_failed() -> None:
-    """After the work: flush stdout; if it failed (not a closed pipe), one line and exit 1."""
+def guard_stdout() -> None:
+    """Make ``sys.stdout`` pipe-safe (:class:`_PipeSafe`) if it is not yet."""
+    if not isinstance(sys.stdout, _PipeSafe) and sys.stdout is not None:
+        sys.stdout = _PipeSafe(sys.stdout)
+
+
+def stdout_failed(exit_now: bool = True) -> None:
+    """Flush stdout; if it failed (not a closed pipe), one line on stderr and, with ``exit_now``, exit 1.
+
+    Without ``exit_now`` (the command already ends with an error of its own) only the line.
+    """
     out = sys.stdout
     if isinstance(out, _PipeSafe):
         out.flush()
@@ -197,7 +205,8 @@ def _stdout_failed() -> None:
                 "finished (its files are written), what it printed there is lost",
                 err=True,
             )
-            sys.exit(1)
+            if exit_now:
+                sys.exit(1)
 
 
 def user_errors(func: Callable[P, R]) -> Callable[P, R]:
@@ -208,12 +217,17 @@ def user_errors(func: Callable[P, R]) -> Callable[P, R]:
         install_process_handlers()
         try:
             value = func(*args, **kwargs)
-            _stdout_failed()
+            stdout_failed()
             return value
         except MpcPushError as exc:
             # an error class of the library that says exit_code = 1 is the machine's
             error = MachineError if getattr(exc, "exit_code", 2) == 1 else UserError
             raise error(_short(str(exc))) from None
+        except MemoryError as exc:  # the machine: e.g. a QP too large for the memory limit
+            detail = f": {exc}" if str(exc) else ""
+            raise MachineError(
+                _short(f"out of memory{detail} (lower the scenario's sizes or raise the memory limit)")
+            ) from None
         except OSError as exc:  # the machine, not the input: e.g. a disk that filled up
             where = f"{exc.filename}: " if exc.filename else ""
             raise MachineError(_short(f"{where}{exc.strerror or exc}")) from None

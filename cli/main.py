@@ -18,7 +18,15 @@ import click
 from mpc_push.errors import ConfigError, MpcPushError
 from mpc_push.metrics.registry import RUN_SUMMARY, spec
 
-from .common import UserError, check_out, check_out_file, unique_names, user_errors
+from .common import (
+    UserError,
+    check_out,
+    check_out_file,
+    guard_stdout,
+    stdout_failed,
+    unique_names,
+    user_errors,
+)
 from .sweep import sweep, sweep_diff
 
 if TYPE_CHECKING:
@@ -39,7 +47,47 @@ set_option = click.option(
 )
 
 
-@click.group(context_settings={"help_option_names": ["-h", "--help"]})
+class _Command(click.Group):
+    """The command group, with every way out of the program under the package's conventions.
+
+    A usage error of click's own (an unknown option, a value out of an option's
+    range) is one line naming the command's help, exit 2, not click's usage
+    block; and whatever ends the program (``--help``, ``--version``, a command,
+    its own ``sys.exit``), a standard output that failed is then one line and
+    exit 1 (:func:`~mpc_push_cli.common.stdout_failed`).
+    """
+
+    def main(
+        self,
+        args: Sequence[str] | None = None,
+        prog_name: str | None = None,
+        complete_var: str | None = None,
+        standalone_mode: bool = True,
+        **extra: Any,
+    ) -> Any:
+        if not standalone_mode:
+            return super().main(args, prog_name, complete_var, standalone_mode, **extra)
+        guard_stdout()
+        try:
+            result = super().main(args, prog_name, complete_var, standalone_mode=False, **extra)
+            code: Any = result if isinstance(result, int) else 0
+        except click.UsageError as exc:
+            where = exc.ctx.command_path if exc.ctx is not None else "mpc-push"
+            click.echo(f"Error: {exc.format_message()} (see '{where} --help')", err=True)
+            code = exc.exit_code
+        except click.ClickException as exc:
+            exc.show()
+            code = exc.exit_code
+        except click.exceptions.Abort:
+            click.echo("Aborted!", err=True)
+            code = 1
+        except SystemExit as exc:
+            code = exc.code
+        stdout_failed(exit_now=code in (0, None))
+        sys.exit(code)
+
+
+@click.group(cls=_Command, context_settings={"help_option_names": ["-h", "--help"]})
 @click.version_option(package_name="mpc-push")
 def main() -> None:
     """Coordinated two-arm pushing: the paper's controller vs an OSQP MPC."""
@@ -201,7 +249,10 @@ def compare(
     from mpc_push.config.scenario import load_scenario
     from mpc_push.reporting.compare_figures import FigurePool
 
-    wanted = unique_names([c.strip() for c in controllers.split(",") if c.strip()], "--controllers")
+    items = [c.strip() for c in controllers.split(",")] if controllers.strip() else []
+    if "" in items:
+        raise UserError(f"--controllers: an empty name in {controllers!r} (give A,B with no empty item)")
+    wanted = unique_names(items, "--controllers")
     scenarios = [(f, load_scenario(f, overrides)) for f in files]  # all validated up front
     seen: dict[str, Path] = {}
     for f, sc in scenarios:
@@ -231,14 +282,15 @@ def _compare(
 ) -> None:
     from mpc_push.experiments.outputs import check_targets
     from mpc_push.experiments.runner import check_buildable, run_controller
-    from mpc_push.reporting.compare import write_comparison
+    from mpc_push.reporting.compare import comparison_files, write_comparison
 
     built: dict[Path, dict[str, Controller]] = {}  # each controller built once, checked before any run
     for f, sc in scenarios:
         built[f] = check_buildable(sc, wanted or list(sc.controllers))  # before any run
     check_out(out)  # before any simulation
     for _, sc in scenarios:
-        check_targets(out, sc.name, wanted or list(sc.controllers))
+        names = wanted or list(sc.controllers)
+        check_targets(out, sc.name, names, comparison_files(names))
     t_all = time.perf_counter()
     failed_names: list[str] = []  # scenarios in which no controller finished
     for i, (f, sc) in enumerate(scenarios, 1):
@@ -443,6 +495,8 @@ def animate(
 
     if out is not None:
         check_out_file(out)
+    elif run_dir.is_dir():  # the default file is replaced only if it is a regular one
+        check_out_file(run_dir / "animation.gif", what="animate")
     res = animate_run(run_dir, out, fps=fps, speed=speed, start=start, end=end)
     click.echo(
         f"wrote {res.path} ({res.frames} frames, {res.span[0]:g}..{res.span[1]:g} s, "
@@ -468,10 +522,14 @@ def plot(run_dir: Path, out: Path | None) -> None:
     .png and .svg, with the separated intervals shaded; other files in the
     folder are left alone.
     """
-    from mpc_push.reporting.run_plots import read_run, write_run_plots
+    from mpc_push.reporting.run_plots import PLOT_FILES, read_run, write_run_plots
 
     if out is not None:
         check_out(out)
+    target = out if out is not None else run_dir
+    if target.is_dir():  # each file is replaced only if it is a regular one: before any work
+        for name in PLOT_FILES:
+            check_out_file(target / name, what="plot")
     for path in write_run_plots(read_run(run_dir), out):
         click.echo(f"wrote {path}")
 

@@ -178,11 +178,20 @@ def _char_device(path: Path, minor: int) -> Path:
 
 
 def _socket(path: Path) -> Path:
+    """A Unix socket file at ``path`` (bound in a short folder, then moved: AF_UNIX paths are short)."""
     import socket
+    import tempfile
 
+    short = Path(tempfile.mkdtemp(prefix="s", dir="/tmp"))
     sock = socket.socket(socket.AF_UNIX)
-    sock.bind(str(path))
-    sock.close()
+    try:
+        sock.bind(str(short / "s"))
+        os.replace(short / "s", path)
+    except OSError as exc:
+        pytest.skip(f"cannot make a socket file there: {exc}")
+    finally:
+        sock.close()
+        short.rmdir() if short.exists() and not any(short.iterdir()) else None
     return path
 
 
@@ -444,3 +453,131 @@ def test_separation_spans_cover_every_separated_sample_in_few_spans(n: int) -> N
     inside = ((t[:, None] >= starts) & (t[:, None] < ends + 1e-12)).any(axis=1) if n <= 10_000 else None
     if inside is not None:
         assert inside[sep].all()
+
+
+# ---------------------------------------------------------------------------
+# Files a command writes by name: a symlink or a device there is refused, before any work
+# ---------------------------------------------------------------------------
+
+
+def _plant(kind: str, path: Path, victim: Path) -> None:
+    if kind == "symlink":
+        path.symlink_to(victim)
+    elif kind == "fifo":
+        os.mkfifo(path)
+    else:
+        _socket(path)
+
+
+@pytest.mark.parametrize("kind", ["symlink", "fifo", "socket"])
+@pytest.mark.parametrize("index", [0, 3, 7])
+def test_compare_refuses_a_non_regular_file_at_a_name_it_writes(
+    tmp_path: Path, kind: str, index: int
+) -> None:
+    from mpc_push.reporting.compare import comparison_files
+
+    victim = tmp_path / "victim.txt"
+    victim.write_text("keep\n")
+    folder = tmp_path / "out" / "paper_nominal"
+    folder.mkdir(parents=True)
+    names = comparison_files(["paper-desired", "mpc"])
+    _plant(kind, folder / names[index % len(names)], victim)
+    before = tree(tmp_path / "out")
+    res = invoke(
+        "compare", str(NOMINAL), *SHORT, "--controllers", "paper-desired,mpc", "--out", str(tmp_path / "out")
+    )
+    assert res.exit_code == 2, res.output
+    assert "refusing to replace it" in one_line(res.output)
+    assert tree(tmp_path / "out") == before and victim.read_text() == "keep\n"
+
+
+def test_comparison_files_are_the_files_compare_writes(tmp_path: Path) -> None:
+    from mpc_push.reporting.compare import comparison_files
+
+    names = ["paper-actual", "mpc"]
+    res = invoke("compare", str(NOMINAL), *SHORT, "--controllers", ",".join(names), "--out", str(tmp_path))
+    assert res.exit_code == 0, res.output
+    files = {p.name for p in (tmp_path / "paper_nominal").iterdir() if p.is_file()}
+    assert files == set(comparison_files(names))
+
+
+@pytest.mark.parametrize("kind", ["symlink", "fifo", "socket"])
+@pytest.mark.parametrize("command", ["plot", "animate"])
+def test_plot_and_animate_refuse_a_non_regular_file_at_their_default_names(
+    tmp_path: Path, kind: str, command: str
+) -> None:
+    from mpc_push.reporting.run_plots import PLOT_FILES
+
+    assert (
+        invoke(
+            "run", str(NOMINAL), *SHORT, "--controller", "paper-desired", "--out", str(tmp_path / "o")
+        ).exit_code
+        == 0
+    )
+    run_dir = tmp_path / "o" / "paper_nominal" / "paper-desired"
+    victim = tmp_path / "victim.txt"
+    victim.write_text("keep\n")
+    name = "animation.gif" if command == "animate" else PLOT_FILES[len(kind) % len(PLOT_FILES)]
+    _plant(kind, run_dir / name, victim)
+    before = tree(run_dir)
+    res = invoke(command, str(run_dir))
+    assert res.exit_code == 2, res.output
+    assert "refusing to replace it" in one_line(res.output)
+    assert tree(run_dir) == before and victim.read_text() == "keep\n"
+
+
+@pytest.mark.parametrize("value", [",", "mpc,,paper-actual", " , mpc"])
+def test_an_empty_controller_name_is_refused(tmp_path: Path, value: str) -> None:
+    res = invoke("compare", str(NOMINAL), *SHORT, "--controllers", value, "--out", str(tmp_path / "o"))
+    assert res.exit_code == 2 and "empty name" in one_line(res.output)
+    assert not (tmp_path / "o").exists()
+
+
+def test_click_usage_errors_are_one_line_naming_the_help() -> None:
+    for args in (["run", str(NOMINAL), "--bogus"], ["sweep", "x.yaml", "--workers", "0"], ["nosuch"]):
+        res = invoke(*args)
+        assert res.exit_code == 2
+        assert "--help" in one_line(res.output)
+
+
+@pytest.mark.skipif(not Path("/dev/full").exists(), reason="needs /dev/full")
+@pytest.mark.parametrize("args", [["--version"], ["run", "--help"], ["schema"]])
+def test_a_full_stdout_is_named_for_every_command(tmp_path: Path, args: list[str]) -> None:
+    with open("/dev/full", "w") as full:
+        proc = subprocess.run([*CLI, *args], stdout=full, stderr=subprocess.PIPE, text=True, timeout=60)
+    assert proc.returncode == 1
+    assert "standard output" in one_line(proc.stderr)
+
+
+@pytest.mark.parametrize(
+    "exc",
+    [
+        MemoryError("Unable to allocate 85.4 MiB"),
+        MemoryError(),
+        OSError(28, "No space left on device", "/tmp"),
+    ],
+)
+def test_a_machine_failure_in_a_sweep_run_is_lost_not_stored(monkeypatch, exc: BaseException) -> None:
+    """Out of memory (or a full TMPDIR) is the machine's, not the run's: not stored, rerun next time."""
+    from mpc_push.experiments import executors, runner
+
+    def fail(*args, **kwargs):
+        raise exc
+
+    monkeypatch.setattr(runner, "run_controller", fail)
+    out = executors.execute_run(NOMINAL.read_text(), "mpc")
+    assert out.get("lost") is True and "rerun the sweep to retry" in out["error"]
+
+
+@pytest.mark.parametrize("command", ["run", "compare"])
+def test_out_of_memory_is_one_line_exit_1(tmp_path: Path, monkeypatch, command: str) -> None:
+    from mpc_push.experiments import runner
+
+    def fail(*args, **kwargs):
+        raise MemoryError("Unable to allocate 85.4 MiB for an array with shape (4000, 2800)")
+
+    monkeypatch.setattr(runner, "run_controller", fail)
+    res = invoke(command, str(NOMINAL), *SHORT, "--out", str(tmp_path / "o"))
+    assert res.exit_code == 1
+    errors = [line for line in res.output.splitlines() if line.startswith("Error")]  # compare: progress too
+    assert len(errors) == 1 and "out of memory" in errors[0] and "Traceback" not in res.output

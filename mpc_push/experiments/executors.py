@@ -147,6 +147,10 @@ def execute_run(scenario_yaml: str, controller: str, code_id: str | None = None)
     try:
         scenario = parse_scenario(scenario_yaml, source="<sweep run>")
         result = run_controller(scenario, controller)
+    except (MemoryError, OSError) as exc:
+        # The machine, not the run (out of memory, a full TMPDIR): not a result to store; the
+        # run is counted as lost and computed again by the next sweep.
+        return {**_lost(exc), "wall_time": time.perf_counter() - t0}
     except Exception as exc:  # noqa: BLE001 - a failing run is data, not a crash of the sweep
         return {
             "status": "error",

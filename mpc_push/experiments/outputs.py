@@ -187,19 +187,32 @@ def inside(root: Path, *parts: str) -> Path:
     return target
 
 
-def check_targets(root: Path, scenario: str, controllers: Sequence[str]) -> None:
+def check_targets(root: Path, scenario: str, controllers: Sequence[str], files: Sequence[str] = ()) -> None:
     """Before any work: every folder a run or a comparison will replace can be replaced.
 
     ``root/<scenario>`` and ``root/<scenario>/<controller>`` for each controller must
     stay inside ``root`` after resolving symlinks and must not be symlinks themselves
     (:func:`atomic_dir` refuses to replace a symlink at write time too), so a refusal
     comes before anything is simulated or written, not after some results are.
+    ``files``: names the command writes into ``root/<scenario>`` (a comparison's
+    report and figures); each that exists must be a regular file.
     """
+    import stat
+
     paths = [(scenario,), *((scenario, c) for c in controllers)]
     for parts in paths:
         target = inside(root, *parts)
         if target.is_symlink():
             raise OutputError(f"{Path(root).joinpath(*parts)} is a symlink; refusing to write through it")
+    for name in files:  # the files written into root/<scenario>: replaced only if regular ones
+        path = Path(root) / scenario / name
+        try:
+            mode = os.lstat(path).st_mode
+        except OSError:
+            continue
+        if not stat.S_ISREG(mode):
+            kind = "a symlink" if stat.S_ISLNK(mode) else "not a regular file"
+            raise OutputError(f"{path} is {kind}; refusing to replace it")
 
 
 @contextmanager

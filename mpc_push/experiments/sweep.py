@@ -85,7 +85,14 @@ from mpc_push.experiments.outputs import (
     typed_command,
     write_text_atomic,
 )
-from mpc_push.experiments.store import STORE_COMPANIONS, STORE_FILE, RunRecord, RunStore, refuse_symlink
+from mpc_push.experiments.store import (
+    STORE_COMPANIONS,
+    STORE_FILE,
+    RunRecord,
+    RunStore,
+    lock_timeout,
+    refuse_symlink,
+)
 from mpc_push.experiments.sweep_definition import (
     MAX_RUNS,
     Axis,
@@ -523,8 +530,10 @@ def check_sweep_folder(sweep: Sweep, out_root: Path, *, force: bool = False) -> 
     Refused (OutputError, one line): a symlink at any of :data:`SWEEP_OUTPUTS`;
     a folder another sweep holds (its :data:`SWEEP_LOCK`); a folder of a
     different definition (without ``force``) or that is no sweep folder.
-    :func:`run_sweep` checks the same again under the folder's lock.
+    :func:`run_sweep` checks the same again under the folder's lock.  A bad
+    ``MPC_PUSH_STORE_LOCK_TIMEOUT`` is refused here too, before anything is made.
     """
+    lock_timeout()
     folder = inside(Path(out_root), sweep.name)
     _refuse_symlinks(folder)
     try:

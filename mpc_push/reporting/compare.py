@@ -519,6 +519,13 @@ def tidy_csv(cmp: Comparison) -> str:
     return "\n".join(lines) + "\n"
 
 
+def comparison_files(controllers: Sequence[str]) -> list[str]:
+    """The files :func:`write_comparison` writes into ``<scenario>/`` for these controllers."""
+    fixed = ["metrics.csv", "scenario.yaml", "report.md", "report.html", "manifest.json"]
+    figures = ["overlay", *(f"{kind}_{c}" for c in controllers for kind in ("forces", "errors"))]
+    return [*fixed, *(f"{stem}.{ext}" for stem in figures for ext in ("png", "svg"))]
+
+
 def write_comparison(
     results: Sequence[RunResult],
     out_root: Path,

@@ -272,6 +272,12 @@ def write_bytes_atomic(path: Path, data: bytes) -> None:
         raise
 
 
+#: The files :func:`write_run_plots` writes.
+PLOT_FILES: tuple[str, ...] = tuple(
+    f"{stem}.{ext}" for stem in ("plot_position", "plot_forces", "plot_gaps") for ext in ("png", "svg")
+)
+
+
 def write_run_plots(run: RunData, out: Path | None = None) -> list[Path]:
     """Draw the run's figures into ``out`` (default: the run folder) as PNG and SVG; return the paths.
 
@@ -280,7 +286,9 @@ def write_run_plots(run: RunData, out: Path | None = None) -> list[Path]:
     plt = pyplot()
     target = Path(out) if out is not None else run.folder
     written = []
-    for stem, fig in _figures(run).items():
+    figures = _figures(run)
+    assert {f"{stem}.{ext}" for stem in figures for ext in ("png", "svg")} == set(PLOT_FILES)
+    for stem, fig in figures.items():
         for ext in ("png", "svg"):
             buf = io.BytesIO()
             meta = {"Date": None} if ext == "svg" else None  # no timestamp: same run, same file
