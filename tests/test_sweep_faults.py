@@ -818,3 +818,28 @@ def test_a_worker_stopped_while_it_starts_prints_nothing_and_the_sweep_goes_on(t
     assert proc.returncode == 0, err
     assert "Interrupted before" not in err and "Traceback" not in err, err
     assert len((tmp_path / "out" / "t" / "runs.csv").read_text().splitlines()) == 3
+
+
+@pytest.mark.parametrize(
+    ("address", "reason"),
+    [
+        ("tcp://127.0.0.1:{free}", "Connection refused"),
+        ("tcp://nosuchhost-{free}.invalid:8786", "does not resolve"),
+    ],
+)
+def test_a_scheduler_that_cannot_be_reached_is_named_as_such_at_once(address: str, reason: str) -> None:
+    """Refused or unresolvable: 'cannot connect', not 'did not answer', and well within the timeout."""
+    import socket
+    import time
+
+    from mpc_push.experiments.executors import probe_scheduler
+    from mpc_push.experiments.sweep import SweepError
+
+    pytest.importorskip("distributed")
+    with socket.socket() as s:  # a port that was free a moment ago: nothing listens there
+        s.bind(("127.0.0.1", 0))
+        free = s.getsockname()[1]
+    t0 = time.monotonic()
+    with pytest.raises(SweepError, match=f"cannot connect to the Dask scheduler.*{reason}"):
+        probe_scheduler(address.format(free=free), timeout=7.0)
+    assert time.monotonic() - t0 < 7.0

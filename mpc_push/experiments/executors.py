@@ -482,6 +482,8 @@ def probe_scheduler(address: str, timeout: float | None = None) -> None:
     except ImportError:
         raise SweepError(f"--scheduler needs the 'dask' extra: {install_hint('dask')}") from None
 
+    _reachable(address, timeout)  # refused, unresolvable, unreachable: said as such, at once
+
     def run() -> Any:
         return asyncio.run(asyncio.wait_for(_identity(address, timeout), timeout))
 
@@ -515,6 +517,46 @@ def probe_scheduler(address: str, timeout: float | None = None) -> None:
                 "(dask scheduler prints it, port 8786 by default)"
             )
         raise _not_dask(address)
+
+
+def _reachable(address: str, timeout: float) -> None:
+    """For a ``tcp://`` address: a plain TCP connection within ``timeout`` s, else one SweepError line.
+
+    Dask's client retries a refused connection until its timeout, which would
+    read as a silent scheduler; a connection refused, a host that does not
+    resolve or cannot be reached is named as such here instead.  Other schemes
+    (``tls://``, ...) are left to the Dask probe.
+    """
+    import socket
+
+    from distributed.comm import parse_address
+    from distributed.comm.addressing import parse_host_port
+
+    try:
+        scheme, location = parse_address(address)
+        if scheme != "tcp":
+            return
+        host, port = parse_host_port(location)
+    except (ValueError, TypeError):
+        return  # check_scheduler_address has refused what is malformed
+    try:
+        with socket.create_connection((host, int(port)), timeout=timeout):
+            return
+    except socket.gaierror as exc:
+        reason = f"the host does not resolve ({exc.strerror or exc})"
+    except TimeoutError:
+        reason = f"no TCP connection within {timeout:g} s"
+    except OSError as exc:
+        reason = _reason_text(exc)
+    raise SweepError(f"cannot connect to the Dask scheduler at {address!r} (timeout {timeout:g} s): {reason}")
+
+
+def _reason_text(exc: OSError) -> str:
+    import errno as _errno
+
+    name = _errno.errorcode.get(exc.errno or 0)
+    text = exc.strerror or str(exc) or type(exc).__name__
+    return f"{text} ({name})" if name else text
 
 
 def _not_dask(address: str) -> SweepError:
