@@ -27,7 +27,7 @@ from typing import Any, ParamSpec, TypeVar
 import click
 from click.core import ParameterSource
 
-from mpc_push.errors import MpcPushError
+from mpc_push.errors import ConfigError, MpcPushError
 
 P = ParamSpec("P")
 R = TypeVar("R")
@@ -42,10 +42,21 @@ class UserError(click.ClickException):
 
     exit_code = 2
 
-    def __init__(self, message: str) -> None:
+    def __init__(self, message: str, *, lines: bool = False) -> None:
         from mpc_push.errors import clip_quotes
 
+        # One line: a line break that came from the input (a path, a name) is shown escaped.
+        # ``lines``: a message of one located problem per line (a scenario's errors).
+        if not lines:
+            message = _one_line(message)
         super().__init__(clip_quotes(message))
+
+
+def _one_line(text: str) -> str:
+    """``text`` with its line breaks and other control characters shown as escapes."""
+    if text.isprintable():
+        return text
+    return "".join(ch if ch.isprintable() else ch.encode("unicode_escape").decode("ascii") for ch in text)
 
 
 class MachineError(UserError):
@@ -209,6 +220,15 @@ def stdout_failed(exit_now: bool = True) -> None:
                 sys.exit(1)
 
 
+def _input_escaped(exc: MpcPushError) -> str:
+    """The message, with the file a scenario error names shown on one line whatever its name."""
+    text = str(exc)
+    source = getattr(exc, "source", None)
+    if isinstance(source, str) and source and not source.isprintable():
+        text = text.replace(source, _one_line(source))
+    return text
+
+
 def user_errors(func: Callable[P, R]) -> Callable[P, R]:
     """Run a command body with the package's error, signal and pipe conventions."""
 
@@ -222,7 +242,7 @@ def user_errors(func: Callable[P, R]) -> Callable[P, R]:
         except MpcPushError as exc:
             # an error class of the library that says exit_code = 1 is the machine's
             error = MachineError if getattr(exc, "exit_code", 2) == 1 else UserError
-            raise error(_short(str(exc))) from None
+            raise error(_short(_input_escaped(exc)), lines=isinstance(exc, ConfigError)) from None
         except MemoryError as exc:  # the machine: e.g. a QP too large for the memory limit
             detail = f": {exc}" if str(exc) else ""
             raise MachineError(

@@ -20,6 +20,8 @@ from mpc_push.metrics.registry import RUN_SUMMARY, spec
 
 from .common import (
     UserError,
+    _input_escaped,
+    _short,
     check_out,
     check_out_file,
     guard_stdout,
@@ -130,8 +132,9 @@ def validate(files: Sequence[Path], overrides: Sequence[str]) -> None:
             except MpcPushError as exc:
                 raise MpcPushError(f"{path}: {exc}") from None
         except MpcPushError as exc:
-            errors.append(str(exc))
-            click.echo(str(exc), err=True)
+            text = _short(_input_escaped(exc))
+            errors.append(text)
+            click.echo(text, err=True)
         else:
             click.echo(f"{path}: OK ({sc.name}: {', '.join(sc.controllers)})")
             note = _short_run_note(sc)

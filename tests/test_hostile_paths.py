@@ -581,3 +581,17 @@ def test_out_of_memory_is_one_line_exit_1(tmp_path: Path, monkeypatch, command: 
     assert res.exit_code == 1
     errors = [line for line in res.output.splitlines() if line.startswith("Error")]  # compare: progress too
     assert len(errors) == 1 and "out of memory" in errors[0] and "Traceback" not in res.output
+
+
+@pytest.mark.parametrize("name", ["bad\nname", "tab\there", "cr\rx", "nl\n\nnl"])
+def test_a_path_with_control_characters_is_shown_on_one_line(tmp_path: Path, name: str) -> None:
+    for args in (
+        ["validate", str(tmp_path / f"{name}.yaml")],
+        ["run", str(NOMINAL), *SHORT, "--out", str(tmp_path / name / "x")],
+        ["sweep-diff", str(tmp_path / name), str(tmp_path)],
+        ["run", str(tmp_path / f"{name}.yaml"), "--out", str(tmp_path / "o")],
+    ):
+        res = invoke(*args)
+        assert res.exit_code == 2, res.output
+        assert res.output.count("\n") == 1 and "\r" not in res.output, repr(res.output)
+    assert tree(tmp_path) == []
