@@ -1,7 +1,7 @@
 name: control_rate_100hz
 description: 'paper_nominal sampled at 100hz (period 10 ms). Shows how the tracking and grip errors scale
-  with the control period. The two rates are issue 5''s range; every other number is paper_nominal''s
-  (choices there).
+  with the control period. The two rates are the ends of the range studied (100 Hz to 2 kHz); every other
+  number is paper_nominal''s (choices there).
 
   '
 duration: 4.0

@@ -2,7 +2,7 @@ name: model_mismatch
 description: 'Object mass +50 % (plant mo = 1.5 kg) unknown to the controllers (they believe 1.0 kg),
   sine tracking as in paper_nominal at F_I_d = 3 N. The desired planner under-estimates the pushing palm''s
   force by dm |a| and the holding palm lets go; the actual planner and the MPC keep contact. Choices:
-  +50 % (issue 5''s range is -50 %..+100 %), F_I_d = 3 N.
+  +50 % (inside the studied range -50 %..+100 %), F_I_d = 3 N.
 
   '
 duration: 4.0
