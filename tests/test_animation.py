@@ -63,6 +63,7 @@ def test_animate_gif_frame_count_and_file(out: Path, tmp_path: Path) -> None:
     assert not list(tmp_path.glob(".a.*"))  # no temporary file left
 
 
+@pytest.mark.slow
 def test_frame_renderer_flags_separation(out: Path) -> None:
     for controller, expect in (("paper-desired", True), ("mpc", False)):
         run = read_run(out / SCENARIO / controller)
@@ -78,6 +79,7 @@ def test_frame_renderer_flags_separation(out: Path) -> None:
         assert _red_pixels(last) == 0  # the last frame (0.5 s) is in contact for both
 
 
+@pytest.mark.slow
 def test_animate_default_path_and_result(out: Path) -> None:
     folder = out / SCENARIO / "paper-desired"
     res = animate_run(folder, fps=5, speed=1.0, end=0.4)
@@ -86,6 +88,7 @@ def test_animate_default_path_and_result(out: Path) -> None:
     res.path.unlink()
 
 
+@pytest.mark.slow
 def test_plot_writes_png_and_svg(out: Path, tmp_path: Path) -> None:
     folder = out / SCENARIO / "paper-desired"
     res = cli("plot", folder, "--out", tmp_path / "figs")

@@ -36,6 +36,7 @@ def writer(target: str, first: int, count: int) -> None:
         write_version(Path(target), v)
 
 
+@pytest.mark.slow
 def test_replacement_leaves_no_window_and_concurrent_writers_serialise(tmp_path: Path) -> None:
     target = tmp_path / "out" / "run"
     write_version(target, 0)

@@ -269,6 +269,7 @@ def test_compare_over_several_files_shows_progress(tmp_path: Path) -> None:
 
 
 @pytest.mark.parametrize("command", ["run", "compare"])
+@pytest.mark.slow
 def test_a_scenario_whose_controllers_all_fail_exits_1(tmp_path: Path, command: str) -> None:
     """A table of n/a with exit 0 read as success; now exit 1 with one line saying so."""
     args = [command, str(NOMINAL), "--out", str(tmp_path / "out"), "--set", "duration=0.05"]
@@ -411,6 +412,7 @@ class FullDisk:
 
 
 @pytest.mark.parametrize("command", ["run", "compare"])
+@pytest.mark.slow
 def test_a_full_disk_is_one_line_exit_1_and_the_old_result_stays(
     tmp_path: Path, monkeypatch, command: str
 ) -> None:

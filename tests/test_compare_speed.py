@@ -55,6 +55,7 @@ def snapshot(folder: Path) -> dict[str, bytes]:
 
 
 @FORK
+@pytest.mark.slow
 def test_a_compare_writes_every_figure_whole_when_rendered_in_parallel(tmp_path: Path) -> None:
     code, out, err = compare([CONFIG, "--out", tmp_path / "out", *SHORT], tmp_path)
     assert code == 0, err
@@ -81,6 +82,7 @@ def test_a_compare_writes_every_figure_whole_when_rendered_in_parallel(tmp_path:
 
 
 @FORK
+@pytest.mark.slow
 def test_one_pool_serves_several_scenarios_with_the_same_controller_names(tmp_path: Path) -> None:
     """Two scenarios' runs of the same controllers are told apart: each report gets its own figures."""
     other = tmp_path / "other.yaml"
@@ -126,6 +128,7 @@ def test_a_figure_that_fails_is_one_error_and_nothing_is_written(
 
 
 @FORK
+@pytest.mark.slow
 def test_a_figure_that_fails_in_a_worker_exits_1_and_keeps_the_previous_result(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
@@ -182,6 +185,7 @@ def test_a_refused_compare_leaves_no_figure_worker(tmp_path: Path) -> None:
     assert (tmp_path / "file").read_text() == "not a folder"
 
 
+@pytest.mark.slow
 def test_the_pool_without_workers_renders_the_same_files(tmp_path: Path) -> None:
     """``workers=0`` (and a platform without fork) renders here, when collected: the same bytes."""
     sc = load_scenario(CONFIG, ["duration=0.2"])

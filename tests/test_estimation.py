@@ -273,6 +273,7 @@ def test_filter_unbiased_and_consistent(noise) -> None:
 
 
 @pytest.mark.parametrize("noise", [MODERATE_F, HEAVY], ids=["moderate-force", "heavy"])
+@pytest.mark.slow
 def test_covariance_reaches_the_dare_value(noise) -> None:
     cov = run(noise=noise, duration=3.0, settings=EstimatorSettings(gain="covariance"))
     steady = run(noise=noise, duration=3.0)
@@ -346,6 +347,7 @@ CONVERGENCE = {
 @pytest.mark.parametrize("f_ext", [0.0, 2.0], ids=["f0", "f2"])
 @pytest.mark.parametrize("ratio", [0.5, 2.0], ids=["half", "double"])
 @pytest.mark.parametrize("sensors", list(CONVERGENCE))
+@pytest.mark.slow
 def test_mass_converges(sensors, ratio, f_ext) -> None:
     noise, tol, limit = CONVERGENCE[sensors]
     mo = ratio * P.mo
@@ -381,6 +383,7 @@ def test_mass_std_is_a_calibrated_confidence() -> None:
         (0.5, HEAVY, None, 0.1),
     ],
 )
+@pytest.mark.slow
 def test_constant_external_force_is_estimated(mo, noise, tol_d, tol_f) -> None:
     """f = 2 N on the object: the filter's d (right mass) and the identified f (any mass).
 
@@ -426,6 +429,7 @@ def test_missing_measurements_are_bridged() -> None:
         (0.5, HEAVY, 2.0),
     ],
 )
+@pytest.mark.slow
 def test_monitor_flags_a_wrong_mass(mo, noise, by) -> None:
     """Measured first alarm (seed 0): 2x mass 0.2-0.6 s, 0.5x mass 0.4-1.2 s; in alarm 60-93 % of the run."""
     tr = run(mo, noise=noise, duration=3.0)
@@ -522,6 +526,7 @@ def _reference_filter(f_settings: EstimatorSettings, noise: NoiseLevels, steps: 
 @pytest.mark.parametrize("gain", ["steady", "covariance"])
 @pytest.mark.parametrize("disturbance", [True, False])
 @pytest.mark.parametrize("force", [None, 1.0])
+@pytest.mark.slow
 def test_the_float_step_is_the_numpy_recursion(gain: str, disturbance: bool, force: float | None) -> None:
     """State, covariance (through the start-up and after) and NIS match the recursion in numpy."""
     from mpc_push.estimation.kalman import ContactKalmanFilter

@@ -37,6 +37,7 @@ def test_every_example_is_tested() -> None:
     assert sorted(p.name for p in EXAMPLES.glob("*.py")) == ["own_loop.py", "run_scenario.py"]
 
 
+@pytest.mark.slow
 def test_own_loop_paper_controller() -> None:
     out = _run(EXAMPLES / "own_loop.py").stdout
     assert "controller: paper, 1000 steps" in out
@@ -47,6 +48,7 @@ def test_own_loop_paper_controller() -> None:
     assert _number(out, "separated") == 0.0
 
 
+@pytest.mark.slow
 def test_own_loop_mpc_from_an_initial_error() -> None:
     out = _run(EXAMPLES / "own_loop.py", "--controller", "mpc", "--position-error", "0.1").stdout
     assert "controller: mpc" in out

@@ -834,6 +834,7 @@ def _one_line(stderr: str, source: str, key: str) -> None:
 
 
 @pytest.mark.parametrize(("case", "command"), _cli_params())
+@pytest.mark.slow
 def test_cli_value_is_one_located_line_exit_2_nothing_written(
     case: tuple[Path, tuple[str, ...], str], command: str, tmp_path: Path
 ) -> None:

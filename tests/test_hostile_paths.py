@@ -120,6 +120,7 @@ def test_another_programs_file_is_one_line_that_does_not_print_it(tmp_path: Path
     assert not (tmp_path / "o").exists()
 
 
+@pytest.mark.slow
 def test_validate_reads_a_pipe_once(tmp_path: Path) -> None:
     """``cat ok.yaml | mpc-push validate /dev/stdin``: the text arrives once and is checked."""
     proc = subprocess.run(
@@ -135,6 +136,7 @@ def test_validate_reads_a_pipe_once(tmp_path: Path) -> None:
 
 
 @pytest.mark.skipif(not hasattr(os, "mkfifo"), reason="needs named pipes")
+@pytest.mark.slow
 def test_validate_reads_a_fifo_once(tmp_path: Path) -> None:
     fifo = tmp_path / "scenario.fifo"
     os.mkfifo(fifo)
@@ -324,6 +326,7 @@ def _read_only(p: Path) -> str:
 
 
 @pytest.mark.parametrize("make", [_missing, _a_file, _read_only], ids=["missing", "a-file", "read-only"])
+@pytest.mark.slow
 def test_an_unusable_tmpdir_is_one_line_naming_it_exit_1_before_any_work(tmp_path: Path, make) -> None:
     tmpdir = make(tmp_path)
     if make is _read_only and os.geteuid() == 0:
@@ -349,6 +352,7 @@ def test_an_unusable_tmpdir_is_one_line_naming_it_exit_1_before_any_work(tmp_pat
 
 
 @pytest.mark.skipif(not Path("/dev/full").exists(), reason="needs /dev/full")
+@pytest.mark.slow
 def test_a_full_stdout_is_named_and_every_controller_is_still_written(tmp_path: Path) -> None:
     with open("/dev/full", "w") as full:
         proc = subprocess.run(
@@ -372,6 +376,7 @@ def test_a_full_stdout_is_named_and_every_controller_is_still_written(tmp_path: 
 
 
 @pytest.mark.parametrize("override", ["plant.params.mo=1e300", "plant.params.b1=1e250"])
+@pytest.mark.slow
 def test_a_mujoco_warning_writes_no_log_file_outside_out(tmp_path: Path, override: str) -> None:
     pytest.importorskip("mujoco")
     cwd = tmp_path / "cwd"
@@ -471,6 +476,7 @@ def _plant(kind: str, path: Path, victim: Path) -> None:
 
 @pytest.mark.parametrize("kind", ["symlink", "fifo", "socket"])
 @pytest.mark.parametrize("index", [0, 3, 7])
+@pytest.mark.slow
 def test_compare_refuses_a_non_regular_file_at_a_name_it_writes(
     tmp_path: Path, kind: str, index: int
 ) -> None:
@@ -491,6 +497,7 @@ def test_compare_refuses_a_non_regular_file_at_a_name_it_writes(
     assert tree(tmp_path / "out") == before and victim.read_text() == "keep\n"
 
 
+@pytest.mark.slow
 def test_comparison_files_are_the_files_compare_writes(tmp_path: Path) -> None:
     from mpc_push.reporting.compare import comparison_files
 
@@ -542,6 +549,7 @@ def test_click_usage_errors_are_one_line_naming_the_help() -> None:
 
 @pytest.mark.skipif(not Path("/dev/full").exists(), reason="needs /dev/full")
 @pytest.mark.parametrize("args", [["--version"], ["run", "--help"], ["schema"]])
+@pytest.mark.slow
 def test_a_full_stdout_is_named_for_every_command(tmp_path: Path, args: list[str]) -> None:
     with open("/dev/full", "w") as full:
         proc = subprocess.run([*CLI, *args], stdout=full, stderr=subprocess.PIPE, text=True, timeout=60)

@@ -138,6 +138,7 @@ def test_terminal_setting_is_validated_and_documented():
 
 
 @pytest.mark.parametrize("limits", [{"tau_max": 19.0}, {"tau_max": 19.0, "rate_max": 2000.0}])
+@pytest.mark.slow
 def test_terminal_rest_is_recursively_feasible_on_the_nominal_model(limits):
     """From every sampled state where the QP is feasible, it stays feasible along the nominal loop."""
     s = settings(constraints={**limits, "terminal": "rest"}, solver=TIGHT)
@@ -202,6 +203,7 @@ def test_terminal_rest_puts_the_back_off_on_every_step():
 # ---------------------------------------------------------------------------
 
 
+@pytest.mark.slow
 def test_mpc_limits_never_exceeds_its_force_limit_on_the_shipped_config():
     from mpc_push.config.scenario import load_scenario
     from mpc_push.experiments.runner import run_controller
@@ -234,6 +236,7 @@ def _feasible(
     )
 
 
+@pytest.mark.slow
 def test_projection_meets_the_limits_exactly_and_is_the_nearest_feasible_move():
     cvxpy = pytest.importorskip("cvxpy")
     proj = _limits_projection(0.2, 19.0, 3000.0)

@@ -288,6 +288,7 @@ def run_cli(args: list[str], cwd: Path) -> subprocess.CompletedProcess[str]:
     )
 
 
+@pytest.mark.slow
 def test_cli_huge_amplitude_counts_solver_failures_and_prints_no_solver_error(tmp_path: Path) -> None:
     cfg = scenario(tmp_path, "amp", **{"task.trajectory.amplitude": 1e6, "task.trajectory.frequency": 1e6})
     out = tmp_path / "out"
@@ -302,6 +303,7 @@ def test_cli_huge_amplitude_counts_solver_failures_and_prints_no_solver_error(tm
     assert metrics["controller.fallback_total"] == steps
 
 
+@pytest.mark.slow
 def test_cli_unsound_weights_are_one_line_at_the_weights_exit_2_and_nothing_written(tmp_path: Path) -> None:
     cfg = scenario(tmp_path, "w", **{"controllers.mpc.weights": SPREAD_WEIGHTS})
     out = tmp_path / "out"

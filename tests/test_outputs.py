@@ -101,6 +101,7 @@ def test_outputs_get_ordinary_permissions(tmp_path: Path) -> None:
     assert (tmp_path / "run" / "a.csv").stat().st_mode & 0o777 == 0o644
 
 
+@pytest.mark.slow
 def test_the_csv_is_written_in_memory_bounded_by_a_chunk(tmp_path: Path) -> None:
     """Writing a long trajectory holds one chunk of rows as text, not the whole file."""
     import tracemalloc
@@ -118,6 +119,7 @@ def test_the_csv_is_written_in_memory_bounded_by_a_chunk(tmp_path: Path) -> None
     assert peak < 1_000_000  # measured ~0.46 MB for 1024 rows; the whole text would be > 7 MB
 
 
+@pytest.mark.slow
 def test_figures_rendered_by_the_pool_are_the_serial_ones(tmp_path: Path) -> None:
     """compare's figure workers (per-run figures and the overlay as separate jobs) write the same bytes."""
     from mpc_push.config.scenario import load_scenario

@@ -83,6 +83,7 @@ def test_compare_report_reads_top_down(report: Path) -> None:
     assert "`" not in html.split("<pre>")[0]  # no raw Markdown before the YAML block
 
 
+@pytest.mark.slow
 def test_a_degraded_run_is_said_first_in_the_report_and_the_terminal(
     tmp_path: Path, infeasible_mpc: Path
 ) -> None:
@@ -105,6 +106,7 @@ def test_a_degraded_run_is_said_first_in_the_report_and_the_terminal(
     assert "Degraded" not in head.replace("**Degraded:** `mpc`", "")  # paper-actual is not
 
 
+@pytest.mark.slow
 def test_a_report_without_fallbacks_has_no_degraded_line(report: Path) -> None:
     md = (report / "report.md").read_text()
     assert "Degraded" not in md and "is degraded" not in md

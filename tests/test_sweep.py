@@ -666,6 +666,7 @@ def test_worker_count_is_capped_by_the_runs_and_the_cores(monkeypatch) -> None:
     assert ex.capped_workers(1, 1000) == (1, None)
 
 
+@pytest.mark.slow
 def test_cli_says_when_it_caps_the_workers(tmp_path: Path) -> None:
     path = write_sweep(
         tmp_path,
@@ -709,6 +710,7 @@ def reference_runs(sweep: Any, every: int = 1) -> list[tuple[int, str, str, int]
 
 
 @pytest.mark.parametrize("name", ["mass_mismatch.yaml", "region_of_attraction.yaml"])
+@pytest.mark.slow
 def test_shipped_sweeps_expand_to_the_ids_and_scenarios_of_runs_parsed_one_by_one(name: str) -> None:
     sweep = load_sweep(ROOT / "configs" / "sweeps" / name)
     for i, run_id, text, seed in reference_runs(sweep, every=17):  # every controller and many points

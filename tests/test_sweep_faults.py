@@ -166,6 +166,7 @@ def server() -> Iterator[Any]:
     ],
     ids=["silent", "http", "hang-up", "http-greeting", "ssh", "half-a-frame"],
 )
+@pytest.mark.slow
 def test_a_scheduler_that_is_not_one_is_one_line_within_the_timeout(server, behaviour, expected) -> None:
     srv = server(behaviour)
     t0 = time.monotonic()
@@ -178,6 +179,7 @@ def test_a_scheduler_that_is_not_one_is_one_line_within_the_timeout(server, beha
 
 
 @pytest.mark.parametrize("seed", range(12))
+@pytest.mark.slow
 def test_drawn_bytes_from_a_server_never_hang_the_probe(server, seed: int) -> None:
     """Whatever a server sends, the probe ends within its timeout with one of the two lines."""
     rng = random.Random(seed)
@@ -227,6 +229,7 @@ def test_a_call_into_dask_that_never_returns_is_cut_at_its_bound() -> None:
 
 
 @pytest.mark.parametrize("behaviour", [silent, http], ids=["silent", "http"])
+@pytest.mark.slow
 def test_cli_sweep_on_a_server_that_is_not_a_scheduler_exits_2_and_writes_nothing(
     tmp_path, server, monkeypatch, behaviour
 ) -> None:
@@ -275,6 +278,7 @@ DEATHS = [
 
 
 @pool_tests
+@pytest.mark.slow
 def test_a_worker_that_dies_fails_only_its_own_task_and_is_replaced() -> None:
     """A table of tasks, drawn in order: some end their worker (each signal, an exit code), the
     others return a value; each killer's future fails with its cause, every other one returns."""
@@ -300,6 +304,7 @@ def test_a_worker_that_dies_fails_only_its_own_task_and_is_replaced() -> None:
 
 
 @pool_tests
+@pytest.mark.slow
 def test_kill_9_of_a_busy_worker_from_outside_leaves_the_other_task_running() -> None:
     with WorkerPool(2) as pool:
         pool.wait_ready()
@@ -323,6 +328,7 @@ def test_kill_9_of_a_busy_worker_from_outside_leaves_the_other_task_running() ->
     ],
     ids=["exits", "raises"],
 )
+@pytest.mark.slow
 def test_workers_that_cannot_start_fail_the_pool_once_not_forever(warm, error, match) -> None:
     pool = WorkerPool(1, warm=warm)
     try:
@@ -335,6 +341,7 @@ def test_workers_that_cannot_start_fail_the_pool_once_not_forever(warm, error, m
 
 
 @pool_tests
+@pytest.mark.slow
 def test_cli_sweep_whose_workers_cannot_start_is_one_line_and_exit_1(tmp_path, monkeypatch) -> None:
     def failing_pool(workers: int) -> WorkerPool:
         pool = WorkerPool(workers, warm=functools.partial(os._exit, 3))
@@ -485,6 +492,7 @@ def test_concurrent_writers_of_one_fresh_store_lose_nothing(tmp_path, seed) -> N
     assert {n for m in expected.values() for n in m} <= cols
 
 
+@pytest.mark.slow
 def test_a_second_sweep_of_a_folder_in_use_is_one_line_and_writes_nothing(tmp_path) -> None:
     sweep = load_sweep(write_sweep(tmp_path))
     out = tmp_path / "out"
@@ -560,6 +568,7 @@ def stored_store(tmp_path: Path) -> Path:
     ids=["brief", "waited", "too-long"],
 )
 @pytest.mark.parametrize("operation", ["append", "register_code"])
+@pytest.mark.slow
 def test_a_locked_store_is_waited_for_said_once_and_bounded(
     tmp_path, held, wait, ok, told, operation
 ) -> None:
@@ -598,6 +607,7 @@ def test_a_locked_store_is_waited_for_said_once_and_bounded(
         assert ("d" in codes) is ok
 
 
+@pytest.mark.slow
 def test_cli_sweep_on_a_locked_store_says_so_waits_and_exits_1_with_nothing_written(
     tmp_path, monkeypatch
 ) -> None:
@@ -632,6 +642,7 @@ def test_cli_sweep_on_a_locked_store_says_so_waits_and_exits_1_with_nothing_writ
 
 @pytest.mark.parametrize("name", SWEEP_OUTPUTS)
 @pytest.mark.parametrize("target", ["file", "dangling", "folder"])
+@pytest.mark.slow
 def test_a_symlink_at_any_name_the_sweep_writes_is_refused_before_any_work(tmp_path, name, target) -> None:
     outside = tmp_path / "outside"
     outside.mkdir()

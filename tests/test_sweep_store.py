@@ -373,6 +373,7 @@ def test_a_dask_sweep_whose_worker_is_killed_completes_with_every_run_once(tmp_p
         assert db.execute("SELECT COUNT(*), COUNT(DISTINCT run_id) FROM runs").fetchone() == (24, 24)
 
 
+@pytest.mark.slow
 def test_the_summary_holds_a_few_bytes_per_run_whatever_the_sweep_size(tmp_path: Path, monkeypatch) -> None:
     """Resume and summary (plan, results table, runs.csv streamed from the store): Python
     allocations grow by far less than a row of runs.csv per run (bounded by count, not time)."""
