@@ -65,6 +65,15 @@ class MachineError(UserError):
     exit_code = 1
 
 
+class PathValue(click.Path):
+    """``click.Path`` that refuses an empty value (click reads ``''`` as the current folder)."""
+
+    def convert(self, value: Any, param: click.Parameter | None, ctx: click.Context | None) -> Any:
+        if isinstance(value, str) and value == "":
+            self.fail("an empty path (give a name; '.' for the current folder)", param, ctx)
+        return super().convert(value, param, ctx)
+
+
 def check_out(out: Path, param: str = "out") -> Path:
     """Check the command's ``--out`` folder before any work (exit 2 with one line if unusable).
 

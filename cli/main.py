@@ -19,6 +19,7 @@ from mpc_push.errors import ConfigError, MpcPushError
 from mpc_push.metrics.registry import RUN_SUMMARY, spec
 
 from .common import (
+    PathValue,
     UserError,
     _input_escaped,
     _short,
@@ -96,7 +97,7 @@ def main() -> None:
 
 
 @main.command()
-@click.argument("files", nargs=-1, required=True, type=click.Path(dir_okay=False, path_type=Path))
+@click.argument("files", nargs=-1, required=True, type=PathValue(dir_okay=False, path_type=Path))
 @set_option
 @user_errors
 def validate(files: Sequence[Path], overrides: Sequence[str]) -> None:
@@ -156,7 +157,7 @@ def _short_run_note(sc: Any) -> str | None:
 
 
 @main.command()
-@click.argument("file", type=click.Path(dir_okay=False, path_type=Path))
+@click.argument("file", type=PathValue(dir_okay=False, path_type=Path))
 @click.option(
     "--controller",
     "controllers",
@@ -167,7 +168,7 @@ def _short_run_note(sc: Any) -> str | None:
 @click.option(
     "--out",
     "out",
-    type=click.Path(path_type=Path),  # checked by check_out: one line
+    type=PathValue(path_type=Path),  # checked by check_out: one line
     default=Path("results"),
     show_default=True,
     help="Output folder; writes OUT/<scenario>/<controller>/.",
@@ -208,11 +209,11 @@ def run(file: Path, controllers: Sequence[str], out: Path, overrides: Sequence[s
 
 
 @main.command()
-@click.argument("files", nargs=-1, required=True, type=click.Path(dir_okay=False, path_type=Path))
+@click.argument("files", nargs=-1, required=True, type=PathValue(dir_okay=False, path_type=Path))
 @click.option(
     "--out",
     "out",
-    type=click.Path(path_type=Path),  # checked by check_out: one line
+    type=PathValue(path_type=Path),  # checked by check_out: one line
     default=Path("results"),
     show_default=True,
     help="Output folder; writes OUT/<scenario>/ (report at the top, one folder per controller).",
@@ -402,7 +403,7 @@ def _print_legend(console: Any, sc: Any, names: Sequence[str]) -> None:
 @click.option(
     "--out",
     "out",
-    type=click.Path(dir_okay=False, path_type=Path),
+    type=PathValue(dir_okay=False, path_type=Path),
     default=None,
     help="Write the schema to this file (atomically) instead of stdout.",
 )
@@ -424,7 +425,7 @@ def schema(out: Path | None) -> None:
 
 
 run_dir_argument = click.argument(
-    "run_dir", metavar="RUN_DIR", type=click.Path(file_okay=False, path_type=Path)
+    "run_dir", metavar="RUN_DIR", type=PathValue(file_okay=False, path_type=Path)
 )
 
 
@@ -461,7 +462,7 @@ SPEED_RANGE = Bounded(min=1e-6, max=1e6)
 @click.option(
     "--out",
     "out",
-    type=click.Path(dir_okay=False, path_type=Path),
+    type=PathValue(dir_okay=False, path_type=Path),
     default=None,
     help="Animation file, .gif or .mp4 (.mp4 needs ffmpeg on PATH). Default: RUN_DIR/animation.gif.",
 )
@@ -512,7 +513,7 @@ def animate(
 @click.option(
     "--out",
     "out",
-    type=click.Path(file_okay=False, path_type=Path),
+    type=PathValue(file_okay=False, path_type=Path),
     default=None,
     help="Folder for the figures (default: RUN_DIR).",
 )

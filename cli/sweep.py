@@ -14,15 +14,15 @@ from typing import Any
 
 import click
 
-from .common import EXIT_SIGINT, EXIT_SIGTERM, UserError, check_out, user_errors
+from .common import EXIT_SIGINT, EXIT_SIGTERM, PathValue, UserError, check_out, user_errors
 
 
 @click.command()
-@click.argument("file", type=click.Path(dir_okay=False, path_type=Path))
+@click.argument("file", type=PathValue(dir_okay=False, path_type=Path))
 @click.option(
     "--out",
     "out",
-    type=click.Path(path_type=Path),  # checked by check_out: one line
+    type=PathValue(path_type=Path),  # checked by check_out: one line
     default=Path("results/sweeps"),
     show_default=True,
     help="Results root; writes OUT/<sweep name>/.",
@@ -199,8 +199,8 @@ def _cap_cell(cap: Any) -> str:
 
 
 @click.command("sweep-diff")
-@click.argument("a", type=click.Path(path_type=Path))  # checked by the library: one line
-@click.argument("b", type=click.Path(path_type=Path))
+@click.argument("a", type=PathValue(path_type=Path))  # checked by the library: one line
+@click.argument("b", type=PathValue(path_type=Path))
 @click.option(
     "--top",
     type=click.IntRange(min=0),

@@ -603,3 +603,20 @@ def test_a_path_with_control_characters_is_shown_on_one_line(tmp_path: Path, nam
         assert res.exit_code == 2, res.output
         assert res.output.count("\n") == 1 and "\r" not in res.output, repr(res.output)
     assert tree(tmp_path) == []
+
+
+@pytest.mark.parametrize(
+    "args",
+    [
+        ["run", str(NOMINAL), "--out", ""],
+        ["compare", str(NOMINAL), "--out", ""],
+        ["validate", ""],
+        ["schema", "--out", ""],
+        ["sweep-diff", "", "x"],
+        ["plot", ""],
+    ],
+)
+def test_an_empty_path_is_refused_not_read_as_the_current_folder(tmp_path: Path, args: list[str]) -> None:
+    res = CliRunner().invoke(main, args, catch_exceptions=False)
+    assert res.exit_code == 2
+    assert "an empty path" in one_line(res.output)
