@@ -716,8 +716,25 @@ def children(pid: int) -> list[int]:
     return out
 
 
-def start(args: list[str], cwd: Path) -> subprocess.Popen[str]:
-    return subprocess.Popen([*CLI, *args], cwd=cwd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+def start(args: list[str], cwd: Path, env: dict[str, str] | None = None) -> subprocess.Popen[str]:
+    return subprocess.Popen(
+        [*CLI, *args], cwd=cwd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env
+    )
+
+
+def worker_in_a_run(pids: list[int], tmpdir: Path, timeout: float = 120) -> int:
+    """A worker that is inside a run: it holds the run's unnamed log file, made in ``tmpdir``."""
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        for pid in pids:
+            try:
+                fds = os.listdir(f"/proc/{pid}/fd")
+                if any(os.readlink(f"/proc/{pid}/fd/{fd}").startswith(str(tmpdir)) for fd in fds):
+                    return pid
+            except OSError:
+                continue
+        time.sleep(0.02)
+    pytest.fail("no worker started a run")
 
 
 def busy_workers(proc: subprocess.Popen[str], n: int, timeout: float = 90) -> list[int]:
@@ -739,10 +756,15 @@ LONG = 40.0  # simulated seconds per run: a few seconds of computing, time to ki
 @pytest.mark.skipif(not LINUX, reason="/proc and signals")
 def test_kill_9_of_one_worker_costs_its_run_which_is_retried_and_the_sweep_finishes(tmp_path) -> None:
     sweep = write_sweep(tmp_path, "[0.0, 0.1, 0.2]", duration=LONG)
-    proc = start(["sweep", str(sweep), "--out", "out", "--workers", "2"], tmp_path)
+    tmpdir = tmp_path / "tmpdir"
+    tmpdir.mkdir()
+    proc = start(
+        ["sweep", str(sweep), "--out", "out", "--workers", "2"],
+        tmp_path,
+        {**os.environ, "TMPDIR": str(tmpdir)},
+    )
     kids = busy_workers(proc, 2)
-    time.sleep(3.0)  # both are in their first run (imports done, simulating)
-    os.kill(kids[0], signal.SIGKILL)
+    os.kill(worker_in_a_run(kids, tmpdir), signal.SIGKILL)  # inside a run, whatever the machine's speed
     out, err = proc.communicate(timeout=600)
     assert proc.returncode == 0, err
     for bad in ("Traceback", "BrokenProcessPool", "Interrupted before", "leaked"):
@@ -758,9 +780,15 @@ def test_kill_9_of_one_worker_costs_its_run_which_is_retried_and_the_sweep_finis
 @pytest.mark.parametrize("sig", [signal.SIGKILL, signal.SIGTERM])
 def test_a_killed_sweep_prints_nothing_from_its_workers_or_the_resource_tracker(tmp_path, sig) -> None:
     sweep = write_sweep(tmp_path, "[0.0, 0.1, 0.2]", duration=LONG)
-    proc = start(["sweep", str(sweep), "--out", "out", "--workers", "2"], tmp_path)
+    tmpdir = tmp_path / "tmpdir"
+    tmpdir.mkdir()
+    proc = start(
+        ["sweep", str(sweep), "--out", "out", "--workers", "2"],
+        tmp_path,
+        {**os.environ, "TMPDIR": str(tmpdir)},
+    )
     kids = busy_workers(proc, 2)
-    time.sleep(2.0)
+    worker_in_a_run(kids, tmpdir)  # the sweep is at work, whatever the machine's speed
     os.kill(proc.pid, sig)
     _, err = proc.communicate(timeout=60)  # EOF: every holder of the pipe is gone
     assert proc.returncode == (-9 if sig == signal.SIGKILL else 143)
