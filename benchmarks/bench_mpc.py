@@ -382,7 +382,7 @@ def main(argv: list[str] | None = None) -> int:
         "no warm start": {"solver": {"warm_start": False}},
         "fixed rho 0.1 (adaptive_rho off)": {"solver": {"adaptive_rho": False}},
         "rho 1.0": {"solver": {"rho": 1.0}},
-        "osqp-python public update/solve (the path before issue 15)": {"_public": True},
+        "osqp-python public update/solve (the baseline path)": {"_public": True},
     }
     tried = {}
     for label, kw in variants.items():
@@ -429,13 +429,14 @@ def main(argv: list[str] | None = None) -> int:
         "cpu_median_le_50us_at_N20": n20["step_cpu"]["p50"] <= TARGET_MEDIAN_US,
         "cpu_p99_le_300us_at_N20": n20["step_cpu"]["p99"] <= TARGET_P99_US,
         "ge_20x_faster_than_cvxpy": ratios["cvxpy_clarabel_over_mpc_N20_step"] >= TARGET_CVXPY_RATIO,
-        "issue15_median_le_25us_at_N20": n20["step"]["p50"] <= GOAL_MEDIAN_US,
-        "issue15_p99_le_80us_at_N20": n20["step"]["p99"] <= GOAL_P99_US,
-        "issue15_estimator_median_le_30us_at_N20": table["mpc_N20_est"]["step"]["p50"] <= GOAL_EST_MEDIAN_US,
-        "issue15_paper_step_le_4us": base <= GOAL_PAPER_US,
-        "issue15_daqp_median_le_25us_at_N20": d20["step"]["p50"] <= GOAL_MEDIAN_US,
-        "issue15_daqp_p99_le_80us_at_N20": d20["step"]["p99"] <= GOAL_P99_US,
-        "issue15_daqp_estimator_median_le_30us_at_N20": table["mpc_N20_daqp_est"]["step"]["p50"]
+        "speed_goal_median_le_25us_at_N20": n20["step"]["p50"] <= GOAL_MEDIAN_US,
+        "speed_goal_p99_le_80us_at_N20": n20["step"]["p99"] <= GOAL_P99_US,
+        "speed_goal_estimator_median_le_30us_at_N20": table["mpc_N20_est"]["step"]["p50"]
+        <= GOAL_EST_MEDIAN_US,
+        "speed_goal_paper_step_le_4us": base <= GOAL_PAPER_US,
+        "speed_goal_daqp_median_le_25us_at_N20": d20["step"]["p50"] <= GOAL_MEDIAN_US,
+        "speed_goal_daqp_p99_le_80us_at_N20": d20["step"]["p99"] <= GOAL_P99_US,
+        "speed_goal_daqp_estimator_median_le_30us_at_N20": table["mpc_N20_daqp_est"]["step"]["p50"]
         <= GOAL_EST_MEDIAN_US,
     }
     env = environment(load_before, time.perf_counter() - started, args)
@@ -573,7 +574,7 @@ def markdown(doc: dict) -> str:
         ("mpc_N10", "MPC N=10"),
         ("mpc_N20", "MPC N=20"),
         ("mpc_N50", "MPC N=50"),
-        ("mpc_N20_public", "MPC N=20 via osqp-python's public update/solve (before issue 15)"),
+        ("mpc_N20_public", "MPC N=20 via osqp-python's public update/solve (the baseline)"),
         ("mpc_N20_est", "MPC N=20 on the Kalman estimate (estimator: on)"),
         ("mpc_N20_daqp", "MPC N=20, backend daqp"),
         ("mpc_N50_daqp", "MPC N=50, backend daqp"),
