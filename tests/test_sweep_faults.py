@@ -749,22 +749,25 @@ def busy_workers(proc: subprocess.Popen[str], n: int, timeout: float = 90) -> li
     )
 
 
-LONG = 40.0  # simulated seconds per run: a few seconds of computing, time to kill a worker in one
+def sweep_at_work(tmp_path: Path) -> tuple[subprocess.Popen[str], list[int], int]:
+    """A 6-run sweep on 2 workers, once a worker is inside a run: (the command, its workers, that one)."""
+    sweep = write_sweep(tmp_path, "[0.0, 0.1, 0.2]", duration=LONG)
+    tmpdir = tmp_path / "tmpdir"
+    tmpdir.mkdir()
+    env = {**os.environ, "TMPDIR": str(tmpdir)}
+    proc = start(["sweep", str(sweep), "--out", "out", "--workers", "2"], tmp_path, env)
+    kids = busy_workers(proc, 2)
+    return proc, kids, worker_in_a_run(kids, tmpdir)
+
+
+LONG = 40.0  # simulated seconds per run: long enough that a worker is found inside one
 
 
 @pytest.mark.slow
 @pytest.mark.skipif(not LINUX, reason="/proc and signals")
 def test_kill_9_of_one_worker_costs_its_run_which_is_retried_and_the_sweep_finishes(tmp_path) -> None:
-    sweep = write_sweep(tmp_path, "[0.0, 0.1, 0.2]", duration=LONG)
-    tmpdir = tmp_path / "tmpdir"
-    tmpdir.mkdir()
-    proc = start(
-        ["sweep", str(sweep), "--out", "out", "--workers", "2"],
-        tmp_path,
-        {**os.environ, "TMPDIR": str(tmpdir)},
-    )
-    kids = busy_workers(proc, 2)
-    os.kill(worker_in_a_run(kids, tmpdir), signal.SIGKILL)  # inside a run, whatever the machine's speed
+    proc, kids, running = sweep_at_work(tmp_path)
+    os.kill(running, signal.SIGKILL)  # inside a run, whatever the machine's speed
     out, err = proc.communicate(timeout=600)
     assert proc.returncode == 0, err
     for bad in ("Traceback", "BrokenProcessPool", "Interrupted before", "leaked"):
@@ -779,16 +782,7 @@ def test_kill_9_of_one_worker_costs_its_run_which_is_retried_and_the_sweep_finis
 @pytest.mark.skipif(not LINUX, reason="/proc and signals")
 @pytest.mark.parametrize("sig", [signal.SIGKILL, signal.SIGTERM])
 def test_a_killed_sweep_prints_nothing_from_its_workers_or_the_resource_tracker(tmp_path, sig) -> None:
-    sweep = write_sweep(tmp_path, "[0.0, 0.1, 0.2]", duration=LONG)
-    tmpdir = tmp_path / "tmpdir"
-    tmpdir.mkdir()
-    proc = start(
-        ["sweep", str(sweep), "--out", "out", "--workers", "2"],
-        tmp_path,
-        {**os.environ, "TMPDIR": str(tmpdir)},
-    )
-    kids = busy_workers(proc, 2)
-    worker_in_a_run(kids, tmpdir)  # the sweep is at work, whatever the machine's speed
+    proc, kids, _ = sweep_at_work(tmp_path)  # the sweep is at work, whatever the machine's speed
     os.kill(proc.pid, sig)
     _, err = proc.communicate(timeout=60)  # EOF: every holder of the pipe is gone
     assert proc.returncode == (-9 if sig == signal.SIGKILL else 143)
