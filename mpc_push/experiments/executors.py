@@ -37,6 +37,7 @@ from mpc_push.config.safe_yaml import excerpt
 from mpc_push.config.scenario import parse_scenario
 from mpc_push.errors import MpcPushError, install_hint
 from mpc_push.experiments.identity import worker_code_id
+from mpc_push.experiments.outputs import _reason
 from mpc_push.experiments.processes import WorkerDied, WorkerPool
 from mpc_push.experiments.store import env_seconds
 from mpc_push.experiments.sweep_definition import RunSpec
@@ -547,16 +548,8 @@ def _reachable(address: str, timeout: float) -> None:
     except TimeoutError:
         reason = f"no TCP connection within {timeout:g} s"
     except OSError as exc:
-        reason = _reason_text(exc)
+        reason = _reason(exc)
     raise SweepError(f"cannot connect to the Dask scheduler at {address!r} (timeout {timeout:g} s): {reason}")
-
-
-def _reason_text(exc: OSError) -> str:
-    import errno as _errno
-
-    name = _errno.errorcode.get(exc.errno or 0)
-    text = exc.strerror or str(exc) or type(exc).__name__
-    return f"{text} ({name})" if name else text
 
 
 def _not_dask(address: str) -> SweepError:
