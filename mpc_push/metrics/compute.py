@@ -17,7 +17,9 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from mpc_push.core.bound import interaction_force_error_bound
+from mpc_push.core import model
+from mpc_push.core.bound import believed_error_bound, interaction_force_error_bound
+from mpc_push.core.model import Params
 from mpc_push.estimation.estimator import time_within
 from mpc_push.metrics.registry import DEGRADED_FALLBACK_SHARE, SEPARATION_THRESHOLDS, RunMetrics
 from mpc_push.plants.base import GAP_TOLERANCE
@@ -123,6 +125,108 @@ def error_bound_excess(log: RunLog, *, model_mass: float, true_mass: float) -> f
     )
     eI = c["F_I_d"] - c["F_I"]
     return float(np.max(np.abs(eI) - bound))
+
+
+def believed_contact_forces(
+    log: RunLog, params: Params, *, delay_steps: int = 0
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """The contact forces ``(F1^, F2^)`` the controller believed at each logged step [N].
+
+    With an estimator (the ``est_*`` columns): the estimate's ``est_F1``,
+    ``est_F2``, the forces its filter's model gives now (with the mass in use,
+    adopted identified masses included, and its disturbance state, if any).
+    Without: the in-contact model (``params``: what the controller
+    believes; :func:`mpc_push.core.model.contact_forces`) of the state its law
+    acts on, ``[x_meas, v_meas, tau1, tau2]`` (the measurement it was handed
+    and its own actuator forces), predicted across ``delay_steps`` periods
+    with its own commands as its delay compensation does
+    (:meth:`~mpc_push.controllers.base.Controller.set_delay_compensation`).
+    A controller with ``force_feedback: measured`` feeds back a measured
+    ``F1`` that the log does not hold; its model's forces are used.  Rows
+    where the state is not finite (a bad measurement) are NaN.
+    """
+    c = log.columns
+    if log.has_estimate:
+        return np.asarray(c["est_F1"], dtype=float), np.asarray(c["est_F2"], dtype=float)
+    x = np.column_stack([c["x_meas"], c["v_meas"], c["tau1"], c["tau2"]]).astype(float)
+    n = len(x)
+    if delay_steps > 0 and n > 1:
+        Ad, Bd = model.discrete_x_model(params, log.dt)
+        u = np.column_stack([c["u1"], c["u2"]]).astype(float)
+        predicted = np.empty_like(x)
+        for k in range(n):  # a measurement ``h = min(k, d)`` periods old, the commands since
+            h = min(k, delay_steps)
+            xk = np.array([x[k, 0], x[k, 1], x[k - h, 2], x[k - h, 3]])
+            for j in range(k - h, k):
+                xk = Ad @ xk + Bd @ u[j]
+            predicted[k, :2] = xk[:2]
+        x[:, :2] = predicted[:, :2]
+    C2 = model.output_matrix(params)[1]
+    F1 = x @ C2
+    F2 = params.mo * (x @ model.T_star(params)[2]) - F1
+    return F1, F2
+
+
+def error_bound_excess_own(log: RunLog, *, params: Params, delay_steps: int = 0) -> float:
+    """Largest ``|e_I|`` above the section 3.3 bound in the controller's view [N] (nan: no usable row).
+
+    The bound is :func:`mpc_push.core.bound.believed_error_bound` of the
+    controller's own ``F1`` target (the logged ``F1_d``: the paper planner's
+    eq. 21 with the mass in use, the MPC's planned ``F1``) and its believed
+    forces (:func:`believed_contact_forces`); ``|e_I|`` is the plant's.
+    The metric ``error_bound_excess_own``: ``<= 0`` up to rounding while the
+    controller's belief of ``F_I`` is right; above 0 it is a lower bound on
+    how wrong that belief was.  Rows without a target or a belief (a failed
+    run's last row, a bad measurement) are left out.
+    """
+    c = log.columns
+    F1_b, F2_b = believed_contact_forces(log, params, delay_steps=delay_steps)
+    bound = believed_error_bound(c["F1_d"], F1_b, F2_b, c["F_I_d"])
+    excess = np.abs(c["F_I_d"] - c["F_I"]) - bound
+    excess = excess[np.isfinite(excess)]
+    return float(np.max(excess)) if excess.size else math.nan
+
+
+def least_holding_squeeze(grip: tuple[float, float, float] | None) -> float:
+    """The least interaction force ``F_I`` that holds the object [N]: the base of ``min_squeeze_margin``.
+
+    On the line (``grip`` None: no gravity along the palms) 0: any push of
+    both palms holds the object.  With palm friction (``grip = (m_o, mu,
+    g)``, the true mass) ``m_o g / (2 mu)``: each palm's Coulomb friction
+    carries at most ``mu`` times its normal force, and when both palms press
+    with at least ``F_I`` their friction together carries ``2 mu F_I >= m_o g``
+    whoever pushes harder.  A sufficient squeeze, not a necessary one: the
+    full capacity ``mu (F1 - F2)`` also counts the push of the harder palm
+    (``min_grip_margin``).
+    """
+    if grip is None:
+        return 0.0
+    mo, mu, gravity = grip
+    return mo * gravity / (2.0 * mu)
+
+
+def min_squeeze_margin(
+    log: RunLog, grip: tuple[float, float, float] | None = None, *, after: float = -math.inf
+) -> float:
+    """``min F_I - least_holding_squeeze(grip)`` at plant-step resolution [N] (nan: no row).
+
+    ``F_I = min(F1, -F2)``; its minimum over a control period's plant steps is
+    ``min(min_F1_step, -max_F2_step)`` (both logged per period), and the
+    logged samples ``min(F1, -F2)`` count too.  ``<= 0``: at some instant the
+    object was not held by the squeeze (on the line: a palm pushed with no
+    force or had let go).  ``after`` [s]: only the periods that start at or
+    after it (``min_squeeze_margin_steady``: a start from zero force is 0 at
+    ``t = 0``).  Rows without a plant step (NaN) are left out.
+    """
+    c = log.columns
+    rows = c["t"] >= after
+    per_step = np.minimum(c["min_F1_step"][rows], -c["max_F2_step"][rows])
+    sampled = np.minimum(c["F1"][rows], -c["F2"][rows])
+    values = np.concatenate([per_step, sampled])
+    values = values[np.isfinite(values)]
+    if not values.size:
+        return math.nan
+    return float(np.min(values)) - least_holding_squeeze(grip) + 0.0  # + 0.0: no -0.0
 
 
 def separation_magnitudes(log: RunLog) -> dict[str, float]:
@@ -307,8 +411,9 @@ def compute_metrics(
     -------
     RunMetrics
         Registered metrics only (:mod:`mpc_push.metrics.registry`); the
-        section 3.3 bound (:func:`error_bound_excess`) needs the model mass
-        and is added by the caller that knows it.
+        section 3.3 bound (:func:`error_bound_excess`, and in the
+        controller's view :func:`error_bound_excess_own`) needs the believed
+        model and is added by the caller that knows it.
     """
     c = log.columns
     t = c["t"]
@@ -375,6 +480,8 @@ def compute_metrics(
         # measured vertical fall, for plants that simulate it (MuJoCo 'held'; 0 elsewhere)
         z = c["z_o"]
         out["measured_drop_height"] = float(max(0.0, -np.min(z))) if z.size else math.nan
+    out["min_squeeze_margin"] = min_squeeze_margin(log, grip)
+    out["min_squeeze_margin_steady"] = min_squeeze_margin(log, grip, after=transient)
     out.update(separation_magnitudes(log))
     out.update(fallback_metrics(log.controller_metrics, len(t)))
     out.update(estimation_metrics(log, true_mass))

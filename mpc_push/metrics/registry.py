@@ -485,6 +485,23 @@ _RUN_METRICS: tuple[MetricSpec, ...] = (
         engine_tolerance=_ROLE_SWAPS,
     ),
     MetricSpec(
+        "min_squeeze_margin",
+        "min squeeze margin",
+        "N",
+        _H,
+        "min over plant steps and logged samples of F_I = min(F1, -F2) minus the least squeeze that "
+        "holds the object (0 on the line; m_o g / (2 mu) with palm friction: both palms' friction then "
+        "carries the weight); <= 0: not held at some instant",
+    ),
+    MetricSpec(
+        "min_squeeze_margin_steady",
+        "min squeeze margin after transient",
+        "N",
+        _H,
+        "min_squeeze_margin over the control periods after the transient",
+        steady=True,
+    ),
+    MetricSpec(
         "peak_squeeze",
         "peak squeeze F1 - F2",
         "N",
@@ -612,6 +629,16 @@ _RUN_METRICS: tuple[MetricSpec, ...] = (
         "bound plus the external-force term the paper's form lacks (mpc_push/core/bound.py); "
         "<= 0 up to rounding on a correct log",
     ),
+    MetricSpec(
+        "error_bound_excess_own",
+        "max(|e_I| - own-view bound)",
+        "N",
+        _N,
+        "max over the log of |e_I| - (|F1_t - F1^| + |F1_t - F_I_d - max(0, F1^ + F2^)|): the section 3.3 "
+        "bound on the controller's own F1 target F1_t (logged F1_d) and believed forces F1^, F2^ "
+        "(mpc_push/core/bound.py), against the plant's |e_I|; > 0: the controller's F_I was wrong by at "
+        "least this much",
+    ),
     # -- actuation ----------------------------------------------------------------
     MetricSpec(
         "max_abs_tau", "peak |tau|", "N", _L, "max |tau_i| of the controller's actuator forces, both palms"
@@ -663,7 +690,8 @@ _RUN_METRICS: tuple[MetricSpec, ...] = (
         "min grip margin",
         "N",
         _H,
-        "min over the log of mu (F1 - F2) - m_o g: friction capacity above the object's weight",
+        "min over the log of mu (F1 - F2) - m_o g: friction capacity above the object's weight "
+        "(counts the harder palm's push; the squeeze alone: min_squeeze_margin)",
     ),
     MetricSpec(
         "min_grip_margin_steady",
@@ -1004,6 +1032,9 @@ REPORT_TABLE: tuple[str, ...] = (
     "max_rel_interaction_force_error_steady",
     "rms_interaction_force_error_steady",
     "error_bound_excess",
+    "error_bound_excess_own",
+    "min_squeeze_margin",
+    "min_squeeze_margin_steady",
     "peak_squeeze",
     "max_abs_tau",
     "max_abs_u",

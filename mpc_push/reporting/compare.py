@@ -35,7 +35,7 @@ from mpc_push.experiments.outputs import (
     write_text_atomic,
 )
 from mpc_push.experiments.runner import RunResult, transient_of
-from mpc_push.metrics.compute import degradation, error_bound_excess
+from mpc_push.metrics.compute import degradation, error_bound_excess, error_bound_excess_own
 from mpc_push.metrics.registry import (
     REPORT_TABLE,
     SEPARATION_THRESHOLDS,
@@ -88,14 +88,18 @@ NA_NOTE = (
 
 
 def augment_metrics(result: RunResult) -> RunMetrics:
-    """The run's metrics plus those that need the scenario: the section 3.3 error bound.
+    """The run's metrics plus those that need the scenario: the section 3.3 error bound, two ways.
 
     ``error_bound_excess`` (:func:`mpc_push.metrics.compute.error_bound_excess`)
-    needs the model's object mass besides the log.
+    needs the model's object mass besides the log; ``error_bound_excess_own``
+    (:func:`mpc_push.metrics.compute.error_bound_excess_own`) the believed
+    parameters and the controller's delay compensation.
     """
     sc = result.scenario
     excess = error_bound_excess(result.log, model_mass=sc.model_params().mo, true_mass=sc.plant_params().mo)
-    return RunMetrics({**result.metrics, "error_bound_excess": excess})
+    delay = int(getattr(sc.controllers[result.controller], "delay_compensation", 0))
+    own = error_bound_excess_own(result.log, params=sc.model_params(), delay_steps=delay)
+    return RunMetrics({**result.metrics, "error_bound_excess": excess, "error_bound_excess_own": own})
 
 
 def best_marks(values: Sequence[float | None], better: Better, key: str | None = None) -> list[bool]:
@@ -260,6 +264,15 @@ def summary_paragraph(cmp: Comparison) -> str:
         )
     else:
         out.append("The section 3.3 error bound holds along every run (to within round-off).")
+    key = "error_bound_excess_own"
+    own = {k: round_off(key, m.get(key)) for k, m in cmp.metrics.items()}
+    wrong = [f"{code(k)} (by {fmt(v)} N)" for k, v in own.items() if v is not None and v > 0]
+    if wrong:
+        out.append(
+            "In the controller's own view (its F1 target and believed forces) the bound fails for "
+            + ", ".join(wrong)
+            + ": its interaction force was wrong by at least that much."
+        )
     failed = [(r.controller, r.log.failure) for r in cmp.results if r.log.failure]
     for name, why in failed:
         out.append(f"{code(name)}: the run failed early ({escape(str(why))}).")
