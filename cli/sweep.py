@@ -180,6 +180,10 @@ def _sweep(
         click.echo(cap.describe() + ".")
     if hit:
         click.echo(textwrap.fill(ITERATION_CAP_NOTE + ".", 80))
+    ratio = outcome.runs.ratio()  # the sweep file's report.ratio, per bin
+    if ratio is not None:
+        click.echo(ratio.text())
+        click.echo("(median over the pairs that kept contact (their number); lost: a run lost contact)")
     click.echo(f"wrote {outcome.folder}/report.md, report.html, runs.csv")
     if outcome.lost:
         click.echo(

@@ -45,3 +45,7 @@ axes:
     values: [0.25, 0.397, 0.63, 1.0, 1.587, 2.52, 4.0]   # 0.25 * 2^(2k/3), k = 0..6
   - key: initial.position_error     # [m]; negative = behind the reference
     values: [-0.3, -0.15, 0.0, 0.15, 0.3]
+# The squeeze target per mass: each controller's peak squeeze over paper-actual's on the same
+# point and seed, median per true mass; pairs where a run lost contact shown apart (docs/sweeps.md).
+report:
+  ratio: {metric: peak_squeeze, baseline: paper-actual, by: plant.params.mo}

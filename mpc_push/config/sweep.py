@@ -48,6 +48,8 @@ __all__ = [
     "MAX_RUNS",
     "AxisSpec",
     "RandomDraws",
+    "RatioSpec",
+    "ReportSpec",
     "SuccessCriterion",
     "SweepFile",
     "load_sweep_file",
@@ -246,6 +248,39 @@ class AxisSpec(_Config):
         return {"values": ("values",), "linspace": ("linspace", 2), "random": ("count",)}[self.kind]
 
 
+class RatioSpec(_Config):
+    """``report.ratio``: ``metric(controller) / metric(baseline)`` per value of the axis ``by``.
+
+    Paired by run (grid point and seed); pairs where either run lost contact
+    are shown apart (:mod:`mpc_push.experiments.sweep_ratio`).
+    """
+
+    metric: str = Field(description="a registered metric (mpc_push/metrics/registry.py), e.g. peak_squeeze")
+    baseline: str = Field(description="the controller each controller's runs are divided by")
+    by: str = Field(description="the swept key whose values are the bins, e.g. plant.params.mo")
+
+    @field_validator("metric")
+    @classmethod
+    def _registered(cls, metric: str) -> str:
+        from mpc_push.metrics.registry import METRICS, is_registered
+
+        if not is_registered(metric):
+            close = closest(metric, list(METRICS))
+            hint = f", did you mean {close!r}?" if close else "; see mpc_push/metrics/registry.py"
+            raise LocatedError((), f"unknown metric {metric!r}{hint}")
+        return metric
+
+
+class ReportSpec(_Config):
+    """``report``: what the sweep's report adds to its standard tables and figures."""
+
+    ratio: RatioSpec | None = Field(
+        None,
+        description="{metric, baseline, by}: the per-bin median of per-run ratios to a baseline "
+        "controller (table, figure, ratio.csv, sweep.json)",
+    )
+
+
 class SweepFile(_Config):
     """A sweep definition as written: what to run, before it is expanded into runs."""
 
@@ -274,6 +309,8 @@ class SweepFile(_Config):
         description="when a completed run succeeds: every 'metric op number' holds "
         "(e.g. 'max_pull_demand <= 0.05'); omitted = no separation, slip or drop",
     )
+
+    report: ReportSpec | None = Field(None, description="{ratio: {metric, baseline, by}}; omitted = none")
 
     @field_validator("success")
     @classmethod
@@ -332,6 +369,23 @@ class SweepFile(_Config):
                     ("axes", i, "key"), "the seed is swept by seeds/repetitions already: drop one"
                 )
             keys.append(axis.key)
+        ratio = self.report.ratio if self.report is not None else None
+        if ratio is not None:
+            if ratio.by not in keys:
+                swept = ", ".join(keys) if keys else "none"
+                close = closest(ratio.by, keys)
+                hint = f", did you mean {close!r}?" if close else ""
+                raise LocatedError(
+                    ("report", "ratio", "by"), f"{ratio.by!r} is not a swept key{hint} (the axes: {swept})"
+                )
+            if self.controllers is not None and ratio.baseline not in self.controllers:
+                close = closest(ratio.baseline, list(self.controllers))
+                hint = f", did you mean {close!r}?" if close else ""
+                raise LocatedError(
+                    ("report", "ratio", "baseline"),
+                    f"{ratio.baseline!r} is not one of the sweep's controllers{hint} "
+                    f"({', '.join(self.controllers)})",
+                )
         return self
 
     @property

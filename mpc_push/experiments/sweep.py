@@ -102,6 +102,7 @@ from mpc_push.experiments.sweep_definition import (
     load_sweep,
     run_hash,
 )
+from mpc_push.experiments.sweep_ratio import CONTACT_METRICS, RatioTable, ratio_of_table
 from mpc_push.metrics.registry import SWEEP_DEFAULT, success_metrics, timing_pattern
 
 __all__ = [
@@ -299,6 +300,14 @@ def report_metrics(sweep: Sweep) -> tuple[str, ...]:
     return tuple(sweep.metrics) or SWEEP_DEFAULT
 
 
+def table_metrics(sweep: Sweep) -> tuple[str, ...]:
+    """The metrics a :class:`RunTable` holds: :func:`report_metrics`, and the per-bin ratio's
+    metric and :data:`~mpc_push.experiments.sweep_ratio.CONTACT_METRICS` when the file asks for it."""
+    ratio = sweep.report.ratio if sweep.report is not None else None
+    extra = (ratio.metric, *CONTACT_METRICS) if ratio is not None else ()
+    return tuple(dict.fromkeys((*report_metrics(sweep), *extra)))
+
+
 class RunTable(Sequence[SweepRun]):
     """The results of a sweep's runs, in run order, as compact arrays.
 
@@ -341,7 +350,7 @@ class RunTable(Sequence[SweepRun]):
         cls, sweep: Sweep, store: RunStore, code_id: str, lost: dict[str, dict[str, Any]], rule: SuccessRule
     ) -> RunTable:
         """Fill the arrays from ``store`` (runs of ``code_id``) and ``lost``, one chunk at a time."""
-        table = cls(sweep, rule, report_metrics(sweep), store.path, code_id, lost)
+        table = cls(sweep, rule, table_metrics(sweep), store.path, code_id, lost)
         col = {m: j for j, m in enumerate(table.columns)}
         for i, (status, error, metrics, commit) in enumerate(table._results(store, sweep.runs.run_ids())):
             table.ok[i] = status == "ok"
@@ -377,6 +386,11 @@ class RunTable(Sequence[SweepRun]):
     def column(self, metric: str) -> np.ndarray:
         """The values of one of :attr:`columns`, NaN where a run lacks it."""
         return self.values[:, self.columns.index(metric)]
+
+    def ratio(self) -> RatioTable | None:
+        """The sweep file's per-bin ratio (``report.ratio``) over these runs; None without one."""
+        ratio = self.sweep.report.ratio if self.sweep.report is not None else None
+        return None if ratio is None else ratio_of_table(self, ratio)
 
     @property
     def error_count(self) -> int:
@@ -513,6 +527,7 @@ SWEEP_OUTPUTS = (
     "sweep.json",
     "runs.csv",
     "summary.csv",
+    "ratio.csv",
     "report.md",
     "report.html",
     "figures",
@@ -880,7 +895,9 @@ def _run_locked(
         write_runs_csv(folder / "runs.csv", sweep, table)
         # the summary's counts join the definition (a sweep stopped early records none)
         caps = {c.controller: c.as_dict() for c in table.iteration_caps()}
-        write_text_atomic(folder / "sweep.json", dumps_json({**record, "iteration_cap": caps}))
+        ratio = table.ratio()
+        extra = {"ratio": ratio.as_dict()} if ratio is not None else {}
+        write_text_atomic(folder / "sweep.json", dumps_json({**record, "iteration_cap": caps, **extra}))
         files = [folder / "runs.csv"]
         if report is not None:
             files += report(folder, sweep, table, sorted(table.commits))

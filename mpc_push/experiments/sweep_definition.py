@@ -46,7 +46,7 @@ from mpc_push.config.diagnostics import closest, error_at, validate_document
 from mpc_push.config.overrides import override_document
 from mpc_push.config.safe_yaml import Document, dump_yaml, load_yaml, read_yaml_file
 from mpc_push.config.scenario import Scenario, apply_overrides, parse_scenario
-from mpc_push.config.sweep import MAX_RUNS, AxisSpec, SuccessCriterion, load_sweep_file, show
+from mpc_push.config.sweep import MAX_RUNS, AxisSpec, ReportSpec, SuccessCriterion, load_sweep_file, show
 from mpc_push.core.validated import KeyPath, LocatedError
 from mpc_push.errors import ConfigError
 
@@ -315,6 +315,7 @@ class Sweep:
     runs: RunList = field(repr=False)
     success: tuple[SuccessCriterion, ...] | None = None  # the file's success rule; None = the default
     base_yaml: str = field(default="", repr=False)  # the base file's text as read
+    report: ReportSpec | None = None  # the file's report block (the per-bin ratio)
 
     @property
     def axis_keys(self) -> tuple[str, ...]:
@@ -464,6 +465,16 @@ def load_sweep(path: str | Path, doc: Document | None = None) -> Sweep:
         controllers = spec.controllers
     else:
         controllers = tuple(resolved.controllers)
+    ratio = spec.report.ratio if spec.report is not None else None
+    if ratio is not None and ratio.baseline not in controllers:
+        close = closest(ratio.baseline, list(controllers))
+        raise error_at(
+            doc,
+            ("report", "ratio", "baseline"),
+            f"no controller named {ratio.baseline!r} in the sweep"
+            + (f", did you mean {close!r}?" if close else "")
+            + f" (it runs: {', '.join(controllers)})",
+        )
 
     # The run count from the counts the file states, before any axis value is made.
     try:
@@ -518,6 +529,7 @@ def load_sweep(path: str | Path, doc: Document | None = None) -> Sweep:
         runs=runs,
         success=spec.success_criteria,
         base_yaml=base_yaml,
+        report=spec.report,
     )
 
 

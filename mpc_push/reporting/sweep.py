@@ -32,7 +32,8 @@ from typing import Any
 import numpy as np
 
 from mpc_push.experiments.outputs import atomic_dir, git_commit, inside, package_versions, write_text_atomic
-from mpc_push.experiments.sweep import ITERATION_CAP_NOTE, Axis, RunTable, Sweep, csv_cell
+from mpc_push.experiments.sweep import ITERATION_CAP_NOTE, Axis, RunTable, Sweep, csv_cell, report_metrics
+from mpc_push.experiments.sweep_ratio import RatioTable
 from mpc_push.metrics.registry import SWEEP_DEFAULT, is_registered, spec
 from mpc_push.reporting.figures import (
     COLUMN_WIDTH_IN,
@@ -121,7 +122,66 @@ def percentiles(values: np.ndarray, qs: Sequence[float] = PERCENTILES) -> list[f
 
 def _metrics_shown(table: RunTable) -> list[str]:
     """The report's metrics (the sweep file's, else the default set) that some run has."""
-    return [m for m in table.columns if not np.isnan(table.column(m)).all()]
+    shown = report_metrics(table.sweep)
+    return [m for m in table.columns if m in shown and not np.isnan(table.column(m)).all()]
+
+
+def fig_ratio(groups: _Groups, ratio: RatioTable, path: Path) -> list[Path]:
+    """The per-bin median ratio to the baseline vs the ``by`` axis, one line per controller.
+
+    Filled markers on a line: the pairs where both runs kept contact; hollow
+    markers, not joined: the pairs where either run lost contact.
+    """
+    plt = pyplot()
+    axis = groups.sweep.axes[groups.sweep.axis_keys.index(ratio.by)]
+    values, xs, ticks = _x_positions(axis)
+    fig, ax = plt.subplots(figsize=(COLUMN_WIDTH_IN, 2.4), layout="constrained")
+    ax.axhline(1.0, color="0.6", lw=0.6)
+    for c_i, c in enumerate(ratio.controllers):
+        cells = [ratio.cell(c, v) for v in values]
+        ax.plot(xs, [x.held_median for x in cells], marker="o", ms=3, color=f"C{c_i}", label=c)
+        lost = [x.lost_median for x in cells]
+        ax.plot(xs, lost, ls="none", marker="o", ms=4, mfc="none", color=f"C{c_i}")
+    if axis.numeric and min(xs) > 0 and max(xs) / min(xs) > 10:
+        ax.set_xscale("log")
+        ax.set_xticks(xs, [_value_text(v) for v in values])
+        ax.minorticks_off()
+    if ticks:
+        ax.set_xticks(xs, ticks)
+    ax.plot([], [], ls="none", marker="o", ms=4, mfc="none", color="0.3", label="a run lost contact")
+    shown = np.array([v for c in ratio.cells for v in (c.held_median, c.lost_median) if v > 0])
+    if shown.size and shown.max() / shown.min() > 10:  # a lost pair far off: ratios on a log scale
+        ax.set_yscale("log")
+    ax.set(
+        xlabel=_axis_label(groups, axis),
+        ylabel=f"{ratio.metric} / {ratio.baseline}'s",
+        title=f"per-run ratio to {ratio.baseline}: median per bin",
+    )
+    legend_outside(ax)
+    return save(fig, path)
+
+
+def ratio_lines(ratio: RatioTable, figure: str | None = None) -> list[str]:
+    """The report's section on the per-bin ratio: what it is, the table, the figure (``figures/<name>``)."""
+    header, rows = ratio.rows()
+    shown = [image(f"figures/{figure}", "ratio per bin"), ""] if figure else []
+    return [
+        f"## {escape(ratio.metric)} relative to {code(ratio.baseline)}, per {escape(ratio.by)}",
+        "",
+        escape(
+            f"Per run, {ratio.metric} of the controller divided by {ratio.baseline}'s on the same grid "
+            f"point and seed; per value of {ratio.by}, the median over the pairs in which both runs "
+            "kept contact and their number, e.g. '1.25 (15)'. Pairs in which either run lost contact "
+            "(separation_time > 0, a failed log, or a drop) are shown apart, 'lost n: median', never "
+            "in the median; 'missing n': pairs without a ratio (a run missing or ended with an error, "
+            "the metric missing, the baseline's value 0). 'all': every value together. Also in "
+            "ratio.csv and sweep.json (ratio)."
+        ),
+        "",
+        *table([escape(h) for h in header], [[escape(v) for v in r] for r in rows]),
+        "",
+        *shown,
+    ]
 
 
 # ---------------------------------------------------------------------------
@@ -558,8 +618,12 @@ def write_sweep_report(folder: Path, sweep: Sweep, runs: RunTable, commits: Sequ
     groups = _Groups(sweep, runs)
     metrics = _metrics_shown(runs)
     fig_dir = inside(folder, "figures")
+    ratio = runs.ratio()
+    ratio_png = None if ratio is None else f"ratio_{_slug(ratio.metric)}_by_{_slug(ratio.by)}.png"
     with atomic_dir(fig_dir) as tmp:
         pngs = _figures(groups, metrics, tmp)
+        if ratio is not None and ratio_png is not None:
+            pngs.append(fig_ratio(groups, ratio, tmp / ratio_png)[0])
         figs = [fig_dir / p.name for p in pngs]
         svgs = [fig_dir / p.with_suffix(".svg").name for p in pngs]
     s_tables = success_tables(groups)
@@ -578,6 +642,8 @@ def write_sweep_report(folder: Path, sweep: Sweep, runs: RunTable, commits: Sequ
     md += [f"- {line}" for line in found + bounds + caps] + [""]
     if first is not None:
         md += [image(f"figures/{first.name}", "success rate over the grid"), ""]
+    if ratio is not None:
+        md += ratio_lines(ratio, ratio_png)
     md += [
         "## Definition",
         "",
@@ -617,7 +683,11 @@ def write_sweep_report(folder: Path, sweep: Sweep, runs: RunTable, commits: Sequ
     write_text_atomic(folder / "report.md", text)
     write_text_atomic(folder / "report.html", render_html(text, f"Sweep: {sweep.name}", images))
     write_text_atomic(folder / "summary.csv", summary_csv(groups, metrics))
-    return [folder / "report.md", folder / "report.html", folder / "summary.csv", *figs, *svgs]
+    extra = []
+    if ratio is not None:
+        write_text_atomic(folder / "ratio.csv", ratio.csv())
+        extra.append(folder / "ratio.csv")
+    return [folder / "report.md", folder / "report.html", folder / "summary.csv", *extra, *figs, *svgs]
 
 
 def _metric_table(metrics: Sequence[str]) -> list[str]:
