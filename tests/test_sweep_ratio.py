@@ -384,6 +384,11 @@ def test_the_report_shows_the_ratio_table_figure_and_csv(tmp_path: Path) -> None
     assert (folder / "figures" / "ratio_peak_squeeze_by_plant-params-mo.png").stat().st_size > 0
     assert "relative to" in (folder / "report.html").read_text()
     rows = list(csv.DictReader((folder / "ratio.csv").open()))
-    assert [r["plant.params.mo"] for r in rows] == ["1", "3", "all"] and rows[0][
-        "controller"
-    ] == "paper-desired"
+    assert [r["plant.params.mo"] for r in rows] == ["1", "3", "all"]
+    assert rows[0]["controller"] == "paper-desired"
+    # the block removed: the same runs (no --force), and no ratio.csv of the earlier report left behind
+    path.write_text(path.read_text().split("report:")[0])
+    res = CliRunner().invoke(main, ["sweep", str(path), "--out", str(tmp_path / "out"), "--workers", "1"])
+    assert res.exit_code == 0, res.output
+    assert "paired by run" not in res.output and not (folder / "ratio.csv").exists()
+    assert "ratio" not in json.loads((folder / "sweep.json").read_text())

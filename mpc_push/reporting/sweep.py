@@ -687,6 +687,8 @@ def write_sweep_report(folder: Path, sweep: Sweep, runs: RunTable, commits: Sequ
     if ratio is not None:
         write_text_atomic(folder / "ratio.csv", ratio.csv())
         extra.append(folder / "ratio.csv")
+    else:  # a ratio.csv of an earlier definition with a report.ratio would outlive it
+        (folder / "ratio.csv").unlink(missing_ok=True)
     return [folder / "report.md", folder / "report.html", folder / "summary.csv", *extra, *figs, *svgs]
 
 
