@@ -271,7 +271,7 @@ def summary_paragraph(cmp: Comparison) -> str:
         out.append(
             "In the controller's own view (its F1 target and believed forces) the bound fails for "
             + ", ".join(wrong)
-            + ": its interaction force was wrong by at least that much."
+            + ": the interaction force each believed was wrong by at least that much."
         )
     failed = [(r.controller, r.log.failure) for r in cmp.results if r.log.failure]
     for name, why in failed:
