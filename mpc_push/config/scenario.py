@@ -40,6 +40,7 @@ from typing import TYPE_CHECKING, Annotated, Any, Literal, Protocol, Union
 from pydantic import BaseModel, ConfigDict, Field, create_model, model_validator
 
 from mpc_push.config.diagnostics import error_at, require_mapping, validate_document
+from mpc_push.config.kinds import wrong_kind
 from mpc_push.config.limits import SEED_MAX, check_limits
 from mpc_push.config.names import Name
 from mpc_push.config.overrides import override_document
@@ -417,6 +418,9 @@ def scenario_json_schema() -> dict[str, Any]:
 
 
 def _build(doc: Document, overrides: Sequence[str]) -> Scenario:
+    wrong = wrong_kind(doc, "scenario")  # a sweep file: one line saying so, not one per key
+    if wrong is not None:
+        raise wrong
     require_mapping(Scenario, doc)
     read = override_document(doc, overrides, Scenario)
     scenario = validate_document(Scenario, read)

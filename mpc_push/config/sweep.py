@@ -38,6 +38,7 @@ from pydantic import (
 from pydantic_core import PydanticKnownError
 
 from mpc_push.config.diagnostics import KeyProblem, closest, validate_document
+from mpc_push.config.kinds import wrong_kind
 from mpc_push.config.limits import SEED_MAX
 from mpc_push.config.names import Name
 from mpc_push.config.safe_yaml import Document, read_yaml_file
@@ -390,4 +391,7 @@ def load_sweep_file(path: str | Path, doc: Document | None = None) -> tuple[Swee
     """
     if doc is None:
         doc = read_yaml_file(path)
+    wrong = wrong_kind(doc, "sweep")  # a scenario: one line saying so, not one per key
+    if wrong is not None:
+        raise wrong
     return validate_document(SweepFile, doc), doc

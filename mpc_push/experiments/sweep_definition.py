@@ -43,6 +43,7 @@ from typing import Any, overload
 import numpy as np
 
 from mpc_push.config.diagnostics import closest, error_at, validate_document
+from mpc_push.config.kinds import document_kind, what_it_is
 from mpc_push.config.overrides import override_document
 from mpc_push.config.safe_yaml import Document, dump_yaml, load_yaml, read_yaml_file
 from mpc_push.config.scenario import Scenario, apply_overrides, parse_scenario
@@ -435,6 +436,10 @@ def load_sweep(path: str | Path, doc: Document | None = None) -> Sweep:
         base_doc = read_yaml_file(base)
     except ConfigError as exc:
         raise error_at(doc, ("base",), f"cannot read the base scenario: {exc}") from None
+    if document_kind(base_doc.value) == "sweep":  # one line, not the sweep schema's keys one by one
+        raise error_at(
+            doc, ("base",), f"{base} is {what_it_is(base_doc.value, 'sweep')}: a sweep's base is a scenario"
+        )
     tree: dict[str, Any] = dict(base_doc.value) if isinstance(base_doc.value, dict) else {}
     for i, item in enumerate(spec.overrides):
         try:
