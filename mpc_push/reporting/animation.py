@@ -37,7 +37,7 @@ import math
 import os
 import shutil
 import tempfile
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -322,11 +322,19 @@ def animate_columns(
     start: float | None = None,
     end: float | None = None,
     title: str = "",
+    progress: Callable[[int, int], None] | None = None,
 ) -> AnimationResult:
-    """Render the run in ``columns`` (trajectory.csv's columns) to ``out`` (.gif or .mp4)."""
+    """Render the run in ``columns`` (trajectory.csv's columns) to ``out`` (.gif or .mp4).
+
+    ``progress(done, frames)``: called with 0 before anything is drawn, then after each
+    frame; after the last call the file is encoded and written (for a GIF, seconds).
+    """
     out = Path(out)
     clip = frame_indices(np.asarray(columns["t"], dtype=float), fps=fps, speed=speed, start=start, end=end)
     writer = _writer(out, fps)
+    total = len(clip.indices)
+    if progress is not None:  # before the figure is built (the first one imports matplotlib)
+        progress(0, total)
     renderer = FrameRenderer(columns, clip, title)
     out.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp_name = tempfile.mkstemp(prefix=f".{out.stem}.", suffix=out.suffix, dir=out.parent)
@@ -335,9 +343,11 @@ def animate_columns(
     n_sep = 0
     try:
         with writer.saving(renderer.fig, str(tmp), dpi=renderer.fig.dpi):
-            for k in clip.indices:
+            for i, k in enumerate(clip.indices, 1):
                 n_sep += renderer.draw(int(k)).separated
                 writer.grab_frame()
+                if progress is not None:
+                    progress(i, total)
         mask = os.umask(0)
         os.umask(mask)
         os.chmod(tmp, 0o666 & ~mask)
@@ -361,13 +371,24 @@ def animate_run(
     speed: float = 1.0,
     start: float | None = None,
     end: float | None = None,
+    progress: Callable[[int, int], None] | None = None,
 ) -> AnimationResult:
-    """Animate the run in ``folder`` (holding trajectory.csv) to ``out`` (default: its animation.gif)."""
+    """Animate the run in ``folder`` (holding trajectory.csv) to ``out`` (default: its animation.gif).
+
+    ``progress``: as for :func:`animate_columns`.
+    """
     run = read_run(folder)
     target = Path(out) if out is not None else default_animation_path(run)
     _writer(target, fps)  # a bad suffix or a missing ffmpeg fails before any rendering
     return animate_columns(
-        run.columns, target, fps=fps, speed=speed, start=start, end=end, title=_title(run.label, speed)
+        run.columns,
+        target,
+        fps=fps,
+        speed=speed,
+        start=start,
+        end=end,
+        title=_title(run.label, speed),
+        progress=progress,
     )
 
 

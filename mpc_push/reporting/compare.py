@@ -80,6 +80,9 @@ TABLE: tuple[tuple[str, str, Better], ...] = tuple(
     (key, spec(key).title, spec(key).better) for key in REPORT_TABLE
 )
 
+#: A run's animation in its controller folder (``compare --animate``, ``mpc-push animate``'s default).
+ANIMATION_FILE = "animation.gif"
+
 NA_NOTE = (
     "n/a: the metric does not apply to that run: the controller does not report it (the step times "
     "are the MPC's own timers), or it is undefined (no samples after the transient, never settled)."
@@ -437,8 +440,11 @@ def _metric_definitions(keys: Sequence[str]) -> list[str]:
     return table(["metric", "unit", "better", "definition"], rows, align="llll")
 
 
-def markdown(cmp: Comparison, figures: Sequence[str], commit: str | None = None) -> str:
-    """The report as Markdown; ``figures`` are PNG names (an SVG of the same stem sits next to each)."""
+def markdown(
+    cmp: Comparison, figures: Sequence[str], commit: str | None = None, animations: Sequence[str] = ()
+) -> str:
+    """The report as Markdown; ``figures`` are PNG names (an SVG of the same stem sits next to each);
+    ``animations``: the runs' animations, paths relative to the report, one per controller in order."""
     sc = cmp.results[0].scenario
     names = [r.controller for r in cmp.results]
     overlay = [f for f in figures if f.startswith("overlay")]
@@ -489,6 +495,10 @@ def markdown(cmp: Comparison, figures: Sequence[str], commit: str | None = None)
     ]
     for f in others:
         lines += [_figure(f, f.removesuffix(".png").replace("_", " ")), ""]
+    if animations:  # linked, not embedded: a GIF is megabytes
+        lines += ["## Animations", "", "The palms and the object along the line, forces as arrows:", ""]
+        lines += [f"- {code(n)}: [{escape(a)}]({a})" for n, a in zip(names, animations, strict=True)]
+        lines += [""]
     lines += ["## Provenance", "", *provenance_lines(sc, commit), ""]
     lines += ["## Resolved scenario", "", "```yaml", sc.to_yaml().rstrip(), "```", ""]
     return "\n".join(lines)
@@ -534,6 +544,8 @@ def write_comparison(
     *,
     started: float | None = None,
     notify: Callable[[str], None] | None = None,
+    animate: Callable[[RunResult, Path], object] | None = None,
+    progress: Callable[[int, int], None] | None = None,
 ) -> tuple[Path, Comparison]:
     """Write ``out_root/<scenario>/`` (report.md, report.html, metrics.csv, PNG + SVG figures) atomically.
 
@@ -551,6 +563,11 @@ def write_comparison(
     the comparison's runs began; a folder of one of its controllers that
     another command wrote since then is replaced by this comparison's run, and
     ``notify`` is told so, naming it (last to finish wins, and says so).
+
+    ``animate(result, path)``: writes each run's animation to ``path``
+    (``<controller>/animation.gif`` in the folder being assembled), linked from
+    the report.  ``progress(done, total)``: the figure sets collected (one per
+    run and the overlay), from 0 once the run folders and animations are written.
     """
     results = list(results)
     sc = results[0].scenario
@@ -575,19 +592,28 @@ def write_comparison(
         write_text_atomic(tmp / "metrics.csv", tidy_csv(cmp))
         write_text_atomic(tmp / "scenario.yaml", sc.to_yaml())
         write_controller_folders(results, tmp, run_manifest)
+        gifs: list[str] = []
+        if animate is not None:  # while the figure workers render
+            for r in results:
+                gifs.append(f"{r.controller}/{ANIMATION_FILE}")
+                animate(r, tmp / gifs[-1])
+        tell = progress if progress is not None else lambda done, total: None
         pngs: list[str] = []
         try:
-            for r in results:
+            tell(0, len(results) + 1)
+            for i, r in enumerate(results, 1):
                 for name, data in pool.collect(r).items():
                     (tmp / name).write_bytes(data)
                     if name.endswith(".png"):
                         pngs.append(name)
+                tell(i, len(results) + 1)
             for name, data in pool.collect_overlay(results).items():
                 (tmp / name).write_bytes(data)
+            tell(len(results) + 1, len(results) + 1)
         except FigureError as exc:
             raise exc.at(target) from exc
         pngs.insert(0, "overlay.png")
-        md_text = markdown(cmp, pngs, commit)
+        md_text = markdown(cmp, pngs, commit, gifs)
         write_text_atomic(tmp / "report.md", md_text)
         write_text_atomic(tmp / "report.html", html_report(cmp, md_text, tmp))
         written = sorted({*os.listdir(tmp), "manifest.json"})

@@ -23,7 +23,7 @@ import csv
 import io
 import math
 import re
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from functools import cached_property
 from pathlib import Path
@@ -311,19 +311,28 @@ def fig_success_map(groups: _Groups, path: Path) -> list[Path]:
     return save(fig, path)
 
 
-def _figures(groups: _Groups, metrics: Sequence[str], folder: Path) -> list[Path]:
-    """Every figure as PNG and SVG; returns the PNGs."""
+def _figures(
+    groups: _Groups, metrics: Sequence[str], folder: Path, progress: Callable[[int, int], None] | None = None
+) -> list[Path]:
+    """Every figure as PNG and SVG; returns the PNGs. ``progress(done, total)``: figures drawn."""
     sweep = groups.sweep
     paths: list[Path] = []
+    total = (len(sweep.axes) >= 2) + len(sweep.axes) * (1 + len(metrics))
+
+    def drawn(files: list[Path]) -> None:
+        paths.append(files[0])
+        if progress is not None:
+            progress(len(paths), total)
+
+    if progress is not None:
+        progress(0, total)
     if len(sweep.axes) >= 2:
-        paths.append(fig_success_map(groups, folder / "success_map.png")[0])
+        drawn(fig_success_map(groups, folder / "success_map.png"))
     for i, axis in enumerate(sweep.axes):
-        paths.append(fig_success(groups, i, folder / f"success_vs_{_slug(axis.key)}.png")[0])
+        drawn(fig_success(groups, i, folder / f"success_vs_{_slug(axis.key)}.png"))
     for metric in metrics:
         for i, axis in enumerate(sweep.axes):
-            paths.append(
-                fig_metric(groups, metric, i, folder / f"{_slug(metric)}_vs_{_slug(axis.key)}.png")[0]
-            )
+            drawn(fig_metric(groups, metric, i, folder / f"{_slug(metric)}_vs_{_slug(axis.key)}.png"))
     return paths
 
 
@@ -553,13 +562,23 @@ def _axes_text(groups: _Groups) -> list[str]:
     return out
 
 
-def write_sweep_report(folder: Path, sweep: Sweep, runs: RunTable, commits: Sequence[str] = ()) -> list[Path]:
-    """Write report.md, report.html, summary.csv, figures/ (PNG + SVG) into ``folder``; return the paths."""
+def write_sweep_report(
+    folder: Path,
+    sweep: Sweep,
+    runs: RunTable,
+    commits: Sequence[str] = (),
+    *,
+    progress: Callable[[int, int], None] | None = None,
+) -> list[Path]:
+    """Write report.md, report.html, summary.csv, figures/ (PNG + SVG) into ``folder``; return the paths.
+
+    ``progress(done, total)``: the figures drawn, from 0 before the first.
+    """
     groups = _Groups(sweep, runs)
     metrics = _metrics_shown(runs)
     fig_dir = inside(folder, "figures")
     with atomic_dir(fig_dir) as tmp:
-        pngs = _figures(groups, metrics, tmp)
+        pngs = _figures(groups, metrics, tmp, progress)
         figs = [fig_dir / p.name for p in pngs]
         svgs = [fig_dir / p.with_suffix(".svg").name for p in pngs]
     s_tables = success_tables(groups)
