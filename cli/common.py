@@ -16,9 +16,12 @@
 
 from __future__ import annotations
 
+import math
 import os
+import re
 import signal
 import sys
+import time
 from collections.abc import Callable, Sequence
 from functools import wraps
 from pathlib import Path
@@ -50,6 +53,69 @@ class UserError(click.ClickException):
         if not lines:
             message = _one_line(message)
         super().__init__(clip_quotes(message))
+
+
+def count(n: int, word: str, plural: str | None = None) -> str:
+    """``1 seed``, ``3 seeds``, ``0 runs``: ``n`` and the noun in its number (``plural``: irregular)."""
+    return f"{n} {word if n == 1 else (plural or word + 's')}"
+
+
+_ROLE = re.compile(r":[a-z]+(?::[a-z]+)?:`~?([^`]*?)`")
+_LITERAL = re.compile(r"``([^`]+)``")
+
+
+def plain_help(text: str | None) -> str | None:
+    """A help text from a docstring, its reStructuredText shown plainly: ``axes`` and
+    :func:`~a.b.name` become `axes` and `name`, as the help texts write commands (`run`)."""
+    if not text:
+        return text
+    text = _ROLE.sub(lambda m: "`" + m.group(1).rpartition(".")[2] + "`", text)
+    return _LITERAL.sub(r"`\1`", text)
+
+
+#: Where the command group notes when it was invoked (its context's ``meta``, a ``time.monotonic()``).
+STARTED_KEY = "mpc_push.started"
+
+
+def seconds_since_start() -> float:
+    """Wall seconds since the command started, as ``time`` measures it.
+
+    When this process is the command (the ``mpc-push`` script, ``python -m
+    mpc_push``) on Linux: since the process started (``/proc``), so start-up
+    and imports count.  Otherwise (a program or a test that calls the group,
+    or no ``/proc``): since the group was invoked.
+    """
+    ctx = click.get_current_context(silent=True)
+    started = ctx.find_root().meta.get(STARTED_KEY) if ctx is not None else None
+    since_invoked = time.monotonic() - started if isinstance(started, float) else math.nan
+    if _is_the_command():
+        try:
+            with open("/proc/self/stat", encoding="ascii") as f:
+                fields = f.read().rpartition(")")[2].split()  # the name in parentheses may hold spaces
+            with open("/proc/uptime", encoding="ascii") as f:
+                uptime = float(f.read().split()[0])
+            age = uptime - int(fields[19]) / os.sysconf("SC_CLK_TCK")  # field 22: start, ticks after boot
+            if age >= 0 and not age < since_invoked:  # never less than the part measured here
+                return age
+        except (OSError, ValueError, IndexError):
+            pass
+    return since_invoked
+
+
+def _is_the_command() -> bool:
+    """Whether this process was started as the command (``mpc-push``, ``python -m mpc_push``)."""
+    spec = getattr(sys.modules.get("__main__"), "__spec__", None)
+    if spec is not None:
+        return bool(spec.name == "mpc_push.__main__")
+    return os.path.basename(sys.argv[0] if sys.argv else "") == "mpc-push"
+
+
+def sweep_size(sweep: Any) -> str:
+    """A sweep's runs as a product: ``35 points x 7 controllers x 3 seeds``."""
+    return (
+        f"{count(len(sweep.points), 'point')} x {count(len(sweep.controllers), 'controller')} x "
+        f"{count(len(sweep.seeds), 'seed')}"
+    )
 
 
 def _one_line(text: str) -> str:
@@ -198,7 +264,7 @@ def _short(message: str) -> str:
 
     lines = [clip(clip_quotes(line), MAX_LINE_CHARS) for line in message.splitlines()]
     if len(lines) > MAX_MESSAGE_LINES:
-        lines = [*lines[:MAX_MESSAGE_LINES], f"... and {len(lines) - MAX_MESSAGE_LINES} more lines"]
+        lines = [*lines[:MAX_MESSAGE_LINES], f"... and {count(len(lines) - MAX_MESSAGE_LINES, 'more line')}"]
     return "\n".join(lines)
 
 

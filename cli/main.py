@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import math
 import sys
+import textwrap
 import time
 from collections.abc import Sequence
 from pathlib import Path
@@ -19,17 +20,24 @@ from mpc_push.errors import ConfigError, MpcPushError
 from mpc_push.metrics.registry import RUN_SUMMARY, spec
 
 from .common import (
+    STARTED_KEY,
     PathValue,
     UserError,
     _input_escaped,
+    _one_line,
     _short,
     check_out,
     check_out_file,
+    count,
     guard_stdout,
+    plain_help,
+    seconds_since_start,
     stdout_failed,
+    sweep_size,
     unique_names,
     user_errors,
 )
+from .progress import Step, step
 from .sweep import sweep, sweep_diff
 
 if TYPE_CHECKING:
@@ -53,12 +61,35 @@ set_option = click.option(
 class _Command(click.Group):
     """The command group, with every way out of the program under the package's conventions.
 
-    A usage error of click's own (an unknown option, a value out of an option's
-    range) is one line naming the command's help, exit 2, not click's usage
-    block; and whatever ends the program (``--help``, ``--version``, a command,
-    its own ``sys.exit``), a standard output that failed is then one line and
-    exit 1 (:func:`~mpc_push_cli.common.stdout_failed`).
+    A usage error of click's own (an unknown option, a missing argument or
+    option value, a value out of an option's range, no command at all) is one
+    line naming the help of the command it belongs to, exit 2, not click's
+    usage block; and whatever ends the program (``--help``, ``--version``, a
+    command, its own ``sys.exit``), a standard output that failed is then one
+    line and exit 1 (:func:`~mpc_push_cli.common.stdout_failed`).  Help texts
+    come from the docstrings with their reStructuredText markup shown plainly
+    (:func:`~mpc_push_cli.common.plain_help`).
     """
+
+    def add_command(self, cmd: click.Command, name: str | None = None) -> None:
+        cmd.help = plain_help(cmd.help)
+        for param in cmd.params:
+            if isinstance(param, click.Option):
+                param.help = plain_help(param.help)
+        super().add_command(cmd, name)
+
+    def invoke(self, ctx: click.Context) -> Any:
+        ctx.meta.setdefault(STARTED_KEY, time.monotonic())  # seconds_since_start
+        try:
+            return super().invoke(ctx)
+        except click.UsageError as exc:
+            # click's parser raises some errors (an option with no value) without the context of
+            # the command they belong to: name that command's help, not the group's
+            name = ctx.invoked_subcommand
+            cmd = self.get_command(ctx, name) if name else None
+            if exc.ctx is None and cmd is not None:
+                exc.ctx = click.Context(cmd, info_name=name, parent=ctx)
+            raise
 
     def main(
         self,
@@ -74,9 +105,14 @@ class _Command(click.Group):
         try:
             result = super().main(args, prog_name, complete_var, standalone_mode=False, **extra)
             code: Any = result if isinstance(result, int) else 0
+        except click.exceptions.NoArgsIsHelpError as exc:  # no command: its message is the whole help
+            where = exc.ctx.command_path if exc.ctx is not None else "mpc-push"
+            commands = ", ".join(self.list_commands(exc.ctx)) if exc.ctx is not None else ""
+            click.echo(f"Error: no command given; one of: {commands} (see '{where} --help')", err=True)
+            code = exc.exit_code
         except click.UsageError as exc:
             where = exc.ctx.command_path if exc.ctx is not None else "mpc-push"
-            click.echo(f"Error: {exc.format_message()} (see '{where} --help')", err=True)
+            click.echo(f"Error: {_one_line(exc.format_message())} (see '{where} --help')", err=True)
             code = exc.exit_code
         except click.ClickException as exc:
             exc.show()
@@ -103,9 +139,11 @@ def main() -> None:
 def validate(files: Sequence[Path], overrides: Sequence[str]) -> None:
     """Check scenario or sweep FILES; print OK or the errors of each (exit 2 if any fails).
 
-    A file with top-level ``axes`` or ``base`` is a sweep file: it is checked
-    with its base scenario and every grid point, and the run count is printed
-    (--set does not apply to sweeps; a sweep's own ``overrides`` do).
+    A file with a sweep's top-level keys (``base``, ``axes``, ...) is a sweep
+    file: it is checked with its base scenario and every grid point, and the
+    run count is printed. --set applies to scenarios; with a sweep file it is
+    refused (exit 2): `mpc-push sweep` takes no --set, a sweep's own
+    ``overrides`` set its base.
     """
     from mpc_push.config.safe_yaml import read_yaml_file
     from mpc_push.config.scenario import scenario_from_document
@@ -117,11 +155,13 @@ def validate(files: Sequence[Path], overrides: Sequence[str]) -> None:
             if _is_sweep_document(doc.value):
                 from mpc_push.experiments.sweep_definition import load_sweep
 
+                if overrides:  # mpc-push sweep takes no --set: checking with one would check another sweep
+                    raise MpcPushError(
+                        f"{path}: --set applies to scenarios, not to a sweep definition "
+                        "(set its base's values in the sweep's 'overrides' list)"
+                    )
                 sw = load_sweep(path, doc)
-                click.echo(
-                    f"{path}: OK (sweep {sw.name}: {len(sw.runs)} runs = {len(sw.points)} points x "
-                    f"{len(sw.controllers)} controllers x {len(sw.seeds)} seeds)"
-                )
+                click.echo(f"{path}: OK (sweep {sw.name}: {count(len(sw.runs), 'run')} = {sweep_size(sw)})")
                 continue
             sc = scenario_from_document(doc, overrides)
             from mpc_push.experiments.runner import check_buildable
@@ -146,8 +186,13 @@ def validate(files: Sequence[Path], overrides: Sequence[str]) -> None:
 
 
 def _is_sweep_document(value: Any) -> bool:
-    """A mapping with top-level ``axes`` or ``base`` (a scenario has neither)."""
-    return isinstance(value, dict) and ("axes" in value or "base" in value)
+    """A sweep definition (:func:`mpc_push.config.kinds.document_kind`), or a mapping with top-level
+    ``base`` or ``axes`` that also has a scenario's keys (checked as a sweep: its errors name them)."""
+    from mpc_push.config.kinds import document_kind
+
+    kind = document_kind(value)
+    marked = isinstance(value, dict) and ("axes" in value or "base" in value)
+    return kind == "sweep" or (kind is None and marked)
 
 
 def _short_run_note(sc: Any) -> str | None:
@@ -273,7 +318,31 @@ def compare(
     # controllers; they render each run's figures while the next one simulates. On an error
     # (or Ctrl-C) leaving the block stops them at once.
     with FigurePool() as figures:
-        _compare(scenarios, wanted, out, animate, overrides, figures)
+        spent = _compare(scenarios, wanted, out, animate, overrides, figures)
+    parts = [f"simulation {spent.simulation:.2f} s", f"report {spent.report:.2f} s"]
+    if animate:
+        parts.append(f"animations {spent.animations:.2f} s")
+    wall = seconds_since_start()
+    rest = wall - spent.simulation - spent.report - spent.animations
+    parts.append(f"start-up, checks and printing {rest:.2f} s")
+    # wrapped at 80 columns between the parts, never inside one
+    text = f"total {wall:.2f} s wall: " + ", ".join(p.replace(" ", "\0") for p in parts)
+    click.echo(textwrap.fill(text, 80, break_on_hyphens=False).replace("\0", " "))
+    if spent.failed:
+        click.echo(
+            f"mpc-push: every controller of {', '.join(spent.failed)} failed (see the messages above); "
+            "the results written say where each run ended",
+            err=True,
+        )
+        sys.exit(1)
+
+
+class _Spent:
+    """Wall seconds of compare's phases, summed over its files, and the scenarios where every run failed."""
+
+    def __init__(self) -> None:
+        self.simulation = self.report = self.animations = 0.0
+        self.failed: list[str] = []
 
 
 def _compare(
@@ -283,10 +352,10 @@ def _compare(
     animate: bool,
     overrides: Sequence[str],
     figures: Any,
-) -> None:
+) -> _Spent:
     from mpc_push.experiments.outputs import check_targets
     from mpc_push.experiments.runner import check_buildable, run_controller
-    from mpc_push.reporting.compare import comparison_files, write_comparison
+    from mpc_push.reporting.compare import ANIMATION_FILE, comparison_files, write_comparison
 
     built: dict[Path, dict[str, Controller]] = {}  # each controller built once, checked before any run
     for f, sc in scenarios:
@@ -295,10 +364,10 @@ def _compare(
     for _, sc in scenarios:
         names = wanted or list(sc.controllers)
         check_targets(out, sc.name, names, comparison_files(names))
-    t_all = time.perf_counter()
-    failed_names: list[str] = []  # scenarios in which no controller finished
+    spent = _Spent()
     for i, (f, sc) in enumerate(scenarios, 1):
         names = wanted or list(sc.controllers)
+        where = f"[file {i}/{len(scenarios)}] {sc.name}"
         t0, started = time.perf_counter(), time.time()
         results = []
         note = _short_run_note(sc)
@@ -306,47 +375,56 @@ def _compare(
             click.echo(f"{sc.name}: note: {note}", err=True)
         for j, name in enumerate(names, 1):
             if len(scenarios) > 1 or len(names) > 1:
-                click.echo(
-                    f"[file {i}/{len(scenarios)}] {sc.name}: running {name} ({j}/{len(names)})", err=True
-                )
+                click.echo(f"{where}: running {name} ({j}/{len(names)})", err=True)
             res = run_controller(sc, name, built[f].pop(name, None))
             if res.log.failure:
                 click.echo(f"{sc.name}/{name}: run failed: {res.log.failure}", err=True)
             results.append(res)
             figures.submit(res)  # renders while the next run simulates
         sim_wall = time.perf_counter() - t0
-        click.echo(f"[file {i}/{len(scenarios)}] {sc.name}: writing report", err=True)
-        path, cmp = write_comparison(
-            results,
-            out,
-            figures,
-            {"scenario_file": str(f), "overrides": list(overrides)},
-            started=started,
-            notify=lambda line: click.echo(f"note: {line}", err=True),
-        )
-        if animate:
-            from mpc_push.reporting.animation import animate_columns
-
-            for r in results:
-                gif = animate_columns(
-                    r.log.columns, path / r.controller / "animation.gif", title=f"{sc.name} / {r.controller}"
-                )
-                click.echo(f"wrote {gif.path} ({gif.frames} frames)")
+        t_report, animations = time.perf_counter(), spent.animations
+        gifs: list[tuple[Any, int]] = []  # (result, frames) of each animation written
+        click.echo(f"{where}: writing report", err=True)
+        with step(f"{where}: report", "figure set") as bar:
+            path, cmp = write_comparison(
+                results,
+                out,
+                figures,
+                {"scenario_file": str(f), "overrides": list(overrides)},
+                started=started,
+                notify=lambda line: click.echo(f"note: {line}", err=True),
+                animate=_gif_writer(where, sc.name, gifs, spent) if animate else None,
+                progress=bar.update,
+            )
+        spent.simulation += sim_wall
+        spent.report += time.perf_counter() - t_report - (spent.animations - animations)  # each once
+        for r, frames in gifs:
+            click.echo(f"wrote {path / r.controller / ANIMATION_FILE} ({count(frames, 'frame')})")
         click.echo(
             f"wrote {path} (simulation {sim_wall:.2f} s wall for "
             f"{sum(r.metrics['duration'] for r in results):.3g} s simulated)"
         )
         _print_comparison(cmp)
         if results and all(r.log.failure for r in results):
-            failed_names.append(sc.name)
-    click.echo(f"total {time.perf_counter() - t_all:.2f} s")
-    if failed_names:
-        click.echo(
-            f"mpc-push: every controller of {', '.join(failed_names)} failed (see the messages above); "
-            "the results written say where each run ended",
-            err=True,
-        )
-        sys.exit(1)
+            spent.failed.append(sc.name)
+    return spent
+
+
+def _gif_writer(where: str, scenario: str, written: list[Any], spent: _Spent) -> Any:
+    """compare's ``animate(result, path)``: the run's GIF at ``path``, with its progress; each one
+    is noted in ``written`` (result, frames) and its seconds in ``spent.animations``."""
+    from mpc_push.reporting.animation import animate_columns
+
+    def animate(r: Any, path: Path) -> None:
+        t0 = time.perf_counter()
+        with step(f"{where}/{r.controller}: animation", "frame") as bar:
+            gif = animate_columns(
+                r.log.columns, path, title=f"{scenario} / {r.controller}", progress=_frames(bar, path)
+            )
+        written.append((r, gif.frames))
+        spent.animations += time.perf_counter() - t0
+
+    return animate
 
 
 def _exit_if_all_failed(results: Sequence[Any], scenario: str) -> None:
@@ -372,12 +450,14 @@ def _print_comparison(cmp: Any) -> None:
     table.add_column(escape("metric [unit]"))
     for n in names:
         table.add_column(n, justify="right")
+    cells: list[str] = []
     for key, label, better in TABLE:
         vals = [cmp.metrics[n].get(key) for n in names]
         if all(v is None for v in vals):
             continue
         marks = best_marks(vals, better, key)
         shown = [metric_text(key, v) for v in vals]
+        cells += shown
         table.add_row(
             escape(label),  # a unit like [s] is not markup
             *(f"[bold green]{t}*[/]" if b else t for t, b in zip(shown, marks, strict=True)),
@@ -386,7 +466,8 @@ def _print_comparison(cmp: Any) -> None:
     _print_degraded(console, cmp.metrics)
     console.print(table)
     _print_legend(console, cmp.results[0].scenario, names)
-    console.print(escape(NA_NOTE) + " Values within a metric's tolerance of zero show as 0.")
+    notes = [NA_NOTE] if "n/a" in cells else []  # said only where a cell shows it
+    console.print(escape(" ".join([*notes, "Values within a metric's tolerance of zero show as 0."])))
 
 
 def _print_legend(console: Any, sc: Any, names: Sequence[str]) -> None:
@@ -422,6 +503,7 @@ def schema(out: Path | None) -> None:
         click.echo(text, nl=False)
     else:
         write_text_atomic(out, text)
+        click.echo(f"wrote {out}")
 
 
 run_dir_argument = click.argument(
@@ -501,11 +583,25 @@ def animate(
         check_out_file(out)
     elif run_dir.is_dir():  # the default file is replaced only if it is a regular one
         check_out_file(run_dir / "animation.gif", what="animate")
-    res = animate_run(run_dir, out, fps=fps, speed=speed, start=start, end=end)
+    target = out if out is not None else run_dir / "animation.gif"
+    with step(f"animating {_one_line(str(target))}", "frame") as bar:
+        res = animate_run(
+            run_dir, out, fps=fps, speed=speed, start=start, end=end, progress=_frames(bar, target)
+        )
     click.echo(
-        f"wrote {res.path} ({res.frames} frames, {res.span[0]:g}..{res.span[1]:g} s, "
+        f"wrote {res.path} ({count(res.frames, 'frame')}, {res.span[0]:g}..{res.span[1]:g} s, "
         f"{res.separated_frames} with a palm separated)"
     )
+
+
+def _frames(bar: Step, target: Path) -> Any:
+    """An animation's ``progress(done, frames)`` on ``bar``; the encoding after the last frame named."""
+    encoding = "encoding the video" if target.suffix.lower() == ".mp4" else "encoding the GIF"
+
+    def progress(done: int, total: int) -> None:
+        bar.update(done, total, encoding if done == total else "")
+
+    return progress
 
 
 @main.command()
@@ -559,16 +655,23 @@ def _print_summary(title: str, results: Sequence[Any]) -> None:
     table.add_column(escape("metric [unit]"))
     for r in results:
         table.add_column(r.controller, justify="right")
+    cells: list[str] = []
     for key, label in SUMMARY_KEYS:
-        table.add_row(escape(label), *(metric_text(key, r.metrics.get(key)) for r in results))
+        shown = [metric_text(key, r.metrics.get(key)) for r in results]
+        cells += shown
+        table.add_row(escape(label), *shown)
     console = Console()
     _print_degraded(console, {r.controller: r.metrics for r in results})
     console.print(table)
     if results:
         sc = results[0].scenario
         _print_legend(console, sc, [r.controller for r in results])
+        notes = [NA_NOTE] if "n/a" in cells else []  # said only where a cell shows it
         note = _short_run_note(sc)
-        console.print(escape(NA_NOTE + (f" {note}" if note else "")))
+        if note:
+            notes.append(note)
+        if notes:
+            console.print(escape(" ".join(notes)))
 
 
 main.add_command(sweep)

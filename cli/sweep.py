@@ -14,7 +14,8 @@ from typing import Any
 
 import click
 
-from .common import EXIT_SIGINT, EXIT_SIGTERM, PathValue, UserError, check_out, user_errors
+from .common import EXIT_SIGINT, EXIT_SIGTERM, PathValue, UserError, check_out, count, sweep_size, user_errors
+from .progress import step
 
 
 @click.command()
@@ -101,12 +102,10 @@ def _sweep(
     check_sweep_folder(spec, out, force=force)  # symlinks, another sweep, another definition
     if scheduler is not None:
         check_scheduler(scheduler)
-    where = f"Dask scheduler {scheduler}" if scheduler else f"{workers or default_workers()} local worker(s)"
+    local = count(workers or default_workers(), "local worker")
+    where = f"Dask scheduler {scheduler}" if scheduler else local
     console = Console(stderr=True)
-    console.print(
-        f"{spec.name}: {len(spec.runs)} runs ({len(spec.points)} points x "
-        f"{len(spec.controllers)} controllers x {len(spec.seeds)} seeds) on {where}"
-    )
+    console.print(f"{spec.name}: {count(len(spec.runs), 'run')} ({sweep_size(spec)}) on {where}")
     columns = (
         TextColumn("[bold]{task.description}"),
         BarColumn(),
@@ -132,7 +131,8 @@ def _sweep(
     def report(*args: Any, **kwargs: Any) -> Any:
         _stop(bar)
         click.echo("writing report (figures, report.md, report.html, summary.csv) ...", err=True)
-        return write_sweep_report(*args, **kwargs)
+        with step("report", "figure") as figures:
+            return write_sweep_report(*args, **kwargs, progress=figures.update)
 
     try:
         outcome = run_sweep(
@@ -156,7 +156,7 @@ def _sweep(
         _stop(bar)
 
     console.print(
-        f"{outcome.executed} run(s) executed, {outcome.cached} reused from "
+        f"{count(outcome.executed, 'run')} executed, {outcome.cached} reused from "
         f"{outcome.store}; "
         f"{outcome.errors} with an error"
         + (f"; {outcome.retried} retried after their worker process died" if outcome.retried else "")
@@ -183,7 +183,7 @@ def _sweep(
     click.echo(f"wrote {outcome.folder}/report.md, report.html, runs.csv")
     if outcome.lost:
         click.echo(
-            f"{outcome.lost} run(s) could not be executed (see runs.csv, status error); "
+            f"{count(outcome.lost, 'run')} could not be executed (see runs.csv, status error); "
             "rerun the same command to retry them",
             err=True,
         )

@@ -637,7 +637,7 @@ def test_cli_sweep_writes_the_summary_and_bad_input_exits_2(tmp_path: Path) -> N
         catch_exceptions=False,
     )
     assert res.exit_code == 0, res.output
-    assert "4 run(s) executed, 0 reused" in res.output and "paper-actual" in res.output
+    assert "4 runs executed, 0 reused" in res.output and "paper-actual" in res.output
     folder = tmp_path / "o" / "t"
     assert len(read_csv(folder / "runs.csv")) == 4
     html = (folder / "report.html").read_text()
@@ -660,9 +660,9 @@ def test_worker_count_is_capped_by_the_runs_and_the_cores(monkeypatch) -> None:
     assert ex.capped_workers(None, 100) == (2, None)
     assert ex.capped_workers(None, 1) == (1, None)
     n, why = ex.capped_workers(40, 2)
-    assert n == 2 and why == "--workers 40 capped to 2 (2 run(s) to compute, 2 core(s))"
+    assert n == 2 and why == "--workers 40 capped to 2 (2 runs to compute, 2 cores)"
     n, why = ex.capped_workers(40, 1000)
-    assert n == 2 and "2 core(s)" in why
+    assert n == 2 and "2 cores" in why
     assert ex.capped_workers(1, 1000) == (1, None)
 
 
@@ -675,7 +675,7 @@ def test_cli_says_when_it_caps_the_workers(tmp_path: Path) -> None:
     )
     res = CliRunner().invoke(main, ["sweep", str(path), "--out", str(tmp_path / "out"), "--workers", "40"])
     assert res.exit_code == 0, res.output
-    assert "--workers 40 capped to 1 (1 run(s) to compute" in res.output
+    assert "--workers 40 capped to 1 (1 run to compute" in res.output
 
 
 # ---------------------------------------------------------------------------

@@ -772,7 +772,7 @@ def test_kill_9_of_one_worker_costs_its_run_which_is_retried_and_the_sweep_finis
     assert proc.returncode == 0, err
     for bad in ("Traceback", "BrokenProcessPool", "Interrupted before", "leaked"):
         assert bad not in out + err
-    assert "6 run(s) executed" in err and "1 retried after their worker process died" in " ".join(err.split())
+    assert "6 runs executed" in err and "1 retried after their worker process died" in " ".join(err.split())
     rows = (tmp_path / "out" / "t" / "runs.csv").read_text().splitlines()
     assert len(rows) == 7 and all(",ok," in r for r in rows[1:])
     assert (tmp_path / "out" / "t" / "report.html").is_file()

@@ -195,7 +195,7 @@ def test_a_changed_code_identity_recomputes_the_stored_runs_and_says_why(tmp_pat
         second = run_sweep(sweep, out, executor=pool, summary=False, notify=lines.append)
     assert (second.executed, second.cached, second.stale) == (4, 0, 4)
     assert lines == [
-        f"reusing 0 stored run(s) of this code ({upgraded.describe()}); "
+        f"reusing 0 stored runs of this code ({upgraded.describe()}); "
         f"computing 4: 4 stored by other code (4 by {real.code_id})"
     ]
     with RunStore(second.store) as store:  # one row per run, now of the new code
@@ -213,7 +213,7 @@ def test_a_partial_resume_says_how_many_it_computes(tmp_path: Path) -> None:
     assert (outcome.executed, outcome.cached) == (2, 4)
     assert (
         len(lines) == 1
-        and lines[0].startswith("reusing 4 stored run(s)")
+        and lines[0].startswith("reusing 4 stored runs")
         and "computing 2: 2 not stored" in lines[0]
     )
 

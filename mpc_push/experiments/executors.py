@@ -198,7 +198,10 @@ def capped_workers(requested: int | None, runs: int) -> tuple[int, str | None]:
     wanted = requested if requested is not None else cores
     n = max(1, min(wanted, cores, max(runs, 1)))
     if requested is not None and n < requested:
-        return n, f"--workers {requested} capped to {n} ({runs} run(s) to compute, {cores} core(s))"
+        return n, (
+            f"--workers {requested} capped to {n} ({runs} run{'s' * (runs != 1)} to compute, "
+            f"{cores} core{'s' * (cores != 1)})"
+        )
     return n, None
 
 

@@ -676,7 +676,7 @@ def _plan(sweep: Sweep, store: RunStore, code_id: str) -> tuple[_Todo, int, Coun
 
 def _resume_line(reused: int, stale: Counter[str], missing: int, code: str) -> str:
     """One line: how many stored runs are reused, how many recomputed and why."""
-    text = f"reusing {reused} stored run(s) of this code ({code})"
+    text = f"reusing {reused} stored run{'s' * (reused != 1)} of this code ({code})"
     if not stale and not missing:
         return text + "; nothing to recompute"
     parts = []
