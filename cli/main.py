@@ -266,7 +266,8 @@ def run(file: Path, controllers: Sequence[str], out: Path, overrides: Sequence[s
 @click.option(
     "--animate",
     is_flag=True,
-    help="Also write OUT/<scenario>/<controller>/animation.gif per controller (see mpc-push animate).",
+    help="Also write OUT/<scenario>/<controller>/animation.gif per controller, linked from the report "
+    "(see mpc-push animate).",
 )
 @click.option(
     "--controllers",
