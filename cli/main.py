@@ -337,27 +337,51 @@ def _compare(
             f"{sum(r.metrics['duration'] for r in results):.3g} s simulated)"
         )
         _print_comparison(cmp)
-        if results and all(r.log.failure for r in results):
+        if _all_failed(results):
             failed_names.append(sc.name)
     click.echo(f"total {time.perf_counter() - t_all:.2f} s")
     if failed_names:
-        click.echo(
-            f"mpc-push: every controller of {', '.join(failed_names)} failed (see the messages above); "
-            "the results written say where each run ended",
-            err=True,
-        )
-        sys.exit(1)
+        _exit_failed(", ".join(failed_names))
+
+
+def _status(result: Any) -> Any:
+    """The run's :class:`~mpc_push.metrics.status.RunStatus` (from its metrics and failure)."""
+    from mpc_push.metrics.status import RunStatus
+
+    return RunStatus.of(result.metrics, result.log.failure)
+
+
+def _all_failed(results: Sequence[Any]) -> bool:
+    """Every run's status is ``failed`` (a table of a lost object's numbers is not a success)."""
+    return bool(results) and all(_status(r).state == "failed" for r in results)
+
+
+def _exit_failed(scenarios: str) -> None:
+    click.echo(
+        f"mpc-push: every controller of {scenarios} failed (see each run's status above); "
+        "the results written say how and where",
+        err=True,
+    )
+    sys.exit(1)
 
 
 def _exit_if_all_failed(results: Sequence[Any], scenario: str) -> None:
-    """Exit 1 when no controller finished its run (a table of n/a is not a success)."""
-    if results and all(r.log.failure for r in results):
-        click.echo(
-            f"mpc-push: every controller of {scenario} failed (see the messages above); "
-            "the results written say where each run ended",
-            err=True,
+    """Exit 1 when every run's status is ``failed`` (docs/cli.md, "Exit codes")."""
+    if _all_failed(results):
+        _exit_failed(scenario)
+
+
+def _print_status(console: Any, results: Sequence[Any]) -> None:
+    """One line per run, before anything else of the summary: ``<controller>: <status>``."""
+    from rich.markup import escape
+
+    colour = {"ok": "green", "degraded": "yellow", "failed": "bold red"}
+    for r in results:
+        st = _status(r)
+        rest = st.text[len(st.state) :]
+        console.print(
+            f"{escape(r.controller)}: [{colour[st.state]}]{st.state}[/]{escape(rest)}", soft_wrap=True
         )
-        sys.exit(1)
 
 
 def _print_comparison(cmp: Any) -> None:
@@ -383,6 +407,7 @@ def _print_comparison(cmp: Any) -> None:
             *(f"[bold green]{t}*[/]" if b else t for t, b in zip(shown, marks, strict=True)),
         )
     console = Console()
+    _print_status(console, cmp.results)
     _print_degraded(console, cmp.metrics)
     console.print(table)
     _print_legend(console, cmp.results[0].scenario, names)
@@ -562,6 +587,7 @@ def _print_summary(title: str, results: Sequence[Any]) -> None:
     for key, label in SUMMARY_KEYS:
         table.add_row(escape(label), *(metric_text(key, r.metrics.get(key)) for r in results))
     console = Console()
+    _print_status(console, results)
     _print_degraded(console, {r.controller: r.metrics for r in results})
     console.print(table)
     if results:

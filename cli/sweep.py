@@ -166,11 +166,14 @@ def _sweep(
     table.add_column("runs", justify="right")
     table.add_column("success", justify="right")
     table.add_column("errors", justify="right")
+    table.add_column("ok / degraded / failed", justify="right")
     caps = {c.controller: c for c in outcome.runs.iteration_caps()}  # the MPCs' solves at the cap
     if caps:
         table.add_column("runs / solves at QP cap", justify="right")
+    states = dict(outcome.runs.status_counts())  # each run's status (docs/outputs.md, "Status")
     for name, n, ok, errors in outcome.runs.controller_counts():  # from the summary arrays
         row = [name, str(n), f"{ok} ({100 * ok / n:.0f} %)" if n else "0", str(errors)]
+        row.append(" / ".join(str(states[name][s]) for s in ("ok", "degraded", "failed")))
         if caps:
             row.append(_cap_cell(caps.get(name)))
         table.add_row(*row)

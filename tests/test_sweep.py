@@ -465,13 +465,14 @@ axes:
     )
     outcome = run_sweep(load_sweep(path), tmp_path / "out", workers=1, report=write_sweep_report)
     assert [r.status for r in outcome.runs] == ["ok", "error"] and outcome.lost == 0
-    assert "non-finite" in outcome.runs[1].error and outcome.runs[1].success is False
+    # a force pole of -1e300 takes the object 1e274 m away in one step: the loop stops it as diverged
+    assert outcome.runs[1].error.startswith("diverged: ") and outcome.runs[1].success is False
     with RunStore(outcome.store) as store:
         stored = dict(store.results())[outcome.runs[1].spec.run_id]
-        assert stored.status == "error" and "non-finite" in stored.error
+        assert stored.status == "error" and stored.error.startswith("diverged: ")
         assert "force_pole: -1.0e+300" in store.scenario(outcome.runs[1].spec.run_id)  # to reproduce it
     rows = read_csv(tmp_path / "out" / "t" / "runs.csv")
-    assert [r["status"] for r in rows] == ["ok", "error"] and "non-finite" in rows[1]["error"]
+    assert [r["status"] for r in rows] == ["ok", "failed (diverged)"] and "diverged" in rows[1]["error"]
     assert "1 ended with an error" in (tmp_path / "out" / "t" / "report.md").read_text()
 
 

@@ -50,7 +50,18 @@ from mpc_push.core.numbers import whole_steps
 from mpc_push.core.task import Task
 from mpc_push.core.validated import QUANTITY_MAX, KeyPath, LocatedError, Quantity, format_path
 from mpc_push.errors import ConfigError, ParameterError, install_hint, missing_extra
+from mpc_push.metrics.status import (
+    CONTACT_DEGRADED_S,
+    CONTACT_FAILED_S,
+    DIVERGED_FORCE_SCALES,
+    DIVERGED_LENGTH_SCALES,
+    LENGTH_FLOOR,
+    LOST_GAP_SCALES,
+    StatusThresholds,
+    force_scale,
+)
 from mpc_push.sim.disturbances import Disturbance
+from mpc_push.sim.loop import DivergenceBounds
 from mpc_push.sim.sensors import Sensors
 
 __all__ = [
@@ -62,6 +73,7 @@ __all__ = [
     "ModelParamsConfig",
     "PlantConfig",
     "Scenario",
+    "StatusConfig",
     "apply_overrides",
     "document_of",
     "load_scenario",
@@ -155,6 +167,50 @@ class MetricsConfig(_Config):
     )
 
 
+class StatusConfig(_Config):
+    """When a run is ``degraded`` or ``failed`` (:mod:`mpc_push.metrics.status`), and when the closed loop
+    has diverged and stops (:class:`~mpc_push.sim.loop.DivergenceBounds`).
+
+    Lengths left ``null`` are multiples of the scenario's length scale ``L`` (:meth:`Scenario.length_scale`:
+    the motion's amplitude or the initial position error, whichever is larger, at least 1 cm), forces of
+    its force scale ``F`` (:meth:`Scenario.force_scale`: the largest desired interaction force plus the
+    object's mass times the reference's largest acceleration plus the largest external force).  The
+    reasons for each default: docs/outputs.md, "Status".
+    """
+
+    contact_degraded: PositiveFloat = Field(
+        CONTACT_DEGRADED_S,
+        description="separation time [s] above which a run is degraded (cause 'contact'), > 0",
+    )
+    contact_failed: PositiveFloat = Field(
+        CONTACT_FAILED_S,
+        description="separation time [s] above which a run is failed (cause 'contact'), >= contact_degraded",
+    )
+    lost_gap: PositiveFloat | None = Field(
+        None,
+        description="palm-object gap [m] beyond which the object is lost (failed); null = L",
+    )
+    diverged_position: PositiveFloat | None = Field(
+        None,
+        description="bound [m] on |x_o - x_d| and each palm-object gap: beyond it the run has diverged and "
+        f"stops (failed); null = {DIVERGED_LENGTH_SCALES:g} L",
+    )
+    diverged_force: PositiveFloat | None = Field(
+        None,
+        description="bound [N] on |F1|, |F2| and the controller's |tau_i|: beyond it the run has diverged "
+        f"and stops (failed); null = {DIVERGED_FORCE_SCALES:g} F",
+    )
+
+    @model_validator(mode="after")
+    def _ordered(self) -> StatusConfig:
+        if self.contact_failed < self.contact_degraded:
+            raise LocatedError(
+                ("contact_failed",),
+                f"must be >= contact_degraded = {self.contact_degraded!r} s, got {self.contact_failed!r} s",
+            )
+        return self
+
+
 class ModelConfig(_Config):
     """What the controllers believe about the plant."""
 
@@ -218,6 +274,10 @@ class Scenario(_Config):
         (), description="external forces on the object (impulse | step | sine), summed"
     )
     metrics: MetricsConfig = Field(default_factory=MetricsConfig, description="metric settings")
+    status: StatusConfig = Field(
+        default_factory=StatusConfig,
+        description="when a run is degraded or failed, and when the closed loop has diverged and stops",
+    )
     controllers: dict[Name, ControllerSettings] = Field(
         min_length=1,
         description="controllers to run, name ([A-Za-z0-9_-]+) -> settings chosen by 'type'",
@@ -332,6 +392,39 @@ class Scenario(_Config):
     def task_object(self) -> Task:
         """The :class:`~mpc_push.core.task.Task` the controllers pursue (the ``task`` section)."""
         return self.task
+
+    def length_scale(self) -> float:
+        """``L`` [m]: the motion's amplitude or the initial position error, whichever is larger, at least
+        :data:`~mpc_push.metrics.status.LENGTH_FLOOR` (the unit of ``status``'s default lengths)."""
+        return max(self.task.scale, abs(self.initial.position_error), LENGTH_FLOOR)
+
+    def force_scale(self) -> float:
+        """``F`` [N]: the largest desired interaction force, plus the true object mass times the reference's
+        largest ``|a_d|``, plus the largest external force (the unit of ``status``'s default force bound).
+
+        ``a_d`` and the external force are taken on the control grid (period means, as the plant gets them).
+        """
+        return force_scale(
+            self.task, self.plant.params.mo, self.disturbances, self.duration, self.control.timestep
+        )
+
+    def status_thresholds(self) -> StatusThresholds:
+        """The thresholds of the run's status (``status``; lengths resolved against :meth:`length_scale`)."""
+        st = self.status
+        lost = st.lost_gap if st.lost_gap is not None else LOST_GAP_SCALES * self.length_scale()
+        return StatusThresholds(
+            contact_degraded=st.contact_degraded, contact_failed=st.contact_failed, lost_gap=lost
+        )
+
+    def divergence_bounds(self) -> DivergenceBounds:
+        """The bounds beyond which the closed loop stops as diverged (``status.diverged_*``, resolved)."""
+        st = self.status
+        position = st.diverged_position
+        force = st.diverged_force
+        return DivergenceBounds(
+            position=position if position is not None else DIVERGED_LENGTH_SCALES * self.length_scale(),
+            force=force if force is not None else DIVERGED_FORCE_SCALES * self.force_scale(),
+        )
 
     @property
     def controller_names(self) -> tuple[str, ...]:

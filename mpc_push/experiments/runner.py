@@ -30,6 +30,7 @@ from mpc_push.experiments.outputs import (
 )
 from mpc_push.metrics.compute import compute_metrics, degradation
 from mpc_push.metrics.registry import RunMetrics
+from mpc_push.metrics.status import RunStatus
 from mpc_push.plants.base import Plant
 from mpc_push.sim import RunLog, simulate
 
@@ -133,7 +134,8 @@ def grip_of(scenario: Scenario) -> tuple[float, float, float] | None:
 
 def simulate_scenario(scenario: Scenario, plant: Plant, controller: Controller) -> RunLog:
     """The closed loop of ``scenario`` (task, duration, rates, start, sensors, seed, disturbances, delay,
-    actuator limit) with ``plant`` and ``controller`` built for it: the one place they are wired."""
+    actuator limit, divergence bounds) with ``plant`` and ``controller`` built for it: the one place they
+    are wired."""
     x0, v0, tau0 = initial_state(scenario)
     return simulate(
         plant,
@@ -149,6 +151,7 @@ def simulate_scenario(scenario: Scenario, plant: Plant, controller: Controller) 
         disturbances=scenario.disturbances,
         delay_steps=scenario.sensors.delay_steps,
         actuator_limit=scenario.plant.actuator_limit,
+        bounds=scenario.divergence_bounds(),
     )
 
 
@@ -218,6 +221,7 @@ def run_controller(scenario: Scenario, name: str, controller: Controller | None 
         transient=transient_of(scenario),
         grip=grip_of(scenario),
         true_mass=scenario.plant_params().mo,
+        status=scenario.status_thresholds(),
     )
     return RunResult(scenario, name, log, metrics)
 
@@ -231,6 +235,7 @@ def write_run(result: RunResult, out_root: Path, extra_manifest: dict[str, Any] 
         doc: dict[str, Any] = {
             "scenario": result.scenario.name,
             "controller": result.controller,
+            "status": RunStatus.of(result.metrics, result.log.failure).as_json(),
             "failure": result.log.failure,
             # null, or which fallback ran how many steps (mpc_push/metrics/compute.py, degradation)
             "degraded": None if (why := degradation(result.metrics)) is None else why.as_json(),

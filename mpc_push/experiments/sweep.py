@@ -23,7 +23,9 @@ from the store in run order: ``runs.csv`` row by row, the report from a
 memory grows by about a hundred bytes per run.  Success is the sweep file's
 rule (:class:`SuccessRule`); the MPCs' solves at the QP iteration cap are
 counted per controller (:class:`IterationCap`) and recorded in ``sweep.json``
-with the summary.  Two output folders of one sweep are compared by
+with the summary, as are the runs' statuses (ok, degraded, failed, error:
+:meth:`RunTable.status_counts`; each run's in ``runs.csv``'s ``status``).
+Two output folders of one sweep are compared by
 :mod:`mpc_push.experiments.sweep_diff`.  The names
 of the executors module are importable from here too.
 
@@ -48,7 +50,7 @@ import secrets
 import time
 from array import array
 from collections import Counter
-from collections.abc import Callable, Iterable, Iterator, Sequence
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from concurrent.futures import Executor
 from contextlib import contextmanager
 from dataclasses import dataclass, field
@@ -103,6 +105,7 @@ from mpc_push.experiments.sweep_definition import (
     run_hash,
 )
 from mpc_push.metrics.registry import SWEEP_DEFAULT, success_metrics, timing_pattern
+from mpc_push.metrics.status import STATES, RunStatus
 
 __all__ = [
     "MAX_RUNS",
@@ -116,6 +119,8 @@ __all__ = [
     "RunSpec",
     "Sweep",
     "RunTable",
+    "NOT_RUN",
+    "RUN_STATES",
     "SuccessRule",
     "SweepError",
     "SweepOutcome",
@@ -131,6 +136,7 @@ __all__ = [
     "local_pool",
     "run_hash",
     "run_sweep",
+    "run_status_cell",
     "runs_csv",
     "success_rule",
     "worker_environment",
@@ -230,6 +236,35 @@ class SweepRun:
     def success(self) -> bool:
         return self.rule(self.status, self.metrics)
 
+    @property
+    def run_status(self) -> str:
+        """``runs.csv``'s ``status``: :func:`run_status_cell` of this run."""
+        return run_status_cell(self.status, self.error, self.metrics)
+
+
+#: ``runs.csv``'s ``status`` of a run that was not computed (an exception, a lost run: no metrics).
+NOT_RUN = "error"
+
+#: The run states a sweep counts, in order: :data:`~mpc_push.metrics.status.STATES` and :data:`NOT_RUN`.
+RUN_STATES: tuple[str, ...] = (*STATES, NOT_RUN)
+
+
+def _run_state(status: str, error: str, metrics: Mapping[str, float | None]) -> RunStatus | None:
+    """The run's :class:`~mpc_push.metrics.status.RunStatus`, ``None`` for a run not computed."""
+    if metrics.get("status_level") is None and status != "ok":
+        return None
+    return RunStatus.of(metrics, error or None)
+
+
+def run_status_cell(status: str, error: str, metrics: Mapping[str, float | None]) -> str:
+    """The run's status as ``runs.csv`` shows it: its state and its causes' keys
+    (``ok``, ``degraded (contact)``, ``failed (diverged, contact)``; numbers are in the metric
+    columns, the failure in ``error``), or :data:`NOT_RUN` for a run that was not computed."""
+    st = _run_state(status, error, metrics)
+    if st is None:
+        return NOT_RUN
+    return st.state if not st.causes else f"{st.state} ({', '.join(key for key, _, _ in st.causes)})"
+
 
 def _count_text(n: int, one: str, many: str) -> str:
     return f"{n} {one if n == 1 else many}"
@@ -328,6 +363,8 @@ class RunTable(Sequence[SweepRun]):
         self.store_path, self.code_id, self.lost = store_path, code_id, lost
         self.ok = np.zeros(n, dtype=bool)
         self.success = np.zeros(n, dtype=bool)
+        #: per run: the index of its state in :data:`RUN_STATES` (ok, degraded, failed, error)
+        self.state = np.zeros(n, dtype=np.int8)
         self.values = np.full((n, len(self.columns)), np.nan)
         #: per run: solves at the iteration cap and the iteration limit, NaN where not reported
         self.cap_steps = np.full(n, np.nan)
@@ -346,6 +383,8 @@ class RunTable(Sequence[SweepRun]):
         for i, (status, error, metrics, commit) in enumerate(table._results(store, sweep.runs.run_ids())):
             table.ok[i] = status == "ok"
             table.success[i] = rule(status, metrics)
+            st = _run_state(status, error, metrics)
+            table.state[i] = len(STATES) if st is None else st.code
             if error:
                 table.errors[i] = error
             if commit is not None:
@@ -390,6 +429,17 @@ class RunTable(Sequence[SweepRun]):
             mask = which == i
             out.append((name, int(mask.sum()), int(self.success[mask].sum()), int((mask & ~self.ok).sum())))
         return out
+
+    def status_counts(self) -> list[tuple[str, dict[str, int]]]:
+        """``(controller, {state: runs})`` per controller, each of :data:`RUN_STATES` (no store read)."""
+        which = self.sweep.runs.controller_indices()
+        return [(name, self.state_counts(which == i)) for i, name in enumerate(self.sweep.controllers)]
+
+    def state_counts(self, mask: np.ndarray) -> dict[str, int]:
+        """``{state: runs}`` over the runs of ``mask`` (a boolean array over the runs), each of
+        :data:`RUN_STATES`."""
+        counts = np.bincount(self.state[mask], minlength=len(RUN_STATES))
+        return {name: int(n) for name, n in zip(RUN_STATES, counts, strict=True)}
 
     def iteration_caps(self) -> list[IterationCap]:
         """Per controller that reports :data:`ITERATION_CAP_METRIC` (the MPCs, in sweep order):
@@ -880,7 +930,9 @@ def _run_locked(
         write_runs_csv(folder / "runs.csv", sweep, table)
         # the summary's counts join the definition (a sweep stopped early records none)
         caps = {c.controller: c.as_dict() for c in table.iteration_caps()}
-        write_text_atomic(folder / "sweep.json", dumps_json({**record, "iteration_cap": caps}))
+        statuses = dict(table.status_counts())
+        record = {**record, "iteration_cap": caps, "status": statuses}
+        write_text_atomic(folder / "sweep.json", dumps_json(record))
         files = [folder / "runs.csv"]
         if report is not None:
             files += report(folder, sweep, table, sorted(table.commits))
@@ -970,7 +1022,7 @@ def _csv_rows(sweep: Sweep, rows: Iterable[SweepRun], metric_cols: Sequence[str]
             r.spec.controller,
             r.spec.seed,
             r.spec.run_id,
-            r.status,
+            r.run_status,
             csv_cell(r.success),
             r.error,
             *(csv_cell(r.metrics.get(k)) for k in metric_cols),
@@ -978,7 +1030,8 @@ def _csv_rows(sweep: Sweep, rows: Iterable[SweepRun], metric_cols: Sequence[str]
 
 
 def runs_csv(sweep: Sweep, rows: Sequence[SweepRun]) -> str:
-    """One row per run: swept values, controller, seed, run id, status, success, error, metrics."""
+    """One row per run: swept values, controller, seed, run id, status (:func:`run_status_cell`),
+    success, error, metrics."""
     metric_cols = sorted({k for r in rows for k in r.metrics})
     buf = io.StringIO()
     csv.writer(buf, lineterminator="\n").writerows(_csv_rows(sweep, rows, metric_cols))

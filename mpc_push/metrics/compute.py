@@ -20,6 +20,7 @@ from numpy.typing import NDArray
 from mpc_push.core.bound import interaction_force_error_bound
 from mpc_push.estimation.estimator import time_within
 from mpc_push.metrics.registry import DEGRADED_FALLBACK_SHARE, SEPARATION_THRESHOLDS, RunMetrics
+from mpc_push.metrics.status import StatusThresholds, status_metrics
 from mpc_push.plants.base import GAP_TOLERANCE
 from mpc_push.sim.log import RunLog
 
@@ -285,6 +286,7 @@ def compute_metrics(
     transient: float = 0.5,
     grip: tuple[float, float, float] | None = None,
     true_mass: float | None = None,
+    status: StatusThresholds | None = None,
 ) -> RunMetrics:
     """All scalar metrics of a run (see the module docstring for conventions).
 
@@ -302,6 +304,10 @@ def compute_metrics(
         The plant's object mass [kg]: with a log of an estimating controller,
         adds the mass-identification metrics of :func:`estimation_metrics`
         (the monitor's metrics come with any such log).
+    status : StatusThresholds, optional
+        The thresholds of the run's status (``status_level``, ``status_<cause>``:
+        :func:`~mpc_push.metrics.status.status_metrics`); default
+        :meth:`StatusThresholds.for_length` of ``scale``.
 
     Returns
     -------
@@ -380,4 +386,6 @@ def compute_metrics(
     out.update(estimation_metrics(log, true_mass))
     for key, value in log.controller_metrics.items():
         out[f"controller.{key}"] = float(value)
+    thresholds = status if status is not None else StatusThresholds.for_length(scale)
+    out.update(status_metrics(out, log.failure, thresholds))
     return RunMetrics(out)

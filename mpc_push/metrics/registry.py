@@ -52,6 +52,8 @@ __all__ = [
     "REPORT_TABLE",
     "RUN_SUMMARY",
     "SEPARATION_THRESHOLDS",
+    "STATUS_CAUSES",
+    "STATUS_STATES",
     "SWEEP_DEFAULT",
     "STRICT",
     "Better",
@@ -319,6 +321,32 @@ SEPARATION_THRESHOLDS: tuple[tuple[str, float, str], ...] = (
 #: ``degraded`` (its numbers are mostly the fallback's).
 DEGRADED_FALLBACK_SHARE = 0.05
 
+#: A run's states, by severity: the metric ``status_level`` is the index (mpc_push/metrics/status.py).
+STATUS_STATES: tuple[str, ...] = ("ok", "degraded", "failed")
+
+#: The causes of a run's status, in the order its text names them: key (metric
+#: ``status_<key>``, the cause's severity 0/1/2) and when it applies (mpc_push/metrics/status.py).
+STATUS_CAUSES: tuple[tuple[str, str], ...] = (
+    ("diverged", "the closed loop stopped on a state beyond its bound (status.diverged_*): failed"),
+    ("simulation", "the simulation ended early otherwise (a non-finite value, a simulation error): failed"),
+    ("dropped", "the plant reported the object dropped: failed"),
+    ("lost", "the largest palm-object gap exceeded status.lost_gap: failed"),
+    (
+        "contact",
+        "the palms were separated longer than status.contact_degraded (degraded) or "
+        "status.contact_failed (failed)",
+    ),
+    (
+        "fallback",
+        f"fallback_share exceeded {100 * DEGRADED_FALLBACK_SHARE:g} % (DEGRADED_FALLBACK_SHARE): degraded",
+    ),
+    (
+        "model",
+        "the estimator's model-trust monitor alarmed (est_alarms >= 1 or est_residual_ratio_max > 1): "
+        "degraded",
+    ),
+)
+
 _RUN_METRICS: tuple[MetricSpec, ...] = (
     # -- the run ----------------------------------------------------------------
     MetricSpec(
@@ -376,6 +404,18 @@ _RUN_METRICS: tuple[MetricSpec, ...] = (
         f"1 if fallback_share exceeds {100 * DEGRADED_FALLBACK_SHARE:g} % (DEGRADED_FALLBACK_SHARE): the "
         "run's numbers are mostly its fallback's; metrics.json's 'degraded' says which fallback and how "
         "many steps",
+    ),
+    MetricSpec(
+        "status_level",
+        "status (0 ok, 1 degraded, 2 failed)",
+        "0/1/2",
+        _L,
+        "the run's status: the worst severity of its causes (status_<cause>); metrics.json's 'status' "
+        "words it, e.g. degraded (fallback 12 %, model)",
+    ),
+    *(
+        MetricSpec(f"status_{key}", f"status cause {key}", "0/1/2", _L, f"its severity (0 none): {when}")
+        for key, when in STATUS_CAUSES
     ),
     MetricSpec(
         "wall_time",

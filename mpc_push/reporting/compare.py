@@ -44,6 +44,7 @@ from mpc_push.metrics.registry import (
     is_registered,
     spec,
 )
+from mpc_push.metrics.status import RunStatus
 from mpc_push.reporting import compare_figures
 from mpc_push.reporting.compare_figures import (
     FIGURE_WORKERS,
@@ -67,6 +68,7 @@ __all__ = [
     "best_marks",
     "controller_rows",
     "degraded_sentences",
+    "status_lines",
     "fmt",
     "markdown",
     "metric_text",
@@ -188,6 +190,17 @@ def short_run_note(sc: Any) -> str | None:
         "after-transient metrics have no samples and show n/a. Run longer (duration) or shorten "
         "the transient (metrics.transient) to get them."
     )
+
+
+def status_lines(cmp: Comparison) -> list[str]:
+    """Markdown: ``**Status**`` and one bullet per run, its :class:`~mpc_push.metrics.status.RunStatus`
+    (``ok``, ``degraded (...)`` or ``failed (...)``; the causes and thresholds: docs/outputs.md)."""
+    out = ["**Status** (ok, degraded or failed, and why):", ""]
+    for r in cmp.results:
+        st = RunStatus.of(cmp.metrics.get(r.controller, r.metrics), r.log.failure)
+        state = st.state if st.state == "ok" else f"**{st.state}**"
+        out.append(f"- {code(r.controller)}: {state}{escape(st.text[len(st.state) :])}")
+    return out
 
 
 def degraded_sentences(metrics: Mapping[str, Mapping[str, float]]) -> list[tuple[str, str]]:
@@ -445,6 +458,7 @@ def markdown(cmp: Comparison, figures: Sequence[str], commit: str | None = None)
     others = [f for f in figures if f not in overlay]
     rows = _table_rows(cmp)
     lines = [f"# Comparison: {escape(cmp.scenario_name)}", ""]
+    lines += [*status_lines(cmp), ""]  # first: whether each run's numbers are a result at all
     for name, why in degraded_sentences(cmp.metrics):  # first: the numbers below are not the MPC's
         lines += [f"**Degraded:** {code(name)} {escape(why)}.", ""]
     lines += [escape(sc.description.strip()), ""]

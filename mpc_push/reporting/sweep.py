@@ -32,7 +32,7 @@ from typing import Any
 import numpy as np
 
 from mpc_push.experiments.outputs import atomic_dir, git_commit, inside, package_versions, write_text_atomic
-from mpc_push.experiments.sweep import ITERATION_CAP_NOTE, Axis, RunTable, Sweep, csv_cell
+from mpc_push.experiments.sweep import ITERATION_CAP_NOTE, RUN_STATES, Axis, RunTable, Sweep, csv_cell
 from mpc_push.metrics.registry import SWEEP_DEFAULT, is_registered, spec
 from mpc_push.reporting.figures import (
     COLUMN_WIDTH_IN,
@@ -407,6 +407,7 @@ def findings(groups: _Groups) -> list[str]:
         text = f"`{c}`: {ok} of {int(runs.sum())} runs succeed ({_pct(groups.success_rate(runs))})"
         if errors:
             text += f"; {errors} ended with an error"
+        text += "; status: " + ", ".join(f"{n} {s}" for s, n in groups.table.state_counts(runs).items() if n)
         parts = []
         for i, axis in enumerate(sweep.axes):
             rates = [groups.success_rate(groups.select(c, **{f"a{i}": v})) for v in axis.values]
@@ -491,10 +492,12 @@ def success_regions(groups: _Groups) -> list[str]:
 
 
 def summary_csv(groups: _Groups, metrics: Sequence[str]) -> str:
-    """One row per grid point x controller: counts, success rate, runs and solves at the QP
+    """One row per grid point x controller: counts, success rate, runs per status
+    (``status_ok``, ``status_degraded``, ``status_failed``, ``status_error``), runs and solves at the QP
     iteration cap (empty for a controller without the count), metric p10/p50/p90."""
     sweep = groups.sweep
     cols = [*sweep.axis_keys, "controller", "runs", "ok", "successes", "success_rate"]
+    cols += [f"status_{s}" for s in RUN_STATES]
     cols += ["iteration_cap_runs", "iteration_cap_steps"]
     for m in metrics:
         cols += [f"{m}_p{BAND[0]}", f"{m}_p50", f"{m}_p{BAND[1]}"]
@@ -512,6 +515,7 @@ def summary_csv(groups: _Groups, metrics: Sequence[str]) -> str:
                 int((runs & groups.table.ok).sum()),
                 int(groups.table.success[runs].sum()),
                 csv_cell(groups.success_rate(runs)),
+                *groups.table.state_counts(runs).values(),
                 *_cap_cells(groups.table, runs),
             ]
             for m in metrics:

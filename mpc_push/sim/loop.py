@@ -29,6 +29,15 @@ Faults: a non-finite value (observation, command, plant state), any other
 (``LinAlgError``, ``ArithmeticError``) ends the run at that step;
 :attr:`RunLog.failure` names the step and time, the rows logged so far stay,
 and no exception leaves :func:`simulate`.
+
+Divergence: with :class:`DivergenceBounds`, a step whose logged state is beyond
+them (``|x_o - x_d|`` or a palm-object gap beyond ``position``; ``|F1|``,
+``|F2|`` or the controller's ``|tau_i|`` beyond ``force``) ends the run the same
+way, after that step's observation is logged (its command columns stay NaN):
+:attr:`RunLog.failure` reads ``diverged: <what> = <value> > <bound> at t = <t> s
+(step <k>)`` (it starts with :data:`DIVERGED`).  A diverged state takes the
+numbers to overflow within seconds; stopping at the bound keeps the log's
+numbers those of the run's first departure, not of its arithmetic's limits.
 """
 
 from __future__ import annotations
@@ -37,6 +46,7 @@ import math
 import operator
 import time
 from collections.abc import Sequence
+from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
@@ -46,11 +56,42 @@ from mpc_push.core import model
 from mpc_push.core.numbers import finite_number, whole_steps
 from mpc_push.core.task import Task
 from mpc_push.errors import ParameterError, SimulationError
-from mpc_push.plants.base import Plant, accepts_external_force
+from mpc_push.plants.base import Observation, Plant, accepts_external_force
 from mpc_push.sim.actuators import clip_pair, ramp
 from mpc_push.sim.disturbances import Disturbance, mean_external_force
 from mpc_push.sim.log import CHUNK_STEPS, COLUMNS, LogFile, RunLog
 from mpc_push.sim.sensors import NO_NOISE, SensorNoise, measure
+
+#: The failure text of a run stopped on a state beyond its :class:`DivergenceBounds` starts with this.
+DIVERGED = "diverged: "
+
+
+@dataclass(frozen=True)
+class DivergenceBounds:
+    """Bounds on the logged state beyond which the closed loop has diverged and stops.
+
+    Attributes
+    ----------
+    position : float
+        Bound [m] on ``|x_o - x_d|`` and on each palm-object gap (``gap1``, ``gap2``).
+    force : float
+        Bound [N] on ``|F1|``, ``|F2|`` and the controller's ``|tau1|``, ``|tau2|``.
+    """
+
+    position: float
+    force: float
+
+    def __post_init__(self) -> None:
+        for name in ("position", "force"):
+            value = finite_number(getattr(self, name), name)
+            if value <= 0.0:
+                raise ParameterError(f"{name}: must be > 0, got {value!r}")
+            object.__setattr__(self, name, value)
+
+
+def _diverged(what: str, value: float, bound: float, unit: str, k: int, t: float) -> str:
+    """The failure text of a step beyond its bound (see the module docstring)."""
+    return f"{DIVERGED}{what} = {value:.4g} {unit} > {bound:.4g} {unit} at t = {t:.9g} s (step {k})"
 
 
 def simulate(
@@ -68,6 +109,7 @@ def simulate(
     disturbances: Sequence[Disturbance] = (),
     delay_steps: int = 0,
     actuator_limit: float | None = None,
+    bounds: DivergenceBounds | None = None,
 ) -> RunLog:
     """Run the closed loop for ``duration`` seconds at control period ``dt``.
 
@@ -112,6 +154,8 @@ def simulate(
         remain.  Its columns are read-only memory maps of the log file the
         loop wrote a chunk at a time (:class:`~mpc_push.sim.log.LogFile`).
     """
+    if bounds is not None and not isinstance(bounds, DivergenceBounds):
+        raise ParameterError(f"bounds: expected DivergenceBounds or None, got {type(bounds).__name__}")
     steps = whole_steps(duration, dt)
     if steps is None:
         raise ParameterError(f"duration {duration!r} s is not a whole number of control periods {dt!r} s")
@@ -219,6 +263,11 @@ def simulate(
     c_imp, c_zo = buf[index["impacts"]], buf[index["z_o"]]
     observe, advance, step = plant.observe, plant.advance, controller.step
     isfinite = math.isfinite
+    # beyond these the run has diverged; inf never trips (and NaN compares False: the
+    # finiteness checks name it)
+    x_bound = bounds.position if bounds is not None else math.inf
+    f_bound = bounds.force if bounds is not None else math.inf
+    c_xd = buf[index["x_d"]]
 
     failure: str | None = None
     drop_time: float | None = None
@@ -233,6 +282,7 @@ def simulate(
                     m = fill(k0)
                 times = c_t[:m].tolist()
                 forces = c_f[:m].tolist()
+                desired = c_xd[:m].tolist()
                 for j in range(m):
                     k = k0 + j
                     t = times[j]
@@ -252,6 +302,17 @@ def simulate(
                     if limit is not None:
                         c_ta1[j], c_ta2[j] = applied
                     rows = k + 1
+                    if (
+                        abs(obs.x_o - desired[j]) > x_bound
+                        or obs.gap1 > x_bound
+                        or obs.gap2 > x_bound
+                        or abs(obs.F1) > f_bound
+                        or abs(obs.F2) > f_bound
+                        or abs(tau[0]) > f_bound
+                        or abs(tau[1]) > f_bound
+                    ):
+                        failure = _divergence(obs, desired[j], tau, x_bound, f_bound, k, t)
+                        break
 
                     cmd = step(t, meas)
                     if est_names:
@@ -285,7 +346,7 @@ def simulate(
                     if rep.dropped:
                         drop_time = t + dt
                         break
-                if drop_time is not None:
+                if drop_time is not None or failure is not None:
                     break
                 flush(k0, m)
                 k0 += m
@@ -305,3 +366,20 @@ def simulate(
         cols = log_file.columns(rows)
         metrics = controller.metrics()
     return RunLog(cols, dt, metrics, wall, failure, drop_time)
+
+
+def _divergence(
+    obs: Observation, x_d: float, tau: tuple[float, float], x_bound: float, f_bound: float, k: int, t: float
+) -> str:
+    """The failure text naming the first quantity of step ``k`` beyond its bound."""
+    checks = (
+        ("|x_o - x_d|", abs(obs.x_o - x_d), x_bound, "m"),
+        ("gap1", obs.gap1, x_bound, "m"),
+        ("gap2", obs.gap2, x_bound, "m"),
+        ("|F1|", abs(obs.F1), f_bound, "N"),
+        ("|F2|", abs(obs.F2), f_bound, "N"),
+        ("|tau1|", abs(tau[0]), f_bound, "N"),
+        ("|tau2|", abs(tau[1]), f_bound, "N"),
+    )
+    what, value, bound, unit = next(c for c in checks if c[1] > c[2])
+    return _diverged(what, value, bound, unit, k, t)
