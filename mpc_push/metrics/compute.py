@@ -34,6 +34,11 @@ def _max_abs(a: NDArray[np.float64]) -> float:
     return float(np.max(np.abs(a))) if a.size else math.nan
 
 
+def _max_finite(a: NDArray[np.float64]) -> float:
+    """Largest value, NaN left out, at least 0 (a gap)."""
+    return float(np.max(a, initial=0.0, where=~np.isnan(a)))
+
+
 def _rms(a: NDArray[np.float64]) -> float:
     """Root mean square; ``inf`` (no warning) when the squares overflow, as on a diverged run."""
     if not a.size:
@@ -344,13 +349,8 @@ def compute_metrics(
         else math.nan,
         "rms_interaction_force_error_steady": _rms(eI[steady]),
         "separation_time": float(np.sum(c["separated_time"])),
-        "max_gap": float(
-            max(
-                np.max(c["max_gap_step"], initial=0.0),
-                np.max(c["gap1"], initial=0.0),
-                np.max(c["gap2"], initial=0.0),
-            )
-        ),
+        # a row without a plant step (a failed or diverged run's last one: NaN) adds its sampled gaps only
+        "max_gap": float(max(_max_finite(c["max_gap_step"]), _max_finite(c["gap1"]), _max_finite(c["gap2"]))),
         "impacts": float(np.sum(c["impacts"])),
         "min_F1": float(min(np.min(c["min_F1_step"], initial=math.inf), np.min(c["F1"], initial=math.inf))),
         "max_F2": float(max(np.max(c["max_F2_step"], initial=-math.inf), np.max(c["F2"], initial=-math.inf))),
