@@ -483,9 +483,6 @@ def test_the_runs_csv_status_cell(status: str, error: str, metrics: dict[str, fl
 
 @pytest.mark.slow
 def test_a_sweep_counts_its_runs_per_status(tmp_path: Path) -> None:
-    from mpc_push.experiments.sweep import load_sweep, run_sweep
-    from mpc_push.reporting.sweep import write_sweep_report
-
     base = tmp_path / "base.yaml"
     base.write_text(BASE)
     sweep = tmp_path / "s.yaml"
@@ -493,14 +490,14 @@ def test_a_sweep_counts_its_runs_per_status(tmp_path: Path) -> None:
         "name: s\nbase: base.yaml\ncontrollers: [paper-desired]\noverrides: [duration=0.2]\n"
         "axes:\n  - key: controllers.paper-desired.force_pole\n    values: [-50.0, -3000.0]\n"
     )
-    outcome = run_sweep(load_sweep(sweep), tmp_path / "out", workers=1, report=write_sweep_report)
+    res = _invoke(["sweep", sweep, "--out", "out", "--workers", "1"], tmp_path)
+    assert res.exit_code == 0, res.output  # a failed run is a result: the sweep's exit code is unchanged
+    row = next(line for line in res.stdout.splitlines() if line.strip("│ ").startswith("paper-desired"))
+    assert row.split("│")[-2].strip() == "1 / 0 / 1", row  # ok / degraded / failed
     folder = tmp_path / "out" / "s"
     rows = list(csv.DictReader((folder / "runs.csv").open()))
     assert [r["status"] for r in rows] == ["ok", "failed (diverged)"]
     assert rows[1]["error"].startswith(DIVERGED) and rows[1]["status_level"] == "2.0"
-    assert dict(outcome.runs.status_counts()) == {
-        "paper-desired": {"ok": 1, "degraded": 0, "failed": 1, "error": 0}
-    }
     assert json.loads((folder / "sweep.json").read_text())["status"] == {
         "paper-desired": {"ok": 1, "degraded": 0, "failed": 1, "error": 0}
     }
