@@ -22,6 +22,7 @@ from mpc_push.core.bound import believed_error_bound, interaction_force_error_bo
 from mpc_push.core.model import Params
 from mpc_push.estimation.estimator import time_within
 from mpc_push.metrics.registry import DEGRADED_FALLBACK_SHARE, SEPARATION_THRESHOLDS, RunMetrics
+from mpc_push.metrics.status import StatusThresholds, status_metrics
 from mpc_push.plants.base import GAP_TOLERANCE
 from mpc_push.sim.log import RunLog
 
@@ -33,6 +34,11 @@ def _max_abs(a: NDArray[np.float64]) -> float:
     """Largest magnitude, ignoring NaN (a failed run's last row has no command)."""
     a = a[np.isfinite(a)] if a.size else a
     return float(np.max(np.abs(a))) if a.size else math.nan
+
+
+def _max_finite(a: NDArray[np.float64]) -> float:
+    """Largest value, NaN left out, at least 0 (a gap)."""
+    return float(np.max(a, initial=0.0, where=~np.isnan(a)))
 
 
 def _rms(a: NDArray[np.float64]) -> float:
@@ -389,6 +395,7 @@ def compute_metrics(
     transient: float = 0.5,
     grip: tuple[float, float, float] | None = None,
     true_mass: float | None = None,
+    status: StatusThresholds | None = None,
 ) -> RunMetrics:
     """All scalar metrics of a run (see the module docstring for conventions).
 
@@ -406,6 +413,10 @@ def compute_metrics(
         The plant's object mass [kg]: with a log of an estimating controller,
         adds the mass-identification metrics of :func:`estimation_metrics`
         (the monitor's metrics come with any such log).
+    status : StatusThresholds, optional
+        The thresholds of the run's status (``status_level``, ``status_<cause>``:
+        :func:`~mpc_push.metrics.status.status_metrics`); default
+        :meth:`StatusThresholds.for_length` of ``scale``.
 
     Returns
     -------
@@ -443,13 +454,8 @@ def compute_metrics(
         else math.nan,
         "rms_interaction_force_error_steady": _rms(eI[steady]),
         "separation_time": float(np.sum(c["separated_time"])),
-        "max_gap": float(
-            max(
-                np.max(c["max_gap_step"], initial=0.0),
-                np.max(c["gap1"], initial=0.0),
-                np.max(c["gap2"], initial=0.0),
-            )
-        ),
+        # a row without a plant step (a failed or diverged run's last one: NaN) adds its sampled gaps only
+        "max_gap": float(max(_max_finite(c["max_gap_step"]), _max_finite(c["gap1"]), _max_finite(c["gap2"]))),
         "impacts": float(np.sum(c["impacts"])),
         "min_F1": float(min(np.min(c["min_F1_step"], initial=math.inf), np.min(c["F1"], initial=math.inf))),
         "max_F2": float(max(np.max(c["max_F2_step"], initial=-math.inf), np.max(c["F2"], initial=-math.inf))),
@@ -487,4 +493,6 @@ def compute_metrics(
     out.update(estimation_metrics(log, true_mass))
     for key, value in log.controller_metrics.items():
         out[f"controller.{key}"] = float(value)
+    thresholds = status if status is not None else StatusThresholds.for_length(scale)
+    out.update(status_metrics(out, log.failure, thresholds))
     return RunMetrics(out)
