@@ -247,38 +247,44 @@ def main(argv: list[str] | None = None) -> int:
     ctrls = {f"mpc_N{N}": mpc(horizon=N) for N in (10, 20, 50)}
     ctrls["mpc_N20_public"] = public_api(mpc(horizon=20))
     ctrls["mpc_N20_est"] = mpc(horizon=20, estimator={"noise": NOISE})
+    # the same with the palms' damping and stiffness identified too (identification.palms)
+    ctrls["mpc_N20_est_palms"] = mpc(
+        horizon=20, estimator={"noise": NOISE, "identification": {"palms": True}}
+    )
     ctrls["mpc_N20_daqp"] = mpc(horizon=20, solver={"backend": "daqp"})
     ctrls["mpc_N50_daqp"] = mpc(horizon=50, solver={"backend": "daqp"})
     ctrls["mpc_N20_daqp_est"] = mpc(horizon=20, solver={"backend": "daqp"}, estimator={"noise": NOISE})
     ctrls["mpc_N20_hard"] = mpc(horizon=20)
     ctrls["mpc_N20_daqp_hard"] = mpc(horizon=20, solver={"backend": "daqp"})
     ctrls["paper"] = PaperController(P, TASK, DT)
-    est_ctrl = ctrls["mpc_N20_est"]
-    est_ctrl.reset(0.0, Measurement(0.0, 0.0), [0.0, 0.0])  # builds its estimator
-    est_update = est_ctrl.estimator.update
-    # the estimator's parts, timed in the same second loop: the Kalman filter's step and the mass
-    # identification (the rest of Estimator.update: the monitor and building the Estimate)
-    est_parts = {
-        "estimator_filter": (est_ctrl.estimator.filter, "step"),
-        "estimator_identify": (est_ctrl.estimator, "_identify"),
-    }
+    est_ctrls = [ctrls["mpc_N20_est"], ctrls["mpc_N20_est_palms"]]
+    for c in est_ctrls:
+        c.reset(0.0, Measurement(0.0, 0.0), [0.0, 0.0])  # builds its estimator
     reps: dict[str, list[dict]] = {k: [] for k in ctrls}
     runs: dict[str, dict] = {}
     for _ in range(args.reps):
         for name, c in ctrls.items():
             est_us: list[float] = []
-            part_us: dict[str, list[float]] = {k: [] for k in est_parts}
+            part_us: dict[str, list[float]] = {}
             hard = name.endswith("_hard")
             run = closed_loop(
                 c, args.steps, time_compute=False, hard=hard
             )  # the step rows: nothing timed inside
             m = c.metrics()
-            if c is est_ctrl:  # the estimator's update (and its parts) timed apart, in the second loop
-                c.estimator.update = timed_call(est_update, est_us)
+            est_parts = {}
+            if c in est_ctrls:  # the estimator's update (and its parts) timed apart, in the second loop
+                # its parts: the Kalman filter's step and the identification (the rest of
+                # Estimator.update: the monitor and building the Estimate)
+                est_parts = {
+                    "estimator_filter": (c.estimator.filter, "step"),
+                    "estimator_identify": (c.estimator, "_identify"),
+                }
+                part_us = {k: [] for k in est_parts}
+                c.estimator.update = timed_call(c.estimator.update, est_us)
                 for key, (obj, attr) in est_parts.items():
                     setattr(obj, attr, timed_call(getattr(obj, attr), part_us[key]))
             timed_run = closed_loop(c, args.steps, hard=hard)  # the same loop again, its _compute timed
-            if c is est_ctrl:
+            if c in est_ctrls:
                 del c.estimator.update
                 for obj, attr in est_parts.values():
                     delattr(obj, attr)
@@ -417,6 +423,9 @@ def main(argv: list[str] | None = None) -> int:
         "mpc_N20_step_over_paper_step": n20["step"]["p50"] / base,
         "cvxpy_clarabel_over_mpc_N20_step": cvx["cvxpy_clarabel"]["p50"] / n20["step"]["p50"],
         "cvxpy_osqp_over_mpc_N20_step": cvx["cvxpy_osqp"]["p50"] / n20["step"]["p50"],
+        # the palm identification's cost: Estimator.update with it over without, medians of this run
+        "estimator_update_palms_over_mass_only": table["mpc_N20_est_palms"]["estimator_update"]["p50"]
+        / table["mpc_N20_est"]["estimator_update"]["p50"],
     }
     mpc_rows = [k for k in table if k != "paper"]
     for name in mpc_rows:
@@ -576,6 +585,7 @@ def markdown(doc: dict) -> str:
         ("mpc_N50", "MPC N=50"),
         ("mpc_N20_public", "MPC N=20 via osqp-python's public update/solve (the baseline)"),
         ("mpc_N20_est", "MPC N=20 on the Kalman estimate (estimator: on)"),
+        ("mpc_N20_est_palms", "MPC N=20 on the Kalman estimate, palms identified too"),
         ("mpc_N20_daqp", "MPC N=20, backend daqp"),
         ("mpc_N50_daqp", "MPC N=50, backend daqp"),
         ("mpc_N20_daqp_est", "MPC N=20, backend daqp, estimator on"),
@@ -592,7 +602,7 @@ def markdown(doc: dict) -> str:
         if "estimator_update" in t[k]:
             row(f"{what}, of it Estimator.update", t[k]["estimator_update"], o)
             row(f"{what}, of that the Kalman filter step", t[k]["estimator_filter"], o)
-            row(f"{what}, of that the mass identification", t[k]["estimator_identify"], o)
+            row(f"{what}, of that the identification", t[k]["estimator_identify"], o)
     row(
         f"cvxpy re-solve, Clarabel ({cvx['cvxpy_clarabel']['solves']} states)",
         cvx["cvxpy_clarabel"],
@@ -609,7 +619,9 @@ def markdown(doc: dict) -> str:
         "",
         f"Ratios: MPC N=20 step / paper step = {r['mpc_N20_step_over_paper_step']:.1f}; "
         f"cvxpy (Clarabel) / MPC N=20 step = {r['cvxpy_clarabel_over_mpc_N20_step']:.0f}x; "
-        f"cvxpy (OSQP) / MPC N=20 step = {r['cvxpy_osqp_over_mpc_N20_step']:.0f}x.",
+        f"cvxpy (OSQP) / MPC N=20 step = {r['cvxpy_osqp_over_mpc_N20_step']:.0f}x; "
+        "Estimator.update with the palms identified / with the mass alone = "
+        f"{r['estimator_update_palms_over_mass_only']:.2f}.",
         "",
         "The direct and the public OSQP path at N = 20: largest |u| difference over the "
         f"{doc['same_moves_direct_vs_public_N20']['steps']} steps of the loop "

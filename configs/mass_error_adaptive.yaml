@@ -73,13 +73,14 @@ controllers:
       mass_update_fraction: 0.005
       mass_update_stds: 1.0
       robust: true
+      robust_stds: 2.0             # the ends at m_hat -+ 2 mo_std (a 95 % interval, docs/estimation.md)
       robust_grip: 0.5
       disturbance: filter
       force_objective: least_squeeze
     solver: {max_iter: 1000}       # choice: with sensor noise the robust rows, the force and the
                                    # moving F1 target cost ADMM iterations (at 200, 2.4 % of the steps
                                    # of the noisy grid fell back to the shifted plan; at 1000 none)
-    estimator: {identification: {mass_prior_std: 1.0}}
+    estimator: {identification: {mass_prior_std: 1.0, bandwidth: 70.0}}
   # The same adaptive MPC on the DAQP backend (solver.backend: daqp; the QP condensed and solved
   # exactly by a hot-started active set, mpc_push/controllers/mpc/daqp_solver.py): the steps that
   # cost OSQP tens of ADMM iterations here are one or two active-set changes.
@@ -91,8 +92,9 @@ controllers:
       mass_update_fraction: 0.005
       mass_update_stds: 1.0
       robust: true
+      robust_stds: 2.0             # the ends at m_hat -+ 2 mo_std (a 95 % interval, docs/estimation.md)
       robust_grip: 0.5
       disturbance: filter
       force_objective: least_squeeze
     solver: {backend: daqp, max_iter: 1000}
-    estimator: {identification: {mass_prior_std: 1.0}}
+    estimator: {identification: {mass_prior_std: 1.0, bandwidth: 70.0}}

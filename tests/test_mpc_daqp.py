@@ -199,6 +199,9 @@ def test_every_shipped_mpc_on_daqp_behaves_as_on_osqp(config: Path, name: str, s
     a = dict(shipped_run(config, name).metrics)
     sc = load_scenario(config, [f"controllers.{name}.solver.backend=daqp"])
     b = dict(run_controller(sc, name).metrics)
+    assert b["failed"] == a["failed"]
+    if a["failed"]:  # a run stopped on divergence: the same outcome, the numbers are a failure's
+        return
     assert (b["separation_time"] > 0.0) == (a["separation_time"] > 0.0)
     assert b["separation_time"] == pytest.approx(a["separation_time"], abs=0.01)
     assert b["fallback_share"] <= a["fallback_share"]

@@ -296,11 +296,14 @@ def test_cli_huge_amplitude_counts_solver_failures_and_prints_no_solver_error(tm
     # OSQP's messages read "ERROR in osqp_update_data_vec: Problem data validation."
     assert "ERROR" not in proc.stdout and "osqp_" not in proc.stdout and "validation" not in proc.stdout
     assert "Traceback" not in proc.stderr
-    metrics = json.loads(next(out.rglob("metrics.json")).read_text())["metrics"]
-    steps = 200
-    assert metrics["controller.status_solver_error"] >= steps - 1
+    record = json.loads(next(out.rglob("metrics.json")).read_text())
+    metrics = record["metrics"]
+    # no solve succeeds, every step simulated ran a fallback, and the state that runs away on it is
+    # stopped at the divergence bound (status.diverged_position) instead of integrated on
+    steps = int(metrics["steps"])
+    assert record["failure"].startswith("diverged: ") and record["status"]["state"] == "failed"
     assert metrics["controller.status_solved"] == 0
-    assert metrics["controller.fallback_total"] == steps
+    assert metrics["controller.fallback_total"] >= steps - 1
 
 
 @pytest.mark.slow

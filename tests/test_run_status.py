@@ -70,9 +70,38 @@ CASES = [
     ({"fallback_share": DEGRADED_FALLBACK_SHARE + 1e-9}, None, "degraded", ["fallback"]),
     ({"fallback_share": 1.0}, None, "degraded", ["fallback"]),
     ({"est_alarms": 0.0, "est_residual_ratio_max": 0.97}, None, "ok", []),
-    ({"est_alarms": 1.0, "est_residual_ratio_max": 1.3}, None, "degraded", ["model"]),
-    ({"est_alarms": 0.0, "est_residual_ratio_max": 1.0001}, None, "degraded", ["model"]),
-    ({"est_alarms": math.nan, "est_residual_ratio_max": 0.0}, None, "ok", []),
+    # an alarm that cleared (the identified model adopted), short against the run: not a degradation
+    ({"est_alarms": 1.0, "est_alarm_final": 0.0, "est_alarm_time": 1.99, "duration": 4.0}, None, "ok", []),
+    (
+        {"est_alarms": 1.0, "est_alarm_final": 0.0, "est_alarm_time": 2.01, "duration": 4.0},
+        None,
+        "degraded",
+        ["model"],
+    ),
+    (
+        {"est_alarms": 2.0, "est_alarm_final": 1.0, "est_alarm_time": 0.3, "duration": 4.0},
+        None,
+        "degraded",
+        ["model"],
+    ),
+    (  # contact has its own cause: a brief loss with a cleared alarm is neither
+        {
+            "est_alarms": 1.0,
+            "est_alarm_final": 0.0,
+            "est_alarm_time": 0.2,
+            "duration": 4.0,
+            "separation_time_1um": 0.01,
+        },
+        None,
+        "ok",
+        [],
+    ),
+    (
+        {"est_alarms": math.nan, "est_alarm_final": 1.0, "est_alarm_time": 9.0, "duration": 4.0},
+        None,
+        "ok",
+        [],
+    ),
     ({"dropped": 1.0, "drop_time": 2.61}, None, "failed", ["dropped"]),
     ({"dropped": 0.0, "drop_time": math.nan}, None, "ok", []),
     ({}, "step 7, t = 0.007 s: non-finite plant observation", "failed", ["simulation"]),
@@ -83,6 +112,7 @@ CASES = [
             "max_gap": 7.0,
             "fallback_share": 0.31,
             "est_alarms": 3.0,
+            "est_alarm_final": 1.0,
             "dropped": 1.0,
             "drop_time": 0.9,
         },
@@ -91,7 +121,7 @@ CASES = [
         ["diverged", "dropped", "lost", "contact", "fallback", "model"],
     ),
     (
-        {"separation_time_1um": 2.0, "fallback_share": 0.31, "est_alarms": 1.0},
+        {"separation_time_1um": 2.0, "fallback_share": 0.31, "est_alarms": 1.0, "est_alarm_final": 1.0},
         None,
         "failed",
         ["contact", "fallback", "model"],
@@ -109,8 +139,10 @@ def test_each_cause_applies_above_its_threshold_only(
 
 
 def test_the_words_of_a_status() -> None:
-    both = status_of({"fallback_share": 0.12, "est_alarms": 1.0})
-    assert both.text == "degraded (fallback 12 %, model)"
+    both = status_of(
+        {"fallback_share": 0.12, "est_alarms": 1.0, "est_alarm_final": 1.0, "est_alarm_time": 0.25}
+    )
+    assert both.text == "degraded (fallback 12 %, model: alarm 0.25 s)"
     lost = status_of({"max_gap": 222.4, "separation_time_1um": 4.0})
     assert lost.text == "failed (object lost: gap 222 m, contact lost 4 s)"
     why = f"{DIVERGED}|x_o - x_d| = 153 m > 100 m at t = 1.234 s (step 1234)"
@@ -122,9 +154,9 @@ def test_the_words_of_a_status() -> None:
         "state": "degraded",
         "causes": [
             {"cause": "fallback", "severity": "degraded", "text": "fallback 12 %"},
-            {"cause": "model", "severity": "degraded", "text": "model"},
+            {"cause": "model", "severity": "degraded", "text": "model: alarm 0.25 s"},
         ],
-        "text": "degraded (fallback 12 %, model)",
+        "text": "degraded (fallback 12 %, model: alarm 0.25 s)",
     }
 
 
@@ -186,6 +218,7 @@ def _log(
         for c in ESTIMATE_COLUMNS:
             cols[c] = np.full(n, math.nan)
         cols["est_alarms"] = np.full(n, alarms)
+        cols["est_alarm"] = np.full(n, 1.0 if alarms else 0.0)
         cols["est_residual_window"], cols["est_residual_threshold"] = np.full(n, 0.5), np.full(n, 1.0)
     return RunLog(cols, dt)
 
@@ -196,7 +229,7 @@ def _log(
         (_log(400), "ok"),
         (_log(400, separated=0.25, gap=2e-4), "degraded (contact lost 0.25 s)"),
         (_log(400, separated=0.4, gap=0.9), "failed (object lost: gap 0.9 m, contact lost 0.4 s)"),
-        (_log(400, estimate=True, alarms=2.0), "degraded (model)"),
+        (_log(400, estimate=True, alarms=2.0), "degraded (model: alarm 0.4 s)"),
         (_log(400, estimate=True, alarms=0.0), "ok"),
     ],
 )

@@ -290,8 +290,8 @@ class Controller(ABC):
             est = self._build_estimator()
         if self.model_in_use is not self.params:  # back to the belief it was built with
             self._set_model(self.params)
-            if est is not None and est.params.mo != self.params.mo:
-                est.adopt_mass(self.params.mo)
+            if est is not None and est.params != self.params:
+                est.adopt_params(self.params)
         self.estimate = None
         self._estimating = False
         if est is not None and math.isfinite(measurement.x_o) and math.isfinite(measurement.v_o):
@@ -401,18 +401,47 @@ class Controller(ABC):
             return float(mo_hat)
         return None
 
+    def model_to_adopt(
+        self, t: float, fraction: float = MASS_UPDATE_FRACTION, stds: float = MASS_UPDATE_STDS
+    ) -> Params | None:
+        """The identified model (:attr:`params` with the identified mass and palms) if it is time to adopt it.
+
+        It is time when the mass is (:meth:`mass_to_adopt`), or, with palm
+        identification, when the identified total damping ``b1 + b2`` or
+        stiffness ``c1 + c2`` differs from the one in use by more than
+        ``fraction`` of it and by more than ``stds`` of its standard deviation,
+        at least :data:`MASS_UPDATE_INTERVAL` after the last adoption.
+        """
+        est, e = self.estimator, self.estimate
+        if est is None or est.identifier is None or e is None or t - self._adopted_at < MASS_UPDATE_INTERVAL:
+            return None
+        due = self.mass_to_adopt(t, fraction, stds) is not None
+        if not due and math.isfinite(e.palm_b_std):
+            used = self.model_in_use
+            for value, std, now in ((e.palm_b, e.palm_b_std, used.b), (e.palm_c, e.palm_c_std, used.c)):
+                if math.isfinite(value) and abs(value - now) > max(fraction * now, stds * std):
+                    due = True
+                    break
+        if not due:
+            return None
+        return est.identified_params(self.params)
+
     def adopt_mass(self, t: float, mo: float) -> None:
-        """From time ``t`` [s] on, use the object mass ``mo`` [kg] in the model-based parts.
+        """From time ``t`` [s] on, use the object mass ``mo`` [kg] in the model (:meth:`adopt_params`)."""
+        self.adopt_params(t, self.model_in_use.replace(mo=mo))
+
+    def adopt_params(self, t: float, params: Params) -> None:
+        """From time ``t`` [s] on, use the model ``params`` (e.g. the identified one) in the model parts.
 
         Recomputes ``T*``, ``K``, ``beta``, ``Ad``, ``Bd`` and the next-force
         map (:meth:`_set_model`) and has the estimator adopt it too
-        (:meth:`~mpc_push.estimation.estimator.Estimator.adopt_mass`), so the
+        (:meth:`~mpc_push.estimation.estimator.Estimator.adopt_params`), so the
         filter's model and the law's agree.  :meth:`reset` goes back to
         :attr:`params`.
         """
-        self._set_model(self.params.replace(mo=mo))
+        self._set_model(params)
         if self.estimator is not None:
-            self.estimator.adopt_mass(mo)
+            self.estimator.adopt_params(params)
         self._adopted_at = float(t)
 
     def _predict_delayed(self, xo: float, vo: float) -> tuple[float, float]:

@@ -126,6 +126,16 @@ class PaperSettings(BaseModel):
         description="act on a Kalman estimate (state, delay, identified mass) instead of the raw "
         "measurement; null = the raw measurement (docs/estimation.md)",
     )
+    alarm_grip: float = Field(
+        2.0,
+        ge=1.0,
+        le=100.0,
+        allow_inf_nan=False,
+        description="while the estimator's model-trust monitor alarms (the model does not predict "
+        "the measurements), the planner plans for this times F_I_d: a larger grip margin for a "
+        "model that is not to be trusted [-], 1 .. 100; 1 = ignore the alarm; no effect without an "
+        "estimator",
+    )
 
     @model_validator(mode="after")
     def _acceleration_for_the_actual_planner(self) -> PaperSettings:
@@ -201,6 +211,7 @@ class PaperController(Controller):
         # the frozen settings' switches and the task's samplers, looked up once for the law
         self._desired = s.planner == "desired"
         self._feedforward = s.feedforward
+        self._alarm_grip = s.alarm_grip
         self._measured_force = s.force_feedback == "measured"
         self._reference_at = task.trajectory.sampler()  # Task.reference_at, its constants taken once
         self._force_reference_at = task.force_reference_at
@@ -273,14 +284,19 @@ class PaperController(Controller):
         xd, vd, ad, jd = self._reference_at(t)
         constant = self._constant_force
         FId, dFId = constant if constant is not None else self._force_reference_at(t)
+        FIp, dFIp = FId, dFId  # what the planner plans for: F_I_d, raised while the monitor alarms
+        e = self.estimate
+        if e is not None and e.alarm:
+            g = self._alarm_grip
+            FIp, dFIp = g * FId, g * dFId
 
         v1 = jd + self._k2 * (ad - z3) + self._k1 * (vd - z2) + self._k0 * (xd - z1)
         if self._desired:
-            F1_d, dF1_d = plan_F1(ad, jd, FId, dFId, mo, self.dt)
+            F1_d, dF1_d = plan_F1(ad, jd, FIp, dFIp, mo, self.dt)
         else:  # the measured acceleration where given, else the model state's z3 and its commanded rate v1
             a, rate = acceleration
             a = z3 if math.isnan(a) else a
-            F1_d, dF1_d = plan_F1(a, v1 if math.isnan(rate) else rate, FId, dFId, mo, self.dt)
+            F1_d, dF1_d = plan_F1(a, v1 if math.isnan(rate) else rate, FIp, dFIp, mo, self.dt)
         F1 = z4
         if self._measured_force and math.isfinite(measurement.F1):
             F1 = float(measurement.F1)
@@ -300,9 +316,9 @@ class PaperController(Controller):
     ) -> tuple[float, float, dict[str, float]]:
         """This step's law on floats: adopt an identified mass if due, sample the acceleration, _law."""
         if self.estimator is not None:
-            mo = self.mass_to_adopt(t)  # None without an identified mass to adopt
-            if mo is not None:
-                self.adopt_mass(t, mo)
+            adopted = self.model_to_adopt(t)  # None without an identified model to adopt
+            if adopted is not None:
+                self.adopt_params(t, adopted)
         sampled = self.sampled_acceleration
         acceleration = _NO_ACCELERATION if sampled is None else sampled.update(vo)
         if self._law_overridden:  # a subclass's law(): step applies it, as law()'s docstring says

@@ -34,7 +34,7 @@ from numpy.typing import ArrayLike, NDArray
 from mpc_push.controllers.base import Measurement
 from mpc_push.core.model import Params
 from mpc_push.errors import ParameterError
-from mpc_push.estimation.identification import MassIdentifier
+from mpc_push.estimation.identification import MassIdentifier, PalmIdentifier
 from mpc_push.estimation.kalman import ContactKalmanFilter
 from mpc_push.estimation.monitor import ResidualMonitor
 from mpc_push.estimation.settings import EstimatorSettings, NoiseLevels
@@ -69,6 +69,9 @@ class Estimate:
         Identified object mass and its std [kg] (the model's ``m_o`` and ``nan`` when off).
     f_ext, f_ext_std : float
         Identified constant external force and its std [N] (``nan`` when off).
+    palm_b, palm_b_std, palm_c, palm_c_std : float
+        Identified total palm damping ``b1 + b2`` [N s/m] and stiffness ``c1 + c2``
+        [N/m] with their stds (``nan`` without palm identification).
     nis : float
         This step's normalised innovation squared ``nu^T S^-1 nu`` of the filter
         (``nan`` if nothing was fused); ``chi^2(n_y)`` on the right model.
@@ -99,6 +102,10 @@ class Estimate:
     mo_std: float
     f_ext: float
     f_ext_std: float
+    palm_b: float
+    palm_b_std: float
+    palm_c: float
+    palm_c_std: float
     nis: float
     residual: float
     residual_window: float
@@ -198,9 +205,12 @@ class Estimator:
         self.filter = ContactKalmanFilter(params, dt, s, resolved, d)
         self.dt = self.filter.dt
         self.delay = self.filter.delay
-        self.identifier = (
-            MassIdentifier(params, self.dt, s.identification, resolved) if s.identification.enabled else None
+        ident_s = s.identification
+        kind = PalmIdentifier if ident_s.palms else MassIdentifier
+        self.identifier: MassIdentifier | None = (
+            kind(params, self.dt, ident_s, resolved) if ident_s.enabled else None
         )
+        self._palms = isinstance(self.identifier, PalmIdentifier)
         horizon = max(1, round(s.monitor.horizon / self.dt))
         blocks = max(1, round(s.monitor.window / (horizon * self.dt)))
         self.monitor = ResidualMonitor(horizon, blocks, s.monitor.false_alarm, self.dt)
@@ -216,17 +226,39 @@ class Estimator:
         """The model the filter uses now."""
         return self.filter.params
 
+    def identified_params(self, base: Params) -> Params:
+        """``base`` with what the identifier has identified (mass; palms too with palm identification).
+
+        ``base`` itself without identification.
+        """
+        ident = self.identifier
+        if isinstance(ident, PalmIdentifier):
+            return ident.params_now(base)
+        if ident is None:
+            return base
+        return base.replace(mo=ident.mass)
+
     def adopt_mass(self, mo: float) -> None:
-        """Use ``mo`` [kg] as the model's object mass from now on (e.g. the identified one).
+        """Use ``mo`` [kg] as the model's object mass from now on (:meth:`adopt_params`)."""
+        self.adopt_params(self.filter.params.replace(mo=mo))
+
+    def adopt_params(self, params: Params) -> None:
+        """Use ``params`` as the filter's model from now on (e.g. the identified mass and palms).
 
         Rebuilds the filter's model and steady gains (two DAREs, not for every
-        step); the identifier keeps its estimate and prior.
+        step); the identifier keeps its estimate and prior (it regresses on the
+        model it was built with, :mod:`~mpc_push.estimation.identification`),
+        and the monitor's open block goes on through the switch
+        (:meth:`~mpc_push.estimation.monitor.ResidualMonitor.set_model`): an
+        adoption never discards the evidence against the model.
         """
+        if not isinstance(params, Params):
+            raise ParameterError(f"params: expected Params, got {type(params).__name__}")
         f = self.filter
-        f.set_params(f.params.replace(mo=mo))
-        self._inv_m = 1.0 / f.params.m
+        f.set_params(params)
+        p = f.params
+        self._b, self._c, self._inv_m = p.b, p.c, 1.0 / p.m
         self.monitor.set_model(f.A, f.Q)
-        self.monitor.start(f.lagged_state, f.lagged_covariance)  # the open block used the old model
 
     # ------------------------------------------------------------------ verbs
 
@@ -245,7 +277,7 @@ class Estimator:
         self._steps = 0
         if self.identifier is not None:
             self.identifier.reset()
-            self._identify(m, float(tau0[0] + tau0[1]), 0.0, *f.outputs(True))
+            self._identify(m, float(tau0[0] + tau0[1]), 0.0, *f.outputs(True), tau1=float(tau0[0]))
         return self._estimate(f.now())
 
     def update(self, t: float, measurement: Measurement, tau: ArrayLike, u_prev: ArrayLike) -> Estimate:
@@ -286,12 +318,19 @@ class Estimator:
                     a, F1, F2 = now[3], now[4], now[5]
                 else:
                     a, F1, F2 = f.outputs(True)
-                self._identify(m, *f.lagged_sums, a, F1, F2)
+                self._identify(m, *f.lagged_sums, a, F1, F2, tau1=f.lagged_tau1 if self._palms else math.nan)
         mon.tick()
         return self._estimate(now)
 
     def _identify(
-        self, m: Measurement, tau_sum: float, u_sum: float, a: float, F1e: float, F2e: float
+        self,
+        m: Measurement,
+        tau_sum: float,
+        u_sum: float,
+        a: float,
+        F1e: float,
+        F2e: float,
+        tau1: float = math.nan,
     ) -> None:
         """Feed the identifier the measurement of the lagged time.
 
@@ -318,7 +357,10 @@ class Estimator:
         v_lag = f.lagged_velocity
         jerk = (u_sum - self._b * a - self._c * v_lag) * self._inv_m
         v_std = 0.0 if ident.active else math.sqrt(float(f.lagged_covariance[1, 1]))  # for a restart
-        ident.sample(x_o, v_o, F1, F2, tau_sum, v_lag, v_std, a, jerk, usable)
+        if self._palms:
+            ident.sample(x_o, v_o, F1, F2, tau_sum, v_lag, v_std, a, jerk, usable, tau1)  # type: ignore[call-arg]
+        else:
+            ident.sample(x_o, v_o, F1, F2, tau_sum, v_lag, v_std, a, jerk, usable)
 
     def _estimate(self, now: tuple[float, float, float, float, float, float]) -> Estimate:
         """The estimate of now from the filter's ``now`` (:meth:`~.kalman.ContactKalmanFilter.now`)."""
@@ -331,8 +373,13 @@ class Estimator:
             mo, mo_std, fe, fe_std = ident.estimate()
         else:
             mo, mo_std, fe, fe_std = f.params.mo, math.nan, math.nan, math.nan
+        if self._palms:
+            pb, pb_std, pc, pc_std = ident.palms()  # type: ignore[union-attr]
+        else:
+            pb = pb_std = pc = pc_std = math.nan
         # in field order (t, x_o, v_o, a_o, F1, F2, disturbance, x_o_std, v_o_std, disturbance_std,
-        # mo, mo_std, f_ext, f_ext_std, nis, residual, residual_window, residual_threshold, alarm,
+        # mo, mo_std, f_ext, f_ext_std, palm_b, palm_b_std, palm_c, palm_c_std, nis, residual,
+        # residual_window, residual_threshold, alarm,
         # alarms, lag)
         return Estimate.from_values(
             (
@@ -350,6 +397,10 @@ class Estimator:
                 mo_std,
                 fe,
                 fe_std,
+                pb,
+                pb_std,
+                pc,
+                pc_std,
                 f.last_nis,
                 mon.residual,
                 mon.statistic,
@@ -373,6 +424,11 @@ class Estimator:
             "est_disturbance_final": float(self.filter.state[2]) if self.filter.n == 3 else 0.0,
         }
         ident = self.identifier
+        if isinstance(ident, PalmIdentifier):
+            b, b_std, c, c_std = ident.palms()
+            out.update({"est_palm_b_final": b, "est_palm_b_std_final": b_std})
+            out.update({"est_palm_c_final": c, "est_palm_c_std_final": c_std})
+            out.update({"est_id_refused": float(ident.refused), "est_id_reopened": float(ident.reopened)})
         if ident is not None:
             out.update(
                 {

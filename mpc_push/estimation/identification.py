@@ -90,6 +90,7 @@ sample is used only while the contact is believed closed (the filter's
 from __future__ import annotations
 
 import math
+from operator import mul
 
 import numpy as np
 from scipy.linalg import expm
@@ -376,3 +377,327 @@ class MassIdentifier:
         """``(mass, mass_std, force, force_std)`` [kg, kg, N, N] in one call (the per-step read-out)."""
         P = self._P
         return self.theta[0], math.sqrt(P[0]), self.theta[1], math.sqrt(P[3])
+
+
+#: Prior std of a palm total whose model value is 0 [N s/m or N/m, times ``palm_prior_std``].
+PALM_PRIOR_UNIT = 1.0
+#: The identified palm damping and stiffness are kept in ``[0, this x]`` the model's (or the unit).
+PALM_MAX_FACTOR = 10.0
+#: An equation whose normalised innovation ``e^2 / S`` exceeds this is not fused (an outlier: a palm
+#: that separated while the filter believed contact, a hit): chi-square(1) at 1 - 1e-4.
+INNOVATION_GATE = 15.137
+#: Time constant of the running share of refused equations [s]; above :data:`REFUSED_RESTART` the
+#: covariance goes back to the prior (the estimate keeps its value): a confident wrong estimate
+#: that refuses every sample is re-opened instead of locked.
+REFUSED_AVERAGING = 0.1
+REFUSED_RESTART = 0.5
+
+
+def _given_sum(s1: float, s2: float) -> float:
+    """Std of ``x1`` given ``x1 + x2``, for independent ``x1``, ``x2`` of stds ``s1``, ``s2``."""
+    return s1 * s2 / math.hypot(s1, s2)
+
+
+class PalmIdentifier(MassIdentifier):
+    """:class:`MassIdentifier` that also identifies the palms' damping and stiffness.
+
+    ``theta = [m_o, f, delta, B, C]`` with ``B = b1 + b2`` and ``C = c1 + c2``
+    the totals, and with force sensors also ``[B1, C1]``, palm 1's own
+    (``docs/estimation.md``, "What the sensors identify").  The total equation
+    is regressed on the applied force alone,
+
+        ``y_A = H[tau1 + tau2] - (m1 + m2) W = m_o W - f s_2 - m delta h_2 + B H[v] + C H[x]``,
+
+    with force sensors the object's ``y_B = H[F1 + F2]`` (as the mass
+    identifier's, decorrelated from ``y_A`` by its shared regressor noise)
+    and palm 1's ``y_1 = H[tau1 - F1] - m1 W = B1 H[v] + C1 H[x] - m1 delta h_2``.
+    The palm masses are the robot's own and taken as known.  The priors are
+    the model's values with the std ``palm_prior_std`` times the model's
+    value (:data:`PALM_PRIOR_UNIT` for a model value of 0); ``palm_drift``
+    is the random walk, capped at the prior like the mass's.
+
+    Where the motion does not excite them apart the covariance keeps the
+    confusion: on a sine of frequency ``w`` alone, ``m_o a + C x = (m_o - C/w^2) a``,
+    so only ``m_o - C / w^2`` is learned there and ``mo_std`` stays as wide as
+    the stiffness prior makes it; the start (a step of velocity and the
+    correction of the initial error) separates them.
+    """
+
+    def __init__(
+        self, params: Params, dt: float, settings: IdentificationSettings, noise: NoiseLevels
+    ) -> None:
+        super().__init__(params, dt, settings, noise)
+        fr = settings.palm_prior_std
+        self._palm0 = (params.b, params.c, params.b1, params.c1)
+        self._palm_P0 = tuple((fr * (v if v > 0.0 else PALM_PRIOR_UNIT)) ** 2 for v in self._palm0)
+        qd = settings.palm_drift
+        self._palm_q = tuple((qd * (v if v > 0.0 else PALM_PRIOR_UNIT)) ** 2 * dt for v in self._palm0)
+        self._m1 = params.m1
+        self._sF2 = noise.force**2 if noise.force is not None else math.inf
+        self._palm_hi = tuple(PALM_MAX_FACTOR * (v if v > 0.0 else PALM_PRIOR_UNIT) for v in self._palm0)
+        self._gamma = min(1.0, dt / REFUSED_AVERAGING)
+
+        def unit(v: float) -> float:
+            return fr * (v if v > 0.0 else PALM_PRIOR_UNIT)
+
+        self._split_prior = (
+            _given_sum(unit(params.b1), unit(params.b2)),
+            _given_sum(unit(params.c1), unit(params.c2)),
+        )
+        self.reset()
+
+    def reset(self) -> None:
+        """Back to the prior (the model's mass and palms, no force), the filters waiting for a restart."""
+        super().reset()
+        if not hasattr(self, "_palm0"):  # the base __init__'s reset, before the palms' priors exist
+            return
+        n = 7 if self.has_force else 5
+        self._n = n
+        B, C, B1, C1 = self._palm0
+        #: the estimate ``[m_o, f, delta, B, C (, B1, C1)]`` (floats: a list, not an array, for speed)
+        self.vec = [self.params.mo, 0.0, 0.0, B, C, B1, C1][:n]
+        diag = [self._P0[0], self._P0[1], 0.0, *self._palm_P0[: n - 3]]
+        self._P2 = [[diag[i] if i == j else 0.0 for j in range(n)] for i in range(n)]  # rows of P
+        self._cap = [(math.inf if i == 2 else diag[i]) for i in range(n)]
+        #: (index, variance added per sample) of the random walks, and the parameters' upper bounds
+        self._walks = [
+            (i, q) for i, q in enumerate([self._q[0], self._q[1], 0.0, *self._palm_q[: n - 3]]) if q
+        ]
+        self._hi = [math.inf, math.inf, math.inf, *self._palm_hi[: n - 3]]
+        self._zx = [0.0, 0.0, 0.0, 0.0]  # (z1, z2) of x and, with force sensors, of tau1 - F1
+        self.refused = 0  # equations not fused (INNOVATION_GATE)
+        self.reopened = 0  # covariance restarts (REFUSED_RESTART)
+        self._refused_share = 0.0
+
+    def sample(
+        self,
+        x_o: float,
+        v_o: float,
+        F1: float,
+        F2: float,
+        tau_sum: float,
+        v_ref: float,
+        v_ref_std: float,
+        a_ref: float,
+        jerk_ref: float,
+        usable: bool,
+        tau1: float = math.nan,
+    ) -> None:
+        """One sample (:meth:`MassIdentifier.sample`); ``tau1`` [N] is palm 1's force then (force sensors)."""
+        self._predict_palms()
+        b = self._beta
+        self._a2 += b * (a_ref * a_ref - self._a2)
+        self._j2 += b * (jerk_ref * jerk_ref - self._j2)
+        if not usable:
+            self._active = False
+            self.skipped += 1
+            return
+        rA = tau_sum
+        rB = F1 + F2 if self.has_force else 0.0
+        r1 = tau1 - F1 if self.has_force else 0.0
+        e = v_o - v_ref if not self._active else v_o - self._vr
+        if not self._active:
+            self._restart(v_ref, v_ref_std)
+            self.vec[2] = 0.0
+            P = self._P2
+            for row in P:
+                row[2] = 0.0
+            P[2] = [0.0] * self._n
+            P[2][2] = v_ref_std * v_ref_std
+            self._zx = [0.0, 0.0, 0.0, 0.0]
+            self._u = (rA, rB, e)
+            self._ux = (x_o, r1)
+            return
+        f11, f21, f22, g01, g02, g11, g12 = self._coef
+        uA, uB, uE = self._u
+        ux, u1 = self._ux
+        zA1, zA2, zB1, zB2, zE1, zE2, z11, z12 = self._z
+        zX1, zX2, zP1, zP2 = self._zx
+        zA1, zA2 = f11 * zA1 + g01 * uA + g11 * rA, f21 * zA1 + f22 * zA2 + g02 * uA + g12 * rA
+        zE1, zE2 = f11 * zE1 + g01 * uE + g11 * e, f21 * zE1 + f22 * zE2 + g02 * uE + g12 * e
+        zX1, zX2 = f11 * zX1 + g01 * ux + g11 * x_o, f21 * zX1 + f22 * zX2 + g02 * ux + g12 * x_o
+        if self.has_force:
+            zB1, zB2 = f11 * zB1 + g01 * uB + g11 * rB, f21 * zB1 + f22 * zB2 + g02 * uB + g12 * rB
+            zP1, zP2 = f11 * zP1 + g01 * u1 + g11 * r1, f21 * zP1 + f22 * zP2 + g02 * u1 + g12 * r1
+        z11, z12 = f11 * z11 + g01 + g11, f21 * z11 + f22 * z12 + g02 + g12
+        self._z = [zA1, zA2, zB1, zB2, zE1, zE2, z11, z12]
+        self._zx = [zX1, zX2, zP1, zP2]
+        self._u = (rA, rB, e)
+        self._ux = (x_o, r1)
+        lam = self._lam
+        W = lam * (zE1 - zE2)  # s H[v - v_r] = H[a] + delta h_2
+        s2 = z12
+        h2 = lam * (z11 - z12)
+        Hv = zE2 + self._vr * s2  # H[v] = H[v - v_r] + v_r H[1]
+        Hx = zX2
+        self._correct_palms(W, s2, h2, Hv, Hx, zA2 - self._m12 * W, zB2, zP2 - self._m1 * W)
+
+    def _predict_palms(self) -> None:
+        P, cap = self._P2, self._cap
+        for i, q in self._walks:
+            row = P[i]
+            row[i] += q
+            if row[i] > cap[i]:  # windup cap: no variance above the prior (row and column scaled down)
+                sc = math.sqrt(cap[i] / row[i])
+                P[i] = row = [v * sc for v in row]
+                for other in P:
+                    other[i] *= sc
+                row[i] = cap[i]
+
+    def _noise(self) -> tuple[float, float, float]:
+        """``r_AA, r_BB, r_AB`` at the motion's RMS frequency and the current estimate (module docstring)."""
+        w = self._lam
+        if self._a2 > 0.0:
+            w_rms = math.sqrt(self._j2 / self._a2)
+            w = w if w < w_rms else w_rms
+        self.omega = w
+        th = self.vec
+        mo, B, C = th[0], th[3], th[4]
+        m = self._m12 + mo
+        sv, sx = self.noise.velocity, self.noise.position
+        d2 = (w * sv) ** 2
+        floor = EQUATION_ERROR_FLOOR**2
+        rAA = (B * sv) ** 2 + (C * sx) ** 2 + m * m * d2 + floor
+        rBB = self._rB0 + mo * mo * d2 + floor
+        return rAA, rBB, m * mo * d2
+
+    def _update(self, phi: list[float], e: float, r: float) -> bool:
+        """Fuse one scalar equation unless its normalised innovation is beyond the gate; whether fused.
+
+        ``P phi``, ``S = phi^T P phi + r``, ``K = P phi / S``, ``theta += K e``,
+        ``P -= K (P phi)^T`` on the plain-float rows of ``P``.
+        """
+        P = self._P2
+        h = [sum(map(mul, row, phi)) for row in P]
+        S = sum(map(mul, phi, h)) + r
+        if e * e > INNOVATION_GATE * S:
+            self.refused += 1
+            return False
+        g = e / S
+        self.vec = [t + hi * g for t, hi in zip(self.vec, h, strict=True)]
+        inv = 1.0 / S
+        self._P2 = [
+            [pij - hi * inv * hj for pij, hj in zip(row, h, strict=True)]
+            for row, hi in zip(P, h, strict=True)
+        ]
+        return True
+
+    def _correct_palms(
+        self, W: float, s2: float, h2: float, Hv: float, Hx: float, yA: float, yB: float, y1: float
+    ) -> None:
+        mo, f, delta, B, C = self.vec[:5]
+        m = self._m12 + mo
+        n = self._n
+        rAA, rBB, rAB = self._noise()
+        self.r = rAA
+        phiA = [W - delta * h2, -s2, -m * h2, Hv, Hx, 0.0, 0.0][:n]
+        hA = mo * W - f * s2 - m * delta * h2 + B * Hv + C * Hx
+        fused = self._update(phiA, yA - hA, rAA)
+        g = self._gamma
+        self._refused_share += g * ((0.0 if fused else 1.0) - self._refused_share)
+        if self._refused_share > REFUSED_RESTART:  # locked on a wrong estimate: re-open the covariance
+            P = self._P2
+            d2 = P[2][2]
+            self._P2 = [[self._cap[i] if i == j else 0.0 for j in range(n)] for i in range(n)]
+            self._P2[2][2] = d2
+            self._refused_share = 0.0
+            self.reopened += 1
+        if self.has_force:
+            rho = rAB / rAA
+            mo, f, delta, B, C, B1, C1 = self.vec
+            m = self._m12 + mo
+            phiB = [W - delta * h2, -s2, -mo * h2, 0.0, 0.0, 0.0, 0.0]
+            phiA = [W - delta * h2, -s2, -m * h2, Hv, Hx, 0.0, 0.0]
+            hA = mo * W - f * s2 - m * delta * h2 + B * Hv + C * Hx
+            hB = mo * W - f * s2 - mo * delta * h2
+            phi = [b - rho * a for a, b in zip(phiA, phiB, strict=True)]
+            self._update(phi, (yB - hB) - rho * (yA - hA), rBB - rho * rAB)
+            delta, B1, C1 = self.vec[2], self.vec[5], self.vec[6]
+            m1 = self._m1
+            phi1 = [0.0, 0.0, -m1 * h2, 0.0, 0.0, Hv, Hx]
+            h1 = B1 * Hv + C1 * Hx - m1 * delta * h2
+            sv, sx, w = self.noise.velocity, self.noise.position, self.omega
+            r1 = self._sF2 + (B1 * sv) ** 2 + (C1 * sx) ** 2 + (m1 * w * sv) ** 2 + EQUATION_ERROR_FLOOR**2
+            self._update(phi1, y1 - h1, r1)
+        th = self.vec
+        lo, hi = self.mass_bounds
+        th[0] = lo if lo > th[0] else (hi if hi < th[0] else th[0])
+        for i in range(3, n):  # damping and stiffness kept in [0, 10x the model's]
+            v, top = th[i], self._hi[i]
+            th[i] = 0.0 if v < 0.0 else (top if v > top else v)
+        P = self._P2
+        for i in range(n):
+            if P[i][i] < 0.0:
+                P[i][i] = 0.0
+        self.theta = th[:3]
+        self.updates += 1
+
+    # ------------------------------------------------------------- read-outs
+
+    @property
+    def mass(self) -> float:
+        return self.vec[0]
+
+    @property
+    def mass_std(self) -> float:
+        return math.sqrt(self._P2[0][0])
+
+    @property
+    def force(self) -> float:
+        return self.vec[1]
+
+    @property
+    def force_std(self) -> float:
+        return math.sqrt(self._P2[1][1])
+
+    @property
+    def cov(self) -> np.ndarray:
+        """Covariance of ``theta`` as an array (5 x 5, or 7 x 7 with force sensors; a copy)."""
+        return np.array(self._P2)
+
+    @property
+    def covariance(self) -> list[list[float]]:
+        """Covariance of ``theta`` (5 x 5, or 7 x 7 with force sensors; a copy)."""
+        return [row[:] for row in self._P2]
+
+    def estimate(self) -> tuple[float, float, float, float]:
+        th, P = self.vec, self._P2
+        return th[0], math.sqrt(P[0][0]), th[1], math.sqrt(P[1][1])
+
+    def palms(self) -> tuple[float, float, float, float]:
+        """``(B, B_std, C, C_std)``: the identified total damping [N s/m] and stiffness [N/m] with stds."""
+        th, P = self.vec, self._P2
+        return th[3], math.sqrt(P[3][3]), th[4], math.sqrt(P[4][4])
+
+    def split_stds(self) -> tuple[float, float]:
+        """Stds of palm 1's own damping [N s/m] and stiffness [N/m] given the identified totals.
+
+        With force sensors, the identified ``B1``, ``C1``'s.  Without them the
+        split is not identifiable: the palms' priors taken as independent,
+        the std of palm 1's share given the total, ``s1 s2 / sqrt(s1^2 + s2^2)``
+        (``s_i = palm_prior_std`` times the model's ``b_i``, ``c_i``).
+        """
+        if self.has_force:
+            P = self._P2
+            return math.sqrt(P[5][5]), math.sqrt(P[6][6])
+        return self._split_prior
+
+    def params_now(self, base: Params) -> Params:
+        """``base`` with the identified mass and palms.
+
+        The totals are split between the palms as identified with force
+        sensors (palm 1's own ``B1``, ``C1``, palm 2 the rest, each kept
+        in ``[0, total]``); without them in the model's proportion (equal halves
+        for a model total of 0): the split is not identifiable from position and
+        velocity, and its error is what the robust rows must carry.
+        """
+        th = self.vec
+        mo, B, C = th[0], th[3], th[4]
+        b0, c0, b10, c10 = self._palm0
+        if self.has_force:
+            b1 = min(max(th[5], 0.0), B)
+            c1 = min(max(th[6], 0.0), C)
+        else:
+            b1 = B * (b10 / b0 if b0 > 0.0 else 0.5)
+            c1 = C * (c10 / c0 if c0 > 0.0 else 0.5)
+        return base.replace(mo=mo, b1=b1, b2=B - b1, c1=c1, c2=C - c1)

@@ -736,6 +736,11 @@ class ContactKalmanFilter:
         return np.array(self._tau_lag)
 
     @property
+    def lagged_tau1(self) -> float:
+        """Palm 1's actuator force at the time of the lagged estimate [N]."""
+        return self._tau_lag[0]
+
+    @property
     def lagged_sums(self) -> tuple[float, float]:
         """``(tau1 + tau2, u1 + u2)`` of :attr:`tau_lagged` and :attr:`u_lagged` [N, N/s]."""
         (t1, t2), (u1, u2) = self._tau_lag, self._u_lag

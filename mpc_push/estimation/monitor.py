@@ -78,25 +78,61 @@ class ResidualMonitor:
         self.false_alarm = float(false_alarm)
         self.dt = float(dt)
         self._thresholds: dict[int, float] = {}
+        self._xi: list[float] | None = None  # open-loop prediction of the current block
+        self._Phi: Array | None = None  # the block's transition before the last switch (None: no switch)
+        self._Qb: Array | None = None  # and its accumulated process noise
+        self._since = 0  # steps of the open block under the model in use (since start or a switch)
         self.set_model(np.eye(1), np.zeros((1, 1)))
         self.reset()
 
     def set_model(self, A: Array, Q: Array) -> None:
-        """The filter's ``A`` and ``Q``: precomputes ``A^N`` and ``sum A^i Q A^i^T``."""
+        """The filter's ``A`` and ``Q``: precomputes ``A^N`` and ``sum A^i Q A^i^T``.
+
+        Called again when the filter adopts a new model (an identified mass or
+        palm parameters), the open block is *kept*: its prediction so far is
+        folded into a transition ``Phi`` and a noise ``Q_b`` of the elapsed
+        steps under the old model, and it goes on with the new one, so the
+        evidence a block gathered is never discarded by an adoption
+        (:meth:`evaluate` predicts the covariance through every model the
+        block ran under).
+        """
+        if self._xi is not None and self._since:  # fold the open block's steps under the old model
+            Ak, Qk = self._powers(self._since)
+            if self._Phi is None or self._Qb is None:  # the first switch of this block
+                self._Phi, self._Qb = Ak, Qk
+            else:
+                self._Phi = Ak @ self._Phi
+                self._Qb = Ak @ self._Qb @ Ak.T + Qk
+            self._since = 0
+            self.switches += 1
         n = A.shape[0]
         AN, QN = np.eye(n), np.zeros((n, n))
         for _ in range(self.horizon):
             AN, QN = A @ AN, A @ QN @ A.T + Q
-        self._A, self._AN, self._QN = A, AN, 0.5 * (QN + QN.T)
+        self._A, self._Q, self._AN, self._QN = A, Q, AN, 0.5 * (QN + QN.T)
         self._Af = tuple(tuple(float(v) for v in row) for row in A)  # the per-step prediction in floats
+
+    def _powers(self, k: int) -> tuple[Array, Array]:
+        """``A^k`` and ``sum_{i < k} A^i Q A^i^T`` of the model in use (``k`` <= horizon)."""
+        if k == self.horizon:
+            return self._AN, self._QN
+        A, Q = self._A, self._Q
+        n = A.shape[0]
+        Ak, Qk = np.eye(n), np.zeros((n, n))
+        for _ in range(k):
+            Ak, Qk = A @ Ak, A @ Qk @ A.T + Q
+        return Ak, 0.5 * (Qk + Qk.T)
 
     def reset(self) -> None:
         self._r = np.zeros(self.blocks)
         self._dof = np.zeros(self.blocks, dtype=np.int64)
         self._i = 0
-        self._xi: list[float] | None = None  # open-loop prediction of the current block
+        self._xi = None
         self._P0: Array | None = None
         self._age = 0
+        self._since = 0
+        self._Phi = self._Qb = None
+        self.switches = 0  # model switches inside open blocks
         self.residual = math.nan
         self.statistic = 0.0
         self.threshold = math.inf
@@ -120,6 +156,8 @@ class ResidualMonitor:
         self._xi = np.asarray(xi, dtype=float).tolist()
         self._P0 = np.array(P, dtype=float)
         self._age = 0
+        self._since = 0
+        self._Phi = self._Qb = None
 
     def step(self, b: Sequence[float]) -> bool:
         """Advance the open-loop prediction one period with the input term ``b = G tau + H u``.
@@ -146,6 +184,7 @@ class ResidualMonitor:
         else:
             self._xi = [sum(map(mul, row, xi)) + bi for row, bi in zip(self._Af, b[: len(xi)], strict=True)]
         self._age += 1
+        self._since += 1
         return self._age >= self.horizon
 
     @property
@@ -158,8 +197,14 @@ class ResidualMonitor:
         if self._xi is None or self._P0 is None:
             return
         if y is not None:
-            AN = self._AN
-            PN = AN @ self._P0 @ AN.T + self._QN
+            if self._Phi is None:  # one model over the whole block
+                AN = self._AN
+                PN = AN @ self._P0 @ AN.T + self._QN
+            else:  # the steps after the last switch, on the transition and noise folded before it
+                assert self._Qb is not None
+                Ak, Qk = self._powers(self._since)
+                Phi = Ak @ self._Phi
+                PN = Phi @ self._P0 @ Phi.T + Ak @ self._Qb @ Ak.T + Qk
             e = np.asarray(y, dtype=float) - C @ np.array(self._xi) - D @ tau
             S = C @ PN @ C.T + R
             r = float(e @ np.linalg.solve(S, e))

@@ -77,6 +77,23 @@ class IdentificationSettings(_Frozen):
         (0.1, 10.0),
         description="the estimate of m_o is kept in [lo, hi] [fractions of the model's m_o, 1e-6 .. 1e6]",
     )
+    palms: bool = Field(
+        False,
+        description="identify the palms' damping and stiffness too: their totals b1 + b2 and c1 + c2 "
+        "from positions and velocities, palm 1's own with force sensors (docs/estimation.md); "
+        "false = the palms are taken as the model's, exactly",
+    )
+    palm_prior_std: PositiveFloat = Field(
+        1.0,
+        le=NOISE_MAX,
+        description="prior std of the palms' damping and stiffness [fraction of the model's value; "
+        "1 N s/m or 1 N/m where it is 0], > 0, at most 1e3",
+    )
+    palm_drift: NoiseStd = Field(
+        0.01,
+        description="random-walk intensity of the palms' damping and stiffness [fraction of the "
+        "model's value per sqrt(s)], 0 .. 1e3",
+    )
     contact_gate: float = Field(
         0.0,
         allow_inf_nan=False,

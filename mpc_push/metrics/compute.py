@@ -344,6 +344,8 @@ def degradation(metrics: Mapping[str, float]) -> Degradation | None:
 
 #: The identified mass counts as settled within this fraction of the true mass (``est_mass_settling_time``).
 MASS_SETTLED_FRACTION = 0.05
+#: Half-width of the reported 95 % mass interval in standard deviations (``est_mass_covered``).
+MASS_INTERVAL_Z = 1.96
 
 
 def effort_u2(log: RunLog) -> float:
@@ -378,6 +380,19 @@ def estimation_metrics(log: RunLog, true_mass: float | None) -> dict[str, float]
     if true_mass is not None and np.isfinite(mo_std).any() and ok.any():
         out["est_mass_settling_time"] = time_within(t[ok], mo[ok], true_mass, MASS_SETTLED_FRACTION)
         out["est_mass_error_final"] = float(abs(mo[ok][-1] - true_mass) / true_mass)
+        std_final = float(mo_std[ok][-1])
+        if math.isfinite(std_final) and std_final > 0.0:
+            z = float((mo[ok][-1] - true_mass) / std_final)
+            out["est_mass_z_final"] = z
+            out["est_mass_covered"] = 1.0 if abs(z) <= MASS_INTERVAL_Z else 0.0
+    separated = np.flatnonzero(np.nan_to_num(c["separated_time"], nan=0.0) > 0.0)
+    if separated.size:
+        alarmed = np.flatnonzero(np.nan_to_num(c["est_alarm"], nan=0.0) > 0.0)
+        first = int(separated[0])
+        out["est_alarm_before_separation"] = 1.0 if alarmed.size and int(alarmed[0]) < first else 0.0
+    alarm = c["est_alarm"][np.isfinite(c["est_alarm"])]
+    out["est_alarm_time"] = float(np.count_nonzero(alarm > 0.0) * log.dt)
+    out["est_alarm_final"] = float(alarm[-1] > 0.0) if alarm.size else math.nan
     alarms = c["est_alarms"][np.isfinite(c["est_alarms"])]
     out["est_alarms"] = float(alarms[-1]) if alarms.size else math.nan
     window, threshold = c["est_residual_window"], c["est_residual_threshold"]

@@ -709,6 +709,45 @@ _RUN_METRICS: tuple[MetricSpec, ...] = (
         "|identified m_o - true m_o| / true m_o at the last step; only with identification",
     ),
     MetricSpec(
+        "est_mass_z_final",
+        "final mass estimate error in stds",
+        "-",
+        _Z,
+        "(identified m_o - true m_o) / mo_std at the last step: within +-1.96 in 95 % of runs if "
+        "the reported confidence is honest; only with identification",
+    ),
+    MetricSpec(
+        "est_alarm_time",
+        "time in model-trust alarm",
+        "s",
+        _L,
+        "control periods the estimator's model-trust monitor was in alarm, times the period",
+    ),
+    MetricSpec(
+        "est_alarm_final",
+        "model-trust alarm at the end",
+        "0/1",
+        _L,
+        "1 if the model-trust monitor still alarms at the last step (the model never came to "
+        "predict the measurements), else 0",
+    ),
+    MetricSpec(
+        "est_alarm_before_separation",
+        "model-trust alarm before the first separation",
+        "0/1",
+        _H,
+        "1 if the estimator's model-trust monitor alarmed before the first separation (a palm "
+        "gap above 1 um), 0 if not; n/a on a run that never separated",
+    ),
+    MetricSpec(
+        "est_mass_covered",
+        "true mass inside the 95 % interval",
+        "0/1",
+        _H,
+        "1 if |identified m_o - true m_o| <= 1.96 mo_std at the last step (the reported 95 % "
+        "interval holds the truth), else 0; only with identification",
+    ),
+    MetricSpec(
         "est_alarms",
         "model-trust alarms",
         "count",

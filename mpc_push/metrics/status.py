@@ -11,8 +11,11 @@ failure (:class:`~mpc_push.sim.log.RunLog`), one cause per row of
 cause      severity   when
 ========== ========== =========================================================
 fallback   degraded   ``fallback_share`` above :data:`DEGRADED_FALLBACK_SHARE`
-model      degraded   the estimator's model-trust monitor alarmed
-                      (``est_alarms`` >= 1, or ``est_residual_ratio_max`` > 1)
+model      degraded   the estimator's model-trust monitor still alarms at the end
+                      (``est_alarm_final``) or alarmed longer than
+                      :data:`MODEL_ALARM_SHARE` of the run (``est_alarm_time``); an
+                      alarm that clears once the identified model is adopted is
+                      not a degradation
 contact    degraded   palms separated longer than :attr:`StatusThresholds.contact_degraded`
            failed     ... longer than :attr:`StatusThresholds.contact_failed`
 lost       failed     a palm-object gap beyond :attr:`StatusThresholds.lost_gap`
@@ -141,6 +144,22 @@ def _value(metrics: Mapping[str, float | None], key: str) -> float:
     return math.nan if v is None else float(v)
 
 
+#: A run whose model-trust monitor alarmed longer than this share of it is ``degraded (model)``: more
+#: than half the run on a model the measurements contradict.  (An alarm on a wrong mass found and
+#: adopted at the start holds about one monitor window after the adoption: 1 s at the defaults.)
+MODEL_ALARM_SHARE = 0.5
+
+
+def _model_degraded(metrics: Mapping[str, float | None]) -> bool:
+    """The ``model`` cause (module docstring): an alarm that did not clear, or held most of the run."""
+    alarms = _value(metrics, "est_alarms")
+    if not alarms >= 1.0:  # NaN: no estimator
+        return False
+    if _value(metrics, "est_alarm_final") == 1.0:
+        return True
+    return _value(metrics, "est_alarm_time") > MODEL_ALARM_SHARE * _value(metrics, "duration")
+
+
 def status_metrics(
     metrics: Mapping[str, float | None], failure: str | None, thresholds: StatusThresholds
 ) -> dict[str, float]:
@@ -165,7 +184,7 @@ def status_metrics(
         sev["contact"] = 1
     if _value(metrics, "fallback_share") > DEGRADED_FALLBACK_SHARE:
         sev["fallback"] = 1
-    if _value(metrics, "est_alarms") >= 1.0 or _value(metrics, "est_residual_ratio_max") > 1.0:
+    if _model_degraded(metrics):
         sev["model"] = 1
     out = {"status_level": float(max(sev.values()))}
     out.update({f"status_{k}": float(v) for k, v in sev.items()})
@@ -237,7 +256,8 @@ def _words(key: str, metrics: Mapping[str, float | None], failure: str | None) -
     if key == "fallback":
         return f"fallback {100 * _value(metrics, 'fallback_share'):.3g} %"
     if key == "model":
-        return "model"
+        held = _value(metrics, "est_alarm_time")
+        return f"model: alarm {_short(held)} s" if math.isfinite(held) else "model"
     if key == "contact":
         return f"contact lost {_short(_value(metrics, 'separation_time_1um'))} s"
     if key == "lost":

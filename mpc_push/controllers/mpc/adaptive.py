@@ -304,6 +304,9 @@ class ForceTargets:
                 if 1 <= age < N:
                     z3 = np.concatenate([self._z3[age:], np.full(age, self._z3[-1])])
             G = np.maximum(FI, self._push)
+            k_v, k_x = qp.split_margin
+            if k_v or k_x:  # the grip rows keep the palm-split margin: so does the target
+                G = G + k_v * np.abs(zr[:, 1]) + k_x * np.abs(zr[:, 0])
             target = G + np.maximum(mo * z3 - force, 0.0)  # eq. 21, predicted acceleration, own mass
         else:  # eq. 21 with the force, on the reference acceleration
             target = FI + np.maximum(mo * a_ref - force, 0.0)
@@ -428,6 +431,27 @@ class Adaptation:
             self.interval = new
             return True
         return False
+
+    def split_margin(self, estimator: Estimator | None) -> tuple[float, float]:
+        """``(k_v, k_x)`` of the palm-split margin (:meth:`.problem.MpcProblem.set_split_margin`).
+
+        ``split_stds`` times the stds of palm 1's damping and stiffness given
+        the identified totals (:meth:`~mpc_push.estimation.identification.PalmIdentifier.split_stds`),
+        with ``robust`` and palm identification; ``(0, 0)`` otherwise.
+        """
+        from mpc_push.estimation.identification import PalmIdentifier
+
+        s = self.settings
+        ident = None if estimator is None else estimator.identifier
+        if not s.robust or not isinstance(ident, PalmIdentifier) or s.split_stds == 0.0:
+            return (0.0, 0.0)
+        sb, sc = ident.split_stds()
+        return (s.split_stds * sb, s.split_stds * sc)
+
+    def margin_due(self, current: tuple[float, float], new: tuple[float, float]) -> bool:
+        """Whether the split margin moved by more than :data:`INTERVAL_HYSTERESIS` of itself."""
+        h = INTERVAL_HYSTERESIS
+        return any(abs(n - c) > h * max(c, 1e-12) for c, n in zip(current, new, strict=True))
 
     def record_update(self, t_start: float, code: int) -> None:
         """An update done: its time from ``t_start`` (``perf_counter``) and OSQP's exit code."""

@@ -38,6 +38,7 @@ class AdaptiveSettings(BaseModel):
           lightest: 0.1            # [fraction] the light case never goes below this mass
           robust_grip: 1.0         # the ends keep F_min + this (F_I_d - F_min); 0 = contact alone
           alarm_widening: 2.0      # half-widths times this while the model-trust monitor alarms
+          split_stds: 2.0          # with palm identification: grip rows keep this many stds of the palm split
           disturbance: off         # off | filter | identified: a constant force in the prediction
           force_objective: plan    # plan | least_squeeze
     """
@@ -97,6 +98,15 @@ class AdaptiveSettings(BaseModel):
         allow_inf_nan=False,
         description="while the estimator's model-trust monitor alarms, the half-widths are multiplied "
         "by this (then clipped) [-]",
+    )
+    split_stds: float = Field(
+        2.0,
+        ge=0.0,
+        le=100.0,
+        allow_inf_nan=False,
+        description="with robust and the estimator's palm identification: the grip rows keep "
+        "split_stds x (std of palm 1's damping |v| + std of its stiffness |x|) to spare, the part of "
+        "the palms a robot without force sensors cannot identify (0 = none) [-]",
     )
     disturbance: Literal["off", "filter", "identified"] = Field(
         "off",

@@ -198,6 +198,7 @@ class MpcController(MpcBase[tuple[Array, Array]]):
             # the base class went back to the believed model; the QP follows, from the first estimate
             if self.problem.fixed_pattern:
                 self.problem.set_model(self.model_in_use, ad.start(self.model_in_use, self.estimate))
+                self.problem.set_split_margin(*ad.split_margin(self.estimator))
                 self._rebuild_model_parts()
         self.reference.clear()
         self.solver.setup()
@@ -218,11 +219,17 @@ class MpcController(MpcBase[tuple[Array, Array]]):
         if e is not None:
             ad.see_alarm(e)
         if e is not None and (s.mass or s.robust):
-            mo = self.mass_to_adopt(t, s.mass_update_fraction, s.mass_update_stds) if s.mass else None
-            if mo is not None:
-                self.use_object_mass(t, mo)
+            new = self.model_to_adopt(t, s.mass_update_fraction, s.mass_update_stds) if s.mass else None
+            if new is not None:
+                self.use_model(t, new)
             elif ad.interval_due(t, self.model_in_use.mo, e, False):
                 self._update_qp(t, False)
+            if s.robust:
+                margin = ad.split_margin(self.estimator)
+                if ad.margin_due(self.problem.split_margin, margin):
+                    self.problem.set_split_margin(*margin)
+                    self.reference.refresh_grip()
+                    self.solver.forget_checked()
         force = disturbance_force(e, s.disturbance)
         ad.force = force
         if force != 0.0:
@@ -236,7 +243,11 @@ class MpcController(MpcBase[tuple[Array, Array]]):
         return super()._pull_force() if ad is None else ad.force
 
     def use_object_mass(self, t: float, mo: float) -> None:
-        """From grid time ``t`` [s] on, predict with the object mass ``mo`` [kg]: the QP updated in place.
+        """From grid time ``t`` [s] on, predict with the object mass ``mo`` [kg] (:meth:`use_model`)."""
+        self.use_model(t, self.model_in_use.replace(mo=mo))
+
+    def use_model(self, t: float, params: Params) -> None:
+        """From grid time ``t`` [s] on, predict with the model ``params``: the QP updated in place.
 
         The base class's model and the estimator's filter adopt it
         (:meth:`~mpc_push.controllers.base.Controller.adopt_mass`), the robust
@@ -254,10 +265,8 @@ class MpcController(MpcBase[tuple[Array, Array]]):
         """
         ad = self.adaptation
         if ad is None or not self.problem.fixed_pattern:
-            raise ParameterError(
-                "use_object_mass: needs adaptive.mass or adaptive.robust (a fixed QP pattern)"
-            )
-        self.adopt_mass(t, mo)
+            raise ParameterError("use_model: needs adaptive.mass or adaptive.robust (a fixed QP pattern)")
+        self.adopt_params(t, params)
         ad.adopted(t)
         if self.estimate is not None:
             ad.interval_due(t, self.model_in_use.mo, self.estimate, True)

@@ -127,6 +127,7 @@ cheapest correction is a 5 N step inside one period, costing
 
 from __future__ import annotations
 
+import itertools
 import math
 from dataclasses import dataclass
 
@@ -236,6 +237,9 @@ def mass_interval_cases(params: Params, d_minus: float, d_plus: float) -> tuple[
 #: structural sparsity of a fixed pattern (:class:`MpcProblem` with ``fixed_pattern``): an entry
 #: zero at all of them is zero at every mass (the entries are analytic in ``m_o``).
 PATTERN_MASSES = (1.0, 0.3, 3.0)
+#: Palm damping and stiffness factors ``(b1, b2, c1, c2)`` the pattern is also sampled at (an identified
+#: model moves the palms too; the entries are analytic in them as well).
+PATTERN_PALMS = ((1.0, 1.0, 1.0, 1.0), (2.3, 0.7, 0.6, 1.9), (0.4, 1.7, 2.9, 0.5))
 
 
 @dataclass(frozen=True)
@@ -258,10 +262,16 @@ class StructuralMasks:
 
     @classmethod
     def of(cls, params: Params, dt: float) -> StructuralMasks:
-        """The union of the non-zeros over :data:`PATTERN_MASSES` times ``params.mo``."""
+        """The union of the non-zeros over :data:`PATTERN_MASSES` (x ``m_o``) and :data:`PATTERN_PALMS`."""
         masks: list[list[Array]] = []
-        for factor in PATTERN_MASSES:
-            p = params.replace(mo=params.mo * factor)
+        for factor, (f1, f2, g1, g2) in itertools.product(PATTERN_MASSES, PATTERN_PALMS):
+            p = params.replace(
+                mo=params.mo * factor,
+                b1=(params.b1 or 1.0) * f1,
+                b2=(params.b2 or 1.0) * f2,
+                c1=(params.c1 or 1.0) * g1,
+                c2=(params.c2 or 1.0) * g2,
+            )
             Az, Bz = sampled_z_model(p, dt)
             K, beta = model.decoupling_gains(p)
             Ti = model.T_star_inv(p)
@@ -355,6 +365,10 @@ class MpcProblem:
         self._A_names: list[str] = []
         self._A_source: Array | None = None
         self._Pf_where: Array | None = None
+        #: ``(k_v, k_x)`` [N s/m, N/m]: the grip rows keep ``k_v |v_ref| + k_x |x_ref|`` more at
+        #: every predicted step, for a palm-1 damping and stiffness known to ``+-k_v``, ``+-k_x``
+        #: only (:meth:`set_split_margin`; ``(0, 0)``: the palms as the model has them)
+        self.split_margin = (0.0, 0.0)
         self._set(params, cases)
         self._pattern = (self._csc_pattern(self.P), self._csc_pattern(self.A))
 
@@ -652,6 +666,24 @@ class MpcProblem:
             push[:, 0] += c.back_off
         return push, np.maximum(pv.F_I_d[kk], push)
 
+    def set_split_margin(self, k_v: float, k_x: float) -> None:
+        """The palm-split margin of the grip rows (:attr:`split_margin`); the bound table must follow.
+
+        Palm 1's damping and stiffness off by ``db1``, ``dc1`` move both contact
+        forces alike, ``F1 = tau1 - m1 a - b1 v - c1 x`` and ``-F2 = F1 - m_o a + f``
+        each by ``-(db1 v + dc1 x)``; with ``|db1| <= k_v``, ``|dc1| <= k_x``
+        every row holds for the true palms when it holds with
+        ``k_v |v| + k_x |x|`` to spare.  Written on the reference's ``v``, ``x``
+        at each predicted step (the rows are fixed per block), so the push-only
+        floor and the grip both rise by it: a grip kept on the model is then kept
+        for every palm split within the margin, up to the plan's deviation from
+        the reference.
+        """
+        for name, k in (("k_v", k_v), ("k_x", k_x)):
+            if not (math.isfinite(k) and 0.0 <= k <= 1e6):
+                raise ParameterError(f"MpcProblem.set_split_margin: {name} must be in [0, 1e6], got {k!r}")
+        self.split_margin = (float(k_v), float(k_x))
+
     def _grip_lower(self, pv: Preview, steps: int, grip: Array, start: int = 0) -> tuple[Array, Array]:
         """Lower bounds of the ``F1`` and the ``-F2`` rows of every mass case, scaled.
 
@@ -666,6 +698,10 @@ class MpcProblem:
             bound = [grip if v == 1.0 else push + v * (grip - push) for v in levels]
         else:
             bound = [grip] * len(levels)
+        k_v, k_x = self.split_margin
+        if k_v or k_x:  # the palm-split margin on every row (set_split_margin)
+            margin = k_v * np.abs(pv.z[kk, 1]) + k_x * np.abs(pv.z[kk, 0])
+            bound = [b + margin for b in bound]
         # (written as grip - (z4 + c z3): with the model's mass case this is bit for bit the
         # nominal row, so mass_uncertainty = 0 reproduces the nominal QP exactly)
         return (
