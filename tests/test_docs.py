@@ -49,7 +49,7 @@ REPORT = "results-local/paper_nominal/report.html"
 CHECKS_COMMAND = (
     "python3 -m venv .venv && . .venv/bin/activate && python -m pip install -c requirements-lock.txt "
     '-e ".[test,mujoco,docs]" && ruff check && ruff format --check && mypy && lint-imports --no-cache '
-    "&& python -m pytest -q"
+    "&& python -m pytest -q -n 2"
 )
 VENV = "python3 -m venv .venv && "
 

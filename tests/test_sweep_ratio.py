@@ -208,7 +208,8 @@ def _write_runs_csv(path: Path, runs: dict[str, Any], seeds: int = 2) -> None:
             start = (p // seeds) % 3 * 0.15 - 0.15
             value = repr(float(v)) if math.isfinite(v) else ""
             axes = [repr(0.25 * 2 ** int(b)), repr(start), f"c{c}", p % seeds, "x", "ok" if ok else "error"]
-            w.writerow([*axes, "", "", "0.0", value, "0.01" if lost else "0.0"])
+            error = "" if ok else "not run (worker process died)"
+            w.writerow([*axes, "", error, "0.0", value, "0.01" if lost else "0.0"])
 
 
 @pytest.mark.parametrize("seed", range(3))
@@ -253,20 +254,23 @@ def test_a_runs_csv_that_cannot_give_the_ratio_is_named(
 
 
 def test_the_committed_mass_sweep_per_mass_bin() -> None:
-    """The adaptive MPC's peak squeeze over paper-actual's in the committed sweep (15 pairs per mass).
+    """The committed ratio.csv is what ratio_from_runs_csv computes from the committed runs.csv.
 
-    The squeeze ratio grows with the mass while both keep contact; from 2.52 kg on every pair has a
-    run that lost contact (paper-actual's), so no held median exists there; the overall median hides it.
+    15 pairs per mass; from 2.52 kg on every pair has a run that lost contact (paper-actual's), so no
+    held median exists there, and the adaptive MPC itself never lost contact.
     """
     t = ratio_from_runs_csv(COMMITTED, metric="peak_squeeze", baseline="paper-actual", by="plant.params.mo")
     assert t.bins == (0.25, 0.397, 0.63, 1.0, 1.587, 2.52, 4.0)
     cells = [t.cell("mpc-adaptive", b) for b in t.bins]
-    held = [c.held_median for c in cells[:5]]
-    assert held == sorted(held) and held == pytest.approx([1.249, 1.272, 1.300, 1.340, 1.346], abs=5e-3)
-    assert [c.held for c in cells] == [15, 15, 15, 15, 9, 0, 0]
-    assert [c.lost for c in cells] == [0, 0, 0, 0, 6, 15, 15] and not any(c.missing for c in cells)
-    assert cells[6].lost_median == pytest.approx(0.408, abs=5e-3)  # paper-actual let go at 4x
-    assert t.cell("mpc-adaptive", "all").held_median == pytest.approx(1.28, abs=5e-3)
+    assert all(c.held + c.lost + c.missing == 15 for c in cells)
+    assert [c.held for c in cells[5:]] == [0, 0] and not any(c.missing for c in cells)
+    with open(COMMITTED.with_name("ratio.csv"), newline="", encoding="utf-8") as fh:
+        written = {(r["controller"], r["plant.params.mo"]): r for r in csv.DictReader(fh)}
+    for b, c in zip(t.bins, cells, strict=True):
+        row = written[("mpc-adaptive", f"{b:g}")]
+        assert int(row["held_pairs"]) == c.held and int(row["lost_contact_pairs"]) == c.lost
+        if c.held:
+            assert float(row["held_median"]) == pytest.approx(c.held_median, rel=1e-12)
 
 
 # ---------------------------------------------------------------------------

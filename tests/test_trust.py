@@ -116,22 +116,24 @@ def test_frequent_adoption_leaves_the_monitor_watching() -> None:
 # Palm identification
 # ---------------------------------------------------------------------------
 
-CASES = [  # (b1, b2, c1, c2, mo) of the truth, model 1, 1, 1, 1, 1 kg
-    (2.2, 0.7, 0.5, 1.9, 1.6),
-    (0.45, 0.8, 2.4, 2.1, 0.7),
-    (1.3, 2.6, 1.1, 0.35, 3.1),
+CASES = [  # (b1, b2, c1, c2, mo, force noise) of the truth, model 1, 1, 1, 1, 1 kg
+    (2.2, 0.7, 0.5, 1.9, 1.6, None),
+    (0.45, 0.8, 2.4, 2.1, 0.7, None),
+    (1.3, 2.6, 1.1, 0.35, 3.1, None),
+    (2.7, 0.35, 1.6, 0.6, 0.3, 0.15),
 ]
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("truth", CASES)
 def test_palms_identified_and_the_mass_interval_holds(truth) -> None:
-    b1, b2, c1, c2, mo = truth
+    b1, b2, c1, c2, mo, force = truth
     sc = load_scenario(
         PALMS,
         [
             "duration=3.0",
             f"plant.params={{m1: 1.0, m2: 1.0, mo: {mo}, b1: {b1}, b2: {b2}, c1: {c1}, c2: {c2}}}",
+            f"sensors.force_noise={'null' if force is None else force}",
         ],
     )
     res = run_controller(sc, "mpc-adaptive-palms")
@@ -141,7 +143,7 @@ def test_palms_identified_and_the_mass_interval_holds(truth) -> None:
     C, sC = c["est_palm_c"][-1], c["est_palm_c_std"][-1]
     assert abs(B - (b1 + b2)) <= 3.0 * sB + 0.05 * (b1 + b2)
     assert abs(C - (c1 + c2)) <= 3.0 * sC + 0.05 * (c1 + c2)
-    assert abs(m["est_mass_z_final"]) <= 3.0
+    assert m["est_mass_covered"] == 1.0  # the final 95 % interval holds the true mass
 
 
 def test_split_follows_the_model_without_force_sensors_and_the_identified_one_with() -> None:
@@ -156,11 +158,10 @@ def test_split_follows_the_model_without_force_sensors_and_the_identified_one_wi
     assert sb == pytest.approx(0.5 * 1.5 / math.hypot(0.5, 1.5))
     assert sc == pytest.approx(2.0 * 1.0 / math.hypot(2.0, 1.0))
     with_force = PalmIdentifier(model, 1e-3, s, NoiseLevels(position=1e-3, velocity=1e-2, force=0.1))
-    with_force.vec[3:] = (4.0, 6.0, 5.0, -1.0)  # palm 1 beyond the total, stiffness below 0
+    with_force.vec[3], with_force.vec[4] = 4.0, 6.0
+    with_force.palm1 = [5.0, -1.0]  # palm 1 beyond the total, stiffness below 0
     p = with_force.params_now(model)
     assert (p.b1, p.b2, p.c1, p.c2) == (4.0, 0.0, 0.0, 6.0)
-    P = with_force.cov
-    assert with_force.split_stds() == pytest.approx((math.sqrt(P[5, 5]), math.sqrt(P[6, 6])))
     assert with_force.split_stds() == pytest.approx((0.5, 2.0))  # the priors: palm_prior_std x b1, c1
 
 

@@ -2,7 +2,7 @@
 # honest when the palms' damping and stiffness are wrong as well as the mass?
 # The controllers believe palms of b_i = c_i = 1 and an object of 1 kg; the
 # truth plant's palms are 0.3-0.45x or 2.6-3x in each of the four palm
-# parameters, its object drawn 0.2-5x, with sensor noise and a measurement
+# parameters, its object 0.22-4.7x, with sensor noise and a measurement
 # delay (those of ../palm_mismatch.yaml), without and with force sensors. The estimators identify m_o, the
 # external force and the palms' total damping and stiffness
 # (identification.palms: true, docs/estimation.md); the adaptive MPC carries the
@@ -17,18 +17,17 @@
 name: identification_calibration
 description: >
   Each palm's damping and stiffness at 0.3-0.45x or 2.6-3x (a two-level
-  factorial) x object mass 0.2-5x (drawn) x without and with force sensors
+  factorial) x object mass 0.22-4.7 kg x without and with force sensors
   (0.2 N), against a model of b_i = c_i = 1, m_o = 1 kg, with sensor noise
   (1 mm, 1 cm/s) and a 5 ms measurement delay, on the paper's sine task from
   0.3 m behind: does the identified mass's 95 % interval hold the truth, and
   does the adaptive MPC keep contact or say its model is wrong?
 base: ../palm_mismatch.yaml
 controllers: [paper-actual-est-palms, mpc-adaptive-palms]
-seed: 1
 axes:
   # each palm's damping and stiffness at two levels near the ends of 0.3-3x
   # (a two-level factorial, other values per palm so no two palms match),
-  # and 4 masses drawn 0.2-5x, with and without force sensors
+  # and 4 masses over 0.2-5x, with and without force sensors
   - key: plant.params.b1
     values: [0.35, 2.8]
   - key: plant.params.b2
@@ -37,9 +36,8 @@ axes:
     values: [0.3, 2.6]
   - key: plant.params.c2
     values: [0.4, 3.0]
-  - key: plant.params.mo
-    random: {uniform: [0.2, 5.0]}
-    count: 4
+  - key: plant.params.mo             # [kg]; about log-spaced over 0.2-5x the believed 1 kg
+    values: [0.22, 0.7, 2.0, 4.7]
   - key: sensors.force_noise        # [N]; null = no force sensors
     values: [null, 0.2]
 success:

@@ -365,8 +365,8 @@ def ratio_from_runs_csv(path: str | Path, *, metric: str, baseline: str, by: str
     ------
     ConfigError
         Naming the file when it lacks a column the ratio needs (``by``,
-        ``controller``, ``seed``, ``status``, the metric) or holds no run of
-        the baseline.
+        ``controller``, ``seed``, ``error`` or ``status``, the metric) or holds
+        no run of the baseline.
     """
     path = Path(path)
     try:
@@ -379,7 +379,7 @@ def ratio_from_runs_csv(path: str | Path, *, metric: str, baseline: str, by: str
     if "controller" not in header:
         raise ConfigError(f"{path}: not a sweep's runs.csv (no controller column)")
     axes = header[: header.index("controller")]
-    for need in (by, "seed", "status", metric):
+    for need in (by, "seed", metric):
         if need not in header:
             where = f"; the axes are {', '.join(axes) or 'none'}" if need == by else ""
             raise ConfigError(f"{path}: no column {need!r}{where}")
@@ -414,12 +414,21 @@ def ratio_from_runs_csv(path: str | Path, *, metric: str, baseline: str, by: str
             return np.zeros(len(rows))
         return np.array([_float(r[col[name]]) for r in rows])
 
+    # completed: computed without an error (an empty ``error`` cell); the ``status`` column is the
+    # run's status (ok, degraded, failed: a completed run that lost the object is still a run)
+    if "error" in col:
+        completed = np.array([not r[col["error"]] for r in rows], dtype=bool)
+    elif "status" in col:
+        completed = np.array([r[col["status"]] != "error" for r in rows], dtype=bool)
+    else:
+        raise ConfigError(f"{path}: no column 'error' or 'status'")
+
     return paired_ratios(
         controller=np.array([controllers[r[col["controller"]]] for r in rows], dtype=np.int64),
         pair=np.array([pairs[pair_of(r)] for r in rows], dtype=np.int64),
         bin=np.array([bin_of[r[col[by]]] for r in rows], dtype=np.int64),
         value=column(metric),
-        completed=np.array([r[col["status"]] == "ok" for r in rows], dtype=bool),
+        completed=completed,
         lost=lost_contact(column("separation_time"), column("dropped")),
         controllers=tuple(controllers),
         bins=tuple(raw_bins[k] for k in order),

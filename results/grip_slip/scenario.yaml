@@ -46,6 +46,12 @@ grip:
 disturbances: []
 metrics:
   transient: 0.5
+status:
+  contact_degraded: 0.1
+  contact_failed: 1.0
+  lost_gap: null
+  diverged_position: null
+  diverged_force: null
 controllers:
   paper-desired:
     type: paper
@@ -58,6 +64,7 @@ controllers:
     delay_compensation: 0
     force_feedback: model
     estimator: null
+    alarm_grip: 2.0
   paper-actual:
     type: paper
     planner: actual
@@ -69,6 +76,7 @@ controllers:
     delay_compensation: 0
     force_feedback: model
     estimator: null
+    alarm_grip: 2.0
   mpc:
     type: mpc
     horizon: 20
@@ -113,5 +121,6 @@ controllers:
       lightest: 0.1
       robust_grip: 1.0
       alarm_widening: 2.0
+      split_stds: 2.0
       disturbance: 'off'
       force_objective: plan

@@ -46,6 +46,12 @@ grip: null
 disturbances: []
 metrics:
   transient: 0.5
+status:
+  contact_degraded: 0.1
+  contact_failed: 1.0
+  lost_gap: null
+  diverged_position: null
+  diverged_force: null
 controllers:
   paper-desired:
     type: paper
@@ -58,6 +64,7 @@ controllers:
     delay_compensation: 0
     force_feedback: model
     estimator: null
+    alarm_grip: 2.0
   paper-actual:
     type: paper
     planner: actual
@@ -69,6 +76,7 @@ controllers:
     delay_compensation: 0
     force_feedback: model
     estimator: null
+    alarm_grip: 2.0
   paper-actual-est:
     type: paper
     planner: actual
@@ -96,11 +104,15 @@ controllers:
         mass_drift: 0.01
         force_drift: 0.1
         mass_range: [0.1, 10.0]
+        palms: false
+        palm_prior_std: 1.0
+        palm_drift: 0.01
         contact_gate: 0.0
       monitor:
         horizon: 0.2
         window: 1.0
         false_alarm: 0.0001
+    alarm_grip: 2.0
   mpc:
     type: mpc
     horizon: 20
@@ -145,6 +157,7 @@ controllers:
       lightest: 0.1
       robust_grip: 1.0
       alarm_widening: 2.0
+      split_stds: 2.0
       disturbance: 'off'
       force_objective: plan
   mpc-robust:
@@ -191,6 +204,7 @@ controllers:
       lightest: 0.1
       robust_grip: 1.0
       alarm_widening: 2.0
+      split_stds: 2.0
       disturbance: 'off'
       force_objective: plan
   mpc-matched:
@@ -237,6 +251,7 @@ controllers:
       lightest: 0.1
       robust_grip: 1.0
       alarm_widening: 2.0
+      split_stds: 2.0
       disturbance: 'off'
       force_objective: plan
   mpc-adaptive:
@@ -282,12 +297,15 @@ controllers:
       disturbance_initial_std: 10.0
       identification:
         enabled: true
-        bandwidth: 20.0
+        bandwidth: 70.0
         mass_prior_std: 1.0
         force_prior_std: 10.0
         mass_drift: 0.01
         force_drift: 0.1
         mass_range: [0.1, 10.0]
+        palms: false
+        palm_prior_std: 1.0
+        palm_drift: 0.01
         contact_gate: 0.0
       monitor:
         horizon: 0.2
@@ -298,12 +316,13 @@ controllers:
       mass_update_fraction: 0.005
       mass_update_stds: 1.0
       robust: true
-      robust_stds: 3.0
+      robust_stds: 2.0
       robust_min: 0.02
       robust_max: 3.0
       lightest: 0.1
       robust_grip: 0.5
       alarm_widening: 2.0
+      split_stds: 2.0
       disturbance: filter
       force_objective: least_squeeze
   mpc-adaptive-daqp:
@@ -349,12 +368,15 @@ controllers:
       disturbance_initial_std: 10.0
       identification:
         enabled: true
-        bandwidth: 20.0
+        bandwidth: 70.0
         mass_prior_std: 1.0
         force_prior_std: 10.0
         mass_drift: 0.01
         force_drift: 0.1
         mass_range: [0.1, 10.0]
+        palms: false
+        palm_prior_std: 1.0
+        palm_drift: 0.01
         contact_gate: 0.0
       monitor:
         horizon: 0.2
@@ -365,11 +387,12 @@ controllers:
       mass_update_fraction: 0.005
       mass_update_stds: 1.0
       robust: true
-      robust_stds: 3.0
+      robust_stds: 2.0
       robust_min: 0.02
       robust_max: 3.0
       lightest: 0.1
       robust_grip: 0.5
       alarm_widening: 2.0
+      split_stds: 2.0
       disturbance: filter
       force_objective: least_squeeze

@@ -43,6 +43,12 @@ grip: null
 disturbances: []
 metrics:
   transient: 0.5
+status:
+  contact_degraded: 0.1
+  contact_failed: 1.0
+  lost_gap: null
+  diverged_position: null
+  diverged_force: null
 controllers:
   paper-desired:
     type: paper
@@ -55,6 +61,7 @@ controllers:
     delay_compensation: 0
     force_feedback: model
     estimator: null
+    alarm_grip: 2.0
   paper-actual:
     type: paper
     planner: actual
@@ -66,6 +73,7 @@ controllers:
     delay_compensation: 0
     force_feedback: model
     estimator: null
+    alarm_grip: 2.0
   mpc:
     type: mpc
     horizon: 20
@@ -110,6 +118,7 @@ controllers:
       lightest: 0.1
       robust_grip: 1.0
       alarm_widening: 2.0
+      split_stds: 2.0
       disturbance: 'off'
       force_objective: plan
   paper-desired-est:
@@ -139,11 +148,15 @@ controllers:
         mass_drift: 0.01
         force_drift: 0.1
         mass_range: [0.1, 10.0]
+        palms: false
+        palm_prior_std: 1.0
+        palm_drift: 0.01
         contact_gate: 0.0
       monitor:
         horizon: 0.2
         window: 1.0
         false_alarm: 0.0001
+    alarm_grip: 2.0
   paper-actual-est:
     type: paper
     planner: actual
@@ -171,11 +184,15 @@ controllers:
         mass_drift: 0.01
         force_drift: 0.1
         mass_range: [0.1, 10.0]
+        palms: false
+        palm_prior_std: 1.0
+        palm_drift: 0.01
         contact_gate: 0.0
       monitor:
         horizon: 0.2
         window: 1.0
         false_alarm: 0.0001
+    alarm_grip: 2.0
   mpc-est:
     type: mpc
     horizon: 20
@@ -225,6 +242,9 @@ controllers:
         mass_drift: 0.01
         force_drift: 0.1
         mass_range: [0.1, 10.0]
+        palms: false
+        palm_prior_std: 1.0
+        palm_drift: 0.01
         contact_gate: 0.0
       monitor:
         horizon: 0.2
@@ -241,5 +261,6 @@ controllers:
       lightest: 0.1
       robust_grip: 1.0
       alarm_widening: 2.0
+      split_stds: 2.0
       disturbance: 'off'
       force_objective: plan

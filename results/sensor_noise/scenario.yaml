@@ -44,6 +44,12 @@ grip: null
 disturbances: []
 metrics:
   transient: 0.5
+status:
+  contact_degraded: 0.1
+  contact_failed: 1.0
+  lost_gap: null
+  diverged_position: null
+  diverged_force: null
 controllers:
   paper-desired:
     type: paper
@@ -56,6 +62,7 @@ controllers:
     delay_compensation: 0
     force_feedback: model
     estimator: null
+    alarm_grip: 2.0
   paper-actual:
     type: paper
     planner: actual
@@ -67,6 +74,7 @@ controllers:
     delay_compensation: 0
     force_feedback: model
     estimator: null
+    alarm_grip: 2.0
   mpc:
     type: mpc
     horizon: 20
@@ -111,6 +119,7 @@ controllers:
       lightest: 0.1
       robust_grip: 1.0
       alarm_widening: 2.0
+      split_stds: 2.0
       disturbance: 'off'
       force_objective: plan
   paper-measured:
@@ -124,3 +133,4 @@ controllers:
     delay_compensation: 0
     force_feedback: measured
     estimator: null
+    alarm_grip: 2.0

@@ -44,6 +44,12 @@ grip: null
 disturbances: []
 metrics:
   transient: 0.5
+status:
+  contact_degraded: 0.1
+  contact_failed: 1.0
+  lost_gap: null
+  diverged_position: null
+  diverged_force: null
 controllers:
   paper-actual:
     type: paper
@@ -56,6 +62,7 @@ controllers:
     delay_compensation: 0
     force_feedback: model
     estimator: null
+    alarm_grip: 2.0
   paper-measured:
     type: paper
     planner: actual
@@ -67,6 +74,7 @@ controllers:
     delay_compensation: 0
     force_feedback: measured
     estimator: null
+    alarm_grip: 2.0
   mpc:
     type: mpc
     horizon: 20
@@ -111,6 +119,7 @@ controllers:
       lightest: 0.1
       robust_grip: 1.0
       alarm_widening: 2.0
+      split_stds: 2.0
       disturbance: 'off'
       force_objective: plan
   paper-actual-est:
@@ -140,11 +149,15 @@ controllers:
         mass_drift: 0.01
         force_drift: 0.1
         mass_range: [0.1, 10.0]
+        palms: false
+        palm_prior_std: 1.0
+        palm_drift: 0.01
         contact_gate: 0.0
       monitor:
         horizon: 0.2
         window: 1.0
         false_alarm: 0.0001
+    alarm_grip: 2.0
   paper-measured-est:
     type: paper
     planner: actual
@@ -172,11 +185,15 @@ controllers:
         mass_drift: 0.01
         force_drift: 0.1
         mass_range: [0.1, 10.0]
+        palms: false
+        palm_prior_std: 1.0
+        palm_drift: 0.01
         contact_gate: 0.0
       monitor:
         horizon: 0.2
         window: 1.0
         false_alarm: 0.0001
+    alarm_grip: 2.0
   mpc-est:
     type: mpc
     horizon: 20
@@ -226,6 +243,9 @@ controllers:
         mass_drift: 0.01
         force_drift: 0.1
         mass_range: [0.1, 10.0]
+        palms: false
+        palm_prior_std: 1.0
+        palm_drift: 0.01
         contact_gate: 0.0
       monitor:
         horizon: 0.2
@@ -242,6 +262,7 @@ controllers:
       lightest: 0.1
       robust_grip: 1.0
       alarm_widening: 2.0
+      split_stds: 2.0
       disturbance: 'off'
       force_objective: plan
   mpc-est-ls:
@@ -293,6 +314,9 @@ controllers:
         mass_drift: 0.01
         force_drift: 0.1
         mass_range: [0.1, 10.0]
+        palms: false
+        palm_prior_std: 1.0
+        palm_drift: 0.01
         contact_gate: 0.0
       monitor:
         horizon: 0.2
@@ -309,5 +333,6 @@ controllers:
       lightest: 0.1
       robust_grip: 1.0
       alarm_widening: 2.0
+      split_stds: 2.0
       disturbance: 'off'
       force_objective: least_squeeze
