@@ -4,12 +4,15 @@ A controller is built from the parameters it believes (:class:`Params`), its
 settings, the task and the control period.  Then::
 
     ctrl.reset(t0, measurement, tau0)
-    every sample:  cmd = ctrl.step(t, measurement)   # apply cmd.tau, ramping at cmd.u
+    every sample:  cmd = ctrl.step(t, measurement)   # command the rates cmd.u
 
 It sees only a :class:`Measurement` (what sensors give) and its own state —
-the actuator forces ``tau`` it commands, which are the integrator states of
-eq. 7.  ``u = tau'`` is held over the period, so ``tau`` ramps linearly from
-``cmd.tau`` to ``cmd.tau + cmd.u * dt``.
+the actuator forces ``tau`` it believes it commands, which are the integrator
+states of eq. 7.  Its command is ``u = tau'``, held over the period; the
+actuators are the loop's (the robot's, or :class:`~mpc_push.sim.loop.ClosedLoop`
+in simulation), which ramp ``tau`` linearly from its value at the period's
+start to ``tau + u dt``.  ``cmd.tau`` is the controller's own ``tau`` at the
+start: from the same ``tau0`` and the same rates it is the loop's, bit for bit.
 
 With an estimator (:meth:`Controller.set_estimator`, or a settings
 ``estimator:`` block with its noise given) the controller acts on the
@@ -92,9 +95,10 @@ class Command:
     Attributes
     ----------
     tau : ndarray, shape (2,)
-        Actuator forces at the start of the period [N].
+        The actuator forces at the start of the period [N] the controller
+        believes it commands (its eq. 7 integrator).
     u : ndarray, shape (2,)
-        Actuator force rates held over the period [N/s].
+        The command: actuator force rates held over the period [N/s].
     info : dict
         Diagnostics (``F1_d``, ``F_I_d``, ``pull_demand``, ...), all floats.
     """

@@ -1,30 +1,42 @@
 """The log of a closed-loop run: one row per control step, SI units.
 
-The loop does not hold the run in memory: it fills a buffer of
-:data:`CHUNK_STEPS` rows and :class:`LogFile` writes each full buffer to an
-unnamed temporary file (``tempfile.TemporaryFile``: no name on disk, so
-nothing is left behind even after ``kill -9``), one contiguous block per
-column.  The finished :class:`RunLog`'s columns are read-only memory maps of
-that file: the operating system pages them in when metrics, figures or the
-CSV writer read them, and may drop them again, so the loop's resident memory
-does not grow with the run's duration.  The file is removed when the last
-column is released.
+:class:`LogRecorder` is an observer of a :class:`~mpc_push.sim.loop.ClosedLoop`:
+it records each step from what the loop reports (its observations, the
+plant side of each step, each period's report) and from the command's
+diagnostics and the controller's estimate.  It does not hold the run in
+memory: it keeps :data:`CHUNK_STEPS` rows and :class:`LogFile` writes each
+full chunk to an unnamed temporary file (``tempfile.TemporaryFile``: no name
+on disk, so nothing is left behind even after ``kill -9``), one contiguous
+block per column.  The finished :class:`RunLog`'s columns are read-only
+memory maps of that file: the operating system pages them in when metrics,
+figures or the CSV writer read them, and may drop them again, so the loop's
+resident memory does not grow with the run's duration.  The file is removed
+when the last column is released.
 """
 
 from __future__ import annotations
 
 import errno
+import math
 import os
 import tempfile
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import BinaryIO
+from operator import attrgetter
+from typing import TYPE_CHECKING, Any, BinaryIO
 
 import numpy as np
 from numpy.typing import NDArray
 
+from mpc_push.core.model import interaction_force
+from mpc_push.sim.schedule import KNOWN_AHEAD, known_ahead
+
+if TYPE_CHECKING:
+    from mpc_push.sim.loop import ClosedLoop, LoopObservation, StepInfo, Truth
+
 #: Columns of ``trajectory.csv``, in order.  Units: s, m, m/s, m/s^2, N, N/s.
-#: ``tau1``/``tau2`` are the controller's actuator forces (its integrator),
+#: ``tau1``/``tau2`` are the commanded actuator forces (the integral of the
+#: commanded rates ``u1``/``u2``: the controller's own integrator states),
 #: ``tau1_applied``/``tau2_applied`` what the plant's actuators exert (after
 #: saturation), ``f_ext`` the mean external force on the object over the
 #: period that starts at ``t``; ``x_meas``/``v_meas`` what the controller was
@@ -77,8 +89,9 @@ COLUMNS: tuple[str, ...] = (
 class RunLog:
     """A logged closed-loop run: one row per control step.
 
-    From :func:`~mpc_push.sim.simulate` the columns are read-only memory maps
-    (:class:`LogFile`); copy one (``np.array(column)``) to change it.
+    From :func:`~mpc_push.sim.simulate` (:class:`LogRecorder`) the columns are
+    read-only memory maps (:class:`LogFile`); copy one (``np.array(column)``)
+    to change it.
     """
 
     columns: dict[str, NDArray[np.float64]]
@@ -152,6 +165,224 @@ class LogFile:
 
     def close(self) -> None:
         self._file.close()
+
+
+#: The columns of a step's observation half, in the order :meth:`LogRecorder.start` and
+#: :meth:`LogRecorder.record` build them: the robot's observation, then the plant side
+#: (the time, the reference and the external force are known ahead: :data:`KNOWN_AHEAD`).
+_SEEN = (
+    "x_meas",
+    "v_meas",
+    "tau1",
+    "tau2",
+    "x_o",
+    "v_o",
+    "a_o",
+    "F1",
+    "F2",
+    "x1",
+    "x2",
+    "gap1",
+    "gap2",
+    "z_o",
+    "tau1_applied",
+    "tau2_applied",
+)
+#: The columns of a step's period half: the command and the plant's report of the period.
+_DONE = (
+    "u1",
+    "u2",
+    "F1_d",
+    "pull_demand",
+    "pull_demand_unprojected",
+    "separated_time",
+    "max_gap_step",
+    "min_F1_step",
+    "max_F2_step",
+    "impacts",
+)
+_nan = math.nan
+_W_SEEN, _W_DONE = len(_SEEN), len(_DONE)
+
+
+class LogRecorder:
+    """Records a :class:`~mpc_push.sim.loop.ClosedLoop`'s steps as the rows of a :class:`RunLog`.
+
+    The driver hands it what the loop reports::
+
+        log = LogRecorder(loop); obs = loop.reset(seed); log.start(obs, loop.truth)
+        each step:  obs, info = loop.step(cmd.u); log.record(info, obs, cmd.info, estimate)
+
+    Row ``k`` holds the observation of step ``k`` (the robot's and the
+    plant's, :data:`COLUMNS` from ``t`` to ``z_o``) and what was applied over
+    its period (``u1``, ``u2``, the command's diagnostics ``F1_d``,
+    ``pull_demand``, ``pull_demand_unprojected``, the plant's report); a
+    period the plant could not integrate leaves those NaN, and so does a step
+    whose observation ended the run (diverged).  A step whose plant
+    observation was not finite has no row.  ``F_I`` is derived from ``F1``,
+    ``F2``.  With ``estimate_columns``
+    (:data:`~mpc_push.estimation.estimator.ESTIMATE_COLUMNS`) the estimate
+    the controller acted on is added after :data:`COLUMNS`.
+
+    Parameters
+    ----------
+    steps : int
+        Rows of the run (the loop's :attr:`~mpc_push.sim.loop.ClosedLoop.steps`).
+    estimate_columns : sequence of str
+        ``est_<field>`` names of the estimate's fields to record, in order.
+    """
+
+    def __init__(self, loop: ClosedLoop, estimate_columns: Sequence[str] = ()) -> None:
+        self.names = COLUMNS + tuple(estimate_columns)
+        self.steps = int(loop.steps)
+        self._task, self._disturbances, self._dt = loop.task, loop.disturbances, loop.dt
+        index = {c: i for i, c in enumerate(self.names)}
+        self._known_rows = np.array([index[c] for c in KNOWN_AHEAD])
+        self._seen_rows = np.array([index[c] for c in _SEEN])
+        self._done_rows = np.array([index[c] for c in _DONE])
+        self._est_rows = np.arange(len(COLUMNS), len(self.names))
+        self._est_of = (
+            attrgetter(*(c.removeprefix("est_") for c in estimate_columns)) if estimate_columns else None
+        )
+        self._F, self._F1, self._F2 = index["F_I"], index["F1"], index["F2"]
+        self._chunk = chunk = min(self.steps, CHUNK_STEPS)
+        self._buf = np.full((len(self.names), chunk), _nan)
+        self._widths = (_W_SEEN, _W_DONE, len(self._est_rows))
+        self._file = LogFile(self.names, self.steps)
+        self._rows = 0
+        self._begin(0)
+
+    def _begin(self, k0: int) -> None:
+        """Start the chunk of rows ``k0 ..``: every value NaN until recorded."""
+        self._k0 = k0
+        self._m = m = min(self._chunk, self.steps - k0)
+        self._known = known_ahead(self._task, self._disturbances, self._dt, k0, m) if m > 0 else None
+        # one flat list of floats per half of the rows (row j at [j w, (j + 1) w)): floats are
+        # not tracked by the garbage collector, so a long run does not make it work harder
+        seen, done, est = self._widths
+        self._seen = [_nan] * (m * seen)
+        self._done = [_nan] * (m * done)
+        self._est = [_nan] * (m * est)
+
+    def _flush(self, m: int) -> None:
+        """Write the chunk's first ``m`` rows, with ``F_I`` derived from ``F1``, ``F2``."""
+        buf = self._buf
+        buf.fill(_nan)
+        if self._known is not None:
+            buf[self._known_rows, :m] = self._known[:, :m]
+        for rows, values, width in zip(
+            (self._seen_rows, self._done_rows, self._est_rows),
+            (self._seen, self._done, self._est),
+            self._widths,
+            strict=True,
+        ):
+            if width:
+                block = np.fromiter(values[: m * width], np.float64, m * width)
+                buf[rows, :m] = block.reshape(m, width).T
+        buf[self._F, :m] = interaction_force(buf[self._F1, :m], buf[self._F2, :m])
+        self._file.write(self._k0, buf[:, :m])
+
+    def start(self, observation: LoopObservation, truth: Truth | None) -> None:
+        """Record step 0's observation (the loop's :meth:`~mpc_push.sim.loop.ClosedLoop.reset`)."""
+        if truth is not None and self.steps:
+            self._seen[:_W_SEEN] = _seen_row(observation, truth)
+            self._rows = 1
+
+    def record(
+        self, info: StepInfo, observation: LoopObservation, command_info: dict[str, float], estimate: Any
+    ) -> None:
+        """Record one :meth:`~mpc_push.sim.loop.ClosedLoop.step`: period ``info.k`` and the step after it.
+
+        ``command_info`` is the command's diagnostics (``Command.info``),
+        ``estimate`` the controller's estimate at the period's start (``None``:
+        none).
+        """
+        k, _, u, rep, obs, applied, _, _, _, _, _ = info
+        j = k - self._k0
+        if estimate is not None and self._est_of is not None:
+            w = self._widths[2]
+            self._est[j * w : (j + 1) * w] = self._est_of(estimate)
+        if rep is not None:
+            get = command_info.get
+            pull = get("pull_demand", _nan)
+            self._done[j * _W_DONE : (j + 1) * _W_DONE] = (  # _DONE
+                u[0],
+                u[1],
+                get("F1_d", _nan),
+                pull,
+                get("pull_demand_unprojected", pull),
+                rep.separated_time,
+                rep.max_gap,
+                rep.min_F1,
+                rep.max_F2,
+                rep.impacts,
+            )
+        if obs is not None and k + 1 < self.steps:
+            j += 1
+            if j == self._m:
+                self._flush(self._m)
+                self._begin(self._k0 + self._m)
+                j = 0
+            meas, (tau1, tau2) = observation.measurement, observation.tau
+            # tau_applied is set whenever the plant was observed
+            a1, a2 = applied  # type: ignore[misc]
+            self._seen[j * _W_SEEN : (j + 1) * _W_SEEN] = (  # _SEEN, as _seen_row (inline: once per step)
+                meas.x_o,
+                meas.v_o,
+                tau1,
+                tau2,
+                obs.x_o,
+                obs.v_o,
+                obs.a_o,
+                obs.F1,
+                obs.F2,
+                obs.x1,
+                obs.x2,
+                obs.gap1,
+                obs.gap2,
+                obs.z_o,
+                a1,
+                a2,
+            )
+            self._rows = k + 2
+
+    def __len__(self) -> int:
+        """Rows recorded so far."""
+        return self._rows
+
+    def columns(self) -> dict[str, NDArray[np.float64]]:
+        """The recorded rows of every column, read-only (:meth:`LogFile.columns`); closes the file."""
+        if self._k0 < self._rows:  # the rows of the last chunk
+            self._flush(self._rows - self._k0)
+        return self._file.columns(self._rows)
+
+    def close(self) -> None:
+        """Close the log file (a run abandoned before :meth:`columns`)."""
+        self._file.close()
+
+
+def _seen_row(o: LoopObservation, truth: Truth) -> tuple[float, ...]:
+    """The values of :data:`_SEEN` of one step."""
+    meas, (tau1, tau2) = o.measurement, o.tau
+    obs, (a1, a2), _ = truth
+    return (
+        meas.x_o,
+        meas.v_o,
+        tau1,
+        tau2,
+        obs.x_o,
+        obs.v_o,
+        obs.a_o,
+        obs.F1,
+        obs.F2,
+        obs.x1,
+        obs.x2,
+        obs.gap1,
+        obs.gap2,
+        obs.z_o,
+        a1,
+        a2,
+    )
 
 
 def temp_folder() -> str:

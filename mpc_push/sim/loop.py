@@ -1,43 +1,74 @@
-"""The closed loop: sample, measure, command, integrate, log.
+"""The closed loop: a stepper that owns time, the sensors and the actuators, and its driver.
 
-One log row per control step ``t_k = k dt``.  At each step the simulator
+:class:`ClosedLoop` is the plant in its robot's body, one control period at a
+time::
 
-1. reads the plant's :class:`~mpc_push.plants.base.Observation` with the
-   actuators at their applied force and the external force of the period,
-2. turns it into a :class:`~mpc_push.controllers.base.Measurement` (object
-   position and velocity, plus contact forces if the robot has force sensors,
-   each with seeded Gaussian noise drawn in step order, four numbers per
-   step whatever the controller does, so every controller of a scenario sees
-   the same noise sequence); with a measurement delay of ``d``
-   control periods the controller is handed the measurement of step
-   ``k - d`` (the initial one before that),
-3. asks the controller for a command and integrates the plant over the
-   period with ``tau`` ramping at the held rate ``u`` -- clipped to the
-   actuator limit, if there is one -- and the period's mean external force.
+    loop = ClosedLoop(plant, task, duration=..., dt=..., x0=..., v0=..., tau0=...)
+    obs = loop.reset(seed)                  # LoopObservation of step 0
+    while True:
+        obs, info = loop.step(u)            # u: the actuator force rates [N/s] held over the period
+        if info.terminated or info.truncated:
+            break
 
-The controller never sees the plant, the disturbances or the saturation: its
-``tau`` is its own integrator state (eq. 7).  Rows hold SI units.
+The loop, not a controller, owns what lies between the command and the
+plant:
 
-A controller with an estimator (:attr:`~mpc_push.controllers.base.Controller.estimator`)
-adds the estimate it acted on at each step to the log, as the columns
+* **actuators**: the commanded forces ``tau`` ramp at the held rate ``u``
+  over the period (``tau_{k+1} = tau_k + u_k dt``), clipped to the actuator
+  limit if there is one (the plant then gets the ramp from ``clip(tau_k)``
+  to ``clip(tau_k + u_k dt)``: exact unless the limit is crossed inside the
+  period, where it is the secant of the clipped ramp);
+* **disturbances**: the plant gets their mean over each period, constant
+  (:func:`~mpc_push.sim.disturbances.mean_external_force`);
+* **sensors**: each step's :class:`~mpc_push.controllers.base.Measurement`
+  (object position and velocity, plus contact forces if the robot has force
+  sensors) carries seeded Gaussian noise drawn in step order, four numbers
+  per step whatever the commands, so every controller of a scenario sees the
+  same noise sequence; with a measurement delay of ``d`` control periods the
+  observation of step ``k`` holds the measurement of step ``k - d`` (the
+  initial one before that).
+
+What :meth:`ClosedLoop.reset` and :meth:`ClosedLoop.step` return is what a
+robot knows (:class:`LoopObservation`: the time, the reference, the delayed
+noisy measurement, the forces it commanded) and what happened over the
+period (:class:`StepInfo`: the plant's report, the plant side of the new step
+(:class:`Truth`), why the run ended).  A command is the pair of actuator
+force rates ``u`` [N/s] (shape ``(2,)``); a wrong shape or a non-finite rate
+is refused with :class:`CommandError` and changes nothing.
+
+:func:`simulate` drives a :class:`ClosedLoop` with a
+:class:`~mpc_push.controllers.base.Controller` and records each step with a
+:class:`~mpc_push.sim.log.LogRecorder`: one log row per control step
+``t_k = k dt``, in SI units.  The controller keeps its own ``tau`` (the
+integrator states of eq. 7, the forces it believes it commands); the loop's
+are the same numbers, since both integrate the same rates from the same
+start.  A controller with an estimator
+(:attr:`~mpc_push.controllers.base.Controller.estimator`) adds the estimate
+it acted on at each step to the log, as the columns
 :data:`~mpc_push.estimation.estimator.ESTIMATE_COLUMNS` after
 :data:`~mpc_push.sim.log.COLUMNS`; the log of a controller without one has
 exactly :data:`~mpc_push.sim.log.COLUMNS`.
 
-Faults: a non-finite value (observation, command, plant state), any other
-:class:`~mpc_push.errors.SimulationError`, or a step whose arithmetic fails
-(``LinAlgError``, ``ArithmeticError``) ends the run at that step;
-:attr:`RunLog.failure` names the step and time, the rows logged so far stay,
-and no exception leaves :func:`simulate`.
+Faults: a non-finite value (observation, actuator force, plant state), any
+other :class:`~mpc_push.errors.SimulationError`, or a step whose arithmetic
+fails (``LinAlgError``, ``ArithmeticError``) ends the run at that step:
+:attr:`StepInfo.failure` (and :attr:`RunLog.failure`) names the step and
+time, the rows logged so far stay, and no exception leaves :func:`simulate`
+(a controller's own failure, or a command the loop refuses, ends the run
+the same way there).
 
-Divergence: with :class:`DivergenceBounds`, a step whose logged state is beyond
-them (``|x_o - x_d|`` or a palm-object gap beyond ``position``; ``|F1|``,
-``|F2|`` or the controller's ``|tau_i|`` beyond ``force``) ends the run the same
-way, after that step's observation is logged (its command columns stay NaN):
-:attr:`RunLog.failure` reads ``diverged: <what> = <value> > <bound> at t = <t> s
-(step <k>)`` (it starts with :data:`DIVERGED`).  A diverged state takes the
-numbers to overflow within seconds; stopping at the bound keeps the log's
-numbers those of the run's first departure, not of its arithmetic's limits.
+Divergence: with :class:`DivergenceBounds`, a step whose state is beyond them
+(``|x_o - x_d|`` or a palm-object gap beyond ``position``; ``|F1|``, ``|F2|``
+or the commanded ``|tau_i|`` beyond ``force``) ends the run the same way,
+after that step's observation (in the log, its command columns stay NaN):
+the failure reads ``diverged: <what> = <value> > <bound> at t = <t> s (step
+<k>)`` (it starts with :data:`DIVERGED`).  A diverged state takes the numbers
+to overflow within seconds; stopping at the bound keeps the log's numbers
+those of the run's first departure, not of its arithmetic's limits.
+
+The last step (``k = steps - 1``) is truncated: the loop observes the plant
+at ``t = duration`` (the observation a learner bootstraps from), checks that
+observation like every other, and takes no further command.
 """
 
 from __future__ import annotations
@@ -47,19 +78,20 @@ import operator
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
-from mpc_push.controllers.base import Controller
-from mpc_push.core import model
+from mpc_push.controllers.base import Controller, Measurement
 from mpc_push.core.numbers import finite_number, whole_steps
 from mpc_push.core.task import Task
-from mpc_push.errors import ParameterError, SimulationError
-from mpc_push.plants.base import Observation, Plant, accepts_external_force
+from mpc_push.errors import MpcPushError, ParameterError, SimulationError
+from mpc_push.plants.base import Observation, Plant, StepReport, accepts_external_force
 from mpc_push.sim.actuators import clip_pair, ramp
 from mpc_push.sim.disturbances import Disturbance, mean_external_force
-from mpc_push.sim.log import CHUNK_STEPS, COLUMNS, LogFile, RunLog
+from mpc_push.sim.log import CHUNK_STEPS, LogRecorder, RunLog
+from mpc_push.sim.schedule import known_ahead
 from mpc_push.sim.sensors import NO_NOISE, SensorNoise, measure
 
 #: The failure text of a run stopped on a state beyond its :class:`DivergenceBounds` starts with this.
@@ -75,7 +107,7 @@ class DivergenceBounds:
     position : float
         Bound [m] on ``|x_o - x_d|`` and on each palm-object gap (``gap1``, ``gap2``).
     force : float
-        Bound [N] on ``|F1|``, ``|F2|`` and the controller's ``|tau1|``, ``|tau2|``.
+        Bound [N] on ``|F1|``, ``|F2|`` and the commanded ``|tau1|``, ``|tau2|``.
     """
 
     position: float
@@ -89,9 +121,492 @@ class DivergenceBounds:
             object.__setattr__(self, name, value)
 
 
+class CommandError(ParameterError):
+    """A command :meth:`ClosedLoop.step` refuses: not two rates, or not finite.  The loop is unchanged."""
+
+
+class LoopStateError(MpcPushError, RuntimeError):
+    """:meth:`ClosedLoop.step` before :meth:`ClosedLoop.reset`, or after the run ended."""
+
+
+class LoopObservation(NamedTuple):
+    """What the robot knows at step ``k``: the time, the reference, its sensors, its commands (SI units).
+
+    ``measurement`` is what the sensors report, with their noise and delay
+    (the measurement taken at step ``k - d`` for a delay of ``d`` periods);
+    ``tau`` the actuator forces commanded at ``t`` [N] (the integral of the
+    commanded rates; the plant may exert less, see :attr:`Truth.tau_applied`).
+    """
+
+    k: int
+    t: float
+    measurement: Measurement
+    x_d: float
+    v_d: float
+    a_d: float
+    F_I_d: float
+    tau: tuple[float, float]
+
+
+class Truth(NamedTuple):
+    """The plant side of a step, which the robot does not see (what the log records of it).
+
+    ``plant`` is the plant's own :class:`~mpc_push.plants.base.Observation`
+    at the step's time, ``tau_applied`` the actuator forces it exerts then
+    [N] (the commanded ones, clipped to the actuator limit), ``f_ext`` the
+    mean external force on the object over the period that starts then [N].
+    """
+
+    plant: Observation
+    tau_applied: tuple[float, float]
+    f_ext: float
+
+
+class StepInfo(NamedTuple):
+    """What happened over the control period ``[t, t + dt]`` of step ``k`` (:meth:`ClosedLoop.step`).
+
+    Attributes
+    ----------
+    k : int
+        The period's step (its start ``t = k dt``).
+    t : float
+        Start of the period [s].
+    u : tuple of float
+        The actuator force rates held over the period [N/s] (the command).
+    report : StepReport or None
+        The plant's report of the period (extremes over its substeps, time
+        separated, impacts, dropped); ``None`` if the plant could not
+        integrate it (see ``failure``).
+    plant, tau_applied, f_ext
+        The plant side of the new step ``k + 1`` (:class:`Truth`'s fields):
+        the plant's observation, the actuator forces it exerts [N], the mean
+        external force over the period that starts then [N].  ``None`` when
+        the run ended before the plant was observed again or its observation
+        was not finite.
+    failure : str or None
+        Why the run ended at this step, naming the step and time
+        (``step <k>, t = <t> s: ...`` or ``diverged: ...``, :data:`DIVERGED`).
+    drop_time : float or None
+        When the plant reported the object dropped [s] (the end of this period).
+    terminated : bool
+        The run ended on its own: a failure or a drop.
+    truncated : bool
+        The period was the run's last (``t + dt = duration``).
+    """
+
+    k: int
+    t: float
+    u: tuple[float, float]
+    report: StepReport | None
+    plant: Observation | None
+    tau_applied: tuple[float, float] | None
+    f_ext: float | None
+    failure: str | None
+    drop_time: float | None
+    terminated: bool
+    truncated: bool
+
+
+_tuple_new = tuple.__new__
+_ndarray, _float64 = np.ndarray, np.dtype(np.float64)
+_isfinite = math.isfinite
+
+
 def _diverged(what: str, value: float, bound: float, unit: str, k: int, t: float) -> str:
     """The failure text of a step beyond its bound (see the module docstring)."""
     return f"{DIVERGED}{what} = {value:.4g} {unit} > {bound:.4g} {unit} at t = {t:.9g} s (step {k})"
+
+
+def failure_at(k: int, dt: float, exc: BaseException) -> str:
+    """The failure text of step ``k`` ended by ``exc`` (a ``SimulationError`` or a failed arithmetic)."""
+    if isinstance(exc, (np.linalg.LinAlgError, ArithmeticError)):
+        # the numbers of a step failed (an estimator's innovation covariance singular, a
+        # float overflowing in Python arithmetic): the run ends there, as on a non-finite value
+        return f"step {k}, t = {k * dt:.9g} s: the step's arithmetic failed ({type(exc).__name__}: {exc})"
+    return f"step {k}, t = {k * dt:.9g} s: {exc}"
+
+
+def _rates(u: object) -> tuple[float, float]:
+    """The command's two rates as floats, or :class:`CommandError` (shape, type, finiteness)."""
+    if type(u) is _ndarray and u.shape == (2,) and u.dtype is _float64:
+        u1, u2 = u.tolist()
+    elif type(u) is tuple and len(u) == 2 and type(u[0]) is float and type(u[1]) is float:
+        u1, u2 = u
+    else:
+        try:
+            arr = np.asarray(u, dtype=float)
+        except (TypeError, ValueError):
+            raise CommandError(
+                f"command: expected the two actuator force rates u [N/s] as numbers, got {u!r}"
+            ) from None
+        if arr.shape != (2,) or isinstance(u, (str, bytes)):
+            raise CommandError(
+                f"command: expected the two actuator force rates u [N/s], shape (2,), got shape {arr.shape}"
+            )
+        u1, u2 = arr.tolist()
+    if not (_isfinite(u1) and _isfinite(u2)):
+        raise CommandError(f"command: the actuator force rates u must be finite, got [{u1!r}, {u2!r}] N/s")
+    return u1, u2
+
+
+class ClosedLoop:
+    """The plant with its robot's sensors and actuators, stepped one control period at a time.
+
+    Parameters
+    ----------
+    plant
+        Built; reset by :meth:`reset`.
+    task
+        Reference motion and desired interaction force (in each observation).
+    duration, dt : float
+        Length of the run and the control period [s]; ``duration`` is a whole
+        number of periods (:attr:`steps`).
+    x0, v0 : float
+        Initial object position [m] and velocity [m/s]; both palms touch it.
+    tau0 : array, shape (2,)
+        Initial commanded actuator forces [N].
+    noise : SensorNoise
+        Measurement noise: four draws per step (position, velocity, F1, F2),
+        made a chunk of steps ahead, so the sequence does not depend on the
+        commands (and equals one draw of every row up front).
+    disturbances : sequence of Impulse, StepForce, SineForce
+        External forces on the object, summed.  Each control period the plant
+        gets their mean over the period, constant.  The plant must accept
+        ``f_ext`` (:func:`~mpc_push.plants.base.accepts_external_force`);
+        without disturbances it is never passed.
+    delay_steps : int
+        Measurement delay ``d`` in control periods: the observation of step
+        ``k`` holds the measurement taken at step ``k - d``, before that the
+        initial one.
+    actuator_limit : float or None
+        ``|tau_i| <= actuator_limit`` [N] in the plant; ``None`` = no limit.
+        The commanded ``tau`` is not clipped (the robot commands it); the
+        plant exerts the clipped one (:attr:`Truth.tau_applied`).
+    bounds : DivergenceBounds or None
+        The run ends as diverged on a step beyond them; ``None``: no bounds.
+
+    Raises
+    ------
+    ParameterError
+        For a bad argument, before anything runs.
+    """
+
+    def __init__(
+        self,
+        plant: Plant,
+        task: Task,
+        *,
+        duration: float,
+        dt: float,
+        x0: float,
+        v0: float,
+        tau0: ArrayLike,
+        noise: SensorNoise = NO_NOISE,
+        disturbances: Sequence[Disturbance] = (),
+        delay_steps: int = 0,
+        actuator_limit: float | None = None,
+        bounds: DivergenceBounds | None = None,
+    ) -> None:
+        if bounds is not None and not isinstance(bounds, DivergenceBounds):
+            raise ParameterError(f"bounds: expected DivergenceBounds or None, got {type(bounds).__name__}")
+        steps = whole_steps(duration, dt)
+        if steps is None:
+            raise ParameterError(f"duration {duration!r} s is not a whole number of control periods {dt!r} s")
+        if isinstance(delay_steps, bool) or not isinstance(delay_steps, (int, np.integer)) or delay_steps < 0:
+            raise ParameterError(f"delay_steps: expected an integer >= 0, got {delay_steps!r}")
+        limit: float | None = None
+        if actuator_limit is not None:
+            limit = finite_number(actuator_limit, "actuator_limit")
+            if limit <= 0.0:
+                raise ParameterError(f"actuator_limit: must be > 0 N, got {actuator_limit!r}")
+        disturbances = tuple(disturbances)
+        mean_external_force(disturbances, 1, dt)  # checks each disturbance before any work
+        external = bool(disturbances)
+        if external and not accepts_external_force(plant):
+            raise ParameterError(
+                f"the {getattr(plant, 'type', type(plant).__name__)} plant does not take external "
+                "forces (f_ext): it cannot run a scenario with disturbances"
+            )
+        self.plant = plant
+        self.task = task
+        #: control steps of the run (``duration / dt``)
+        self.steps: int = steps
+        self.dt = float(dt)
+        self.x0, self.v0, self.tau0 = x0, v0, tau0
+        self.noise = noise
+        self.disturbances: tuple[Disturbance, ...] = disturbances
+        self.delay_steps = int(delay_steps)
+        self.actuator_limit = limit
+        self.bounds = bounds
+        self._external = external
+        self._scale = np.array([noise.position, noise.velocity, noise.force or 0.0, noise.force or 0.0])
+        self._has_force = noise.force is not None
+        # beyond these the run has diverged (checked only with bounds)
+        self._x_bound = bounds.position if bounds is not None else math.inf
+        self._f_bound = bounds.force if bounds is not None else math.inf
+        self._chunk = min(steps, CHUNK_STEPS)
+        self._rng: np.random.Generator | None = None
+        self._reset_done = False
+        self._ended = True
+        self._k = 0
+        self._plant_obs: Observation | None = None
+        self._applied: tuple[float, float] | None = None
+        self._obs: LoopObservation | None = None
+        self._failure: str | None = None
+        self._drop_time: float | None = None
+
+    # -- what the loop reports besides its return values ----------------------------
+    @property
+    def k(self) -> int:
+        """The current step (the one the last observation is of)."""
+        return self._k
+
+    @property
+    def observation(self) -> LoopObservation | None:
+        """The last observation returned (``None`` before :meth:`reset`)."""
+        return self._obs
+
+    @property
+    def truth(self) -> Truth | None:
+        """The plant side of the current step (``None`` before :meth:`reset`, or if it was not finite)."""
+        if self._plant_obs is None or self._applied is None:
+            return None
+        return Truth(self._plant_obs, self._applied, self._schedule[self._at + 1])
+
+    @property
+    def failure(self) -> str | None:
+        """Why the run ended early, naming the step and time (``None`` while it runs or ran to its end)."""
+        return self._failure
+
+    @property
+    def drop_time(self) -> float | None:
+        """When the plant reported the object dropped [s] (the run ended then), else ``None``."""
+        return self._drop_time
+
+    @property
+    def ended(self) -> bool:
+        """No further :meth:`step` is taken: the run ended (failure, drop, duration) or was never reset."""
+        return self._ended
+
+    # -- the verbs --------------------------------------------------------------------
+    def reset(
+        self, seed: int | np.random.SeedSequence | np.random.Generator | None = None
+    ) -> LoopObservation:
+        """Start the run: plant at ``x0, v0`` with the actuators at ``tau0``; the observation of step 0.
+
+        Parameters
+        ----------
+        seed
+            The sensor noise's generator: an int or a ``SeedSequence`` seeds a
+            new one (the same seed, the same run); a ``Generator`` is drawn
+            from as it is (the caller's); ``None`` goes on with the loop's own
+            generator (seeded with 0 on the first reset).
+
+        Returns
+        -------
+        LoopObservation
+            Step 0.  If that observation already ends the run (not finite,
+            beyond the bounds), :attr:`failure` says so and :attr:`ended` is true.
+        """
+        if isinstance(seed, np.random.Generator):
+            self._rng = seed
+        elif seed is not None or self._rng is None:
+            self._rng = np.random.default_rng(0 if seed is None else seed)
+        self._ended = True  # until the run has started
+        self._failure = self._drop_time = None
+        self._plant_obs = self._applied = None
+        self._k = 0
+        plant, limit, external = self.plant, self.actuator_limit, self._external
+        with np.errstate(all="ignore"):
+            self._fill(0)
+        self._at = 0  # step k's row in the schedule: [10 (k - k0), 10 (k - k0 + 1))
+        t0, f0, x_d, v_d, a_d, F_I_d, n0, n1, n2, n3 = self._schedule[:10]
+        tau = tuple(np.asarray(self.tau0, dtype=float).reshape(2).tolist())
+        applied = clip_pair(tau[0], tau[1], limit) if limit is not None else tau
+        obs = plant.reset(0.0, self.x0, self.v0, applied)
+        if external:
+            obs = plant.observe(applied, f_ext=f0)
+        first = measure(obs, (n0, n1, n2, n3), self._has_force)
+        # Delay line: slot k % (d + 1) holds the measurement of step k; the slot
+        # read at step k, (k + 1) % (d + 1), holds step k - d (or ``first``).
+        size = self.delay_steps + 1
+        delayed = [first] * size
+        self._tau = (tau[0], tau[1])
+        self._fixed = (
+            self.dt,
+            limit,
+            plant.advance,
+            plant.observe,
+            external,
+            self._has_force,
+            delayed,
+            size,
+            self.bounds is not None,
+            self._x_bound,
+            self._f_bound,
+            self.steps,
+        )
+        self._obs = observation = _tuple_new(LoopObservation, (0, t0, first, x_d, v_d, a_d, F_I_d, tau))
+        self._reset_done = True
+        try:  # step 0's observation, checked as every step's
+            with np.errstate(all="ignore"):
+                obs = plant.observe(applied, f_ext=f0) if external else plant.observe(applied)
+                if not _isfinite(obs.x_o + obs.v_o + obs.a_o + obs.F1 + obs.F2 + obs.x1 + obs.x2):
+                    raise SimulationError(f"non-finite plant observation {obs}")
+                self._plant_obs, self._applied = obs, applied
+                if self.bounds is not None:
+                    self._failure = _divergence(obs, x_d, tau, self._x_bound, self._f_bound, 0, t0)
+        except (SimulationError, np.linalg.LinAlgError, ArithmeticError) as exc:
+            self._failure = failure_at(0, self.dt, exc)
+        self._ended = self._failure is not None
+        return observation
+
+    def step(self, command: ArrayLike) -> tuple[LoopObservation, StepInfo]:
+        """Hold ``command`` over the current control period; the next observation and what happened.
+
+        Parameters
+        ----------
+        command : array_like, shape (2,)
+            The actuator force rates ``u = tau'`` [N/s] of both palms, held
+            over the period (a controller's ``Command.u``).
+
+        Returns
+        -------
+        observation : LoopObservation
+            Step ``k + 1``; when the step ended the run before the plant was
+            observed again (a plant failure, a drop, a non-finite observation)
+            the last observation, unchanged.
+        info : StepInfo
+            The period's report, the plant side of the new step, and whether
+            (and why) the run ended.
+
+        Raises
+        ------
+        CommandError
+            ``command`` is not two finite rates; nothing changed.
+        LoopStateError
+            Before :meth:`reset`, or after the run ended (:attr:`ended`).
+        """
+        if type(command) is _ndarray and command.shape == (2,) and command.dtype is _float64:
+            u1, u2 = command.tolist()
+            if not (_isfinite(u1) and _isfinite(u2)):
+                u1, u2 = _rates(command)  # raises
+        else:
+            u1, u2 = _rates(command)
+        if self._ended:
+            raise self._refusal()
+        dt, limit, advance, observe, external, has_force, delayed, size, bounded, x_bound, f_bound, steps = (
+            self._fixed
+        )
+        period = fails_at = k = self._k  # the step a failure is of
+        schedule, at = self._schedule, self._at
+        t, f = schedule[at], schedule[at + 1]
+        k1, k2 = start = self._tau
+        rates = (u1, u2)
+        # the period's end in floats: tau + u * dt, elementwise
+        tau = (k1 + u1 * dt, k2 + u2 * dt)
+        report: StepReport | None = None
+        obs: Observation | None = None
+        failure: str | None = None
+        drop_time: float | None = None
+        observation = self._obs
+        try:
+            if limit is None:
+                report = advance(start, rates, dt, f_ext=f) if external else advance(start, rates, dt)
+                applied = tau
+            else:
+                if not _isfinite(tau[0] + tau[1]):
+                    raise SimulationError(f"non-finite actuator force {list(tau)}")
+                s1, r1, e1 = ramp(k1, u1, tau[0], limit, dt)
+                s2, r2, e2 = ramp(k2, u2, tau[1], limit, dt)
+                applied = (e1, e2)
+                if external:
+                    report = advance((s1, s2), (r1, r2), dt, f_ext=f)
+                else:
+                    report = advance((s1, s2), (r1, r2), dt)
+            self._tau = tau
+            fails_at = k = self._k = k + 1
+            if report.dropped:
+                drop_time = t + dt
+            else:
+                at += 10
+                if at == 10 * self._m:
+                    with np.errstate(all="ignore"):
+                        self._fill(k)
+                    schedule, at = self._schedule, 0
+                self._at = at
+                t_k, f, x_d, v_d, a_d, F_I_d, n0, n1, n2, n3 = schedule[at : at + 10]
+                seen = observe(applied, f_ext=f) if external else observe(applied)
+                if not _isfinite(seen.x_o + seen.v_o + seen.a_o + seen.F1 + seen.F2 + seen.x1 + seen.x2):
+                    raise SimulationError(f"non-finite plant observation {seen}")
+                obs = seen
+                delayed[k % size] = measure(seen, (n0, n1, n2, n3), has_force)
+                self._obs = observation = _tuple_new(
+                    LoopObservation, (k, t_k, delayed[(k + 1) % size], x_d, v_d, a_d, F_I_d, tau)
+                )
+                if bounded and (  # beyond the bounds (NaN compares False: the finiteness checks name it)
+                    abs(seen.x_o - x_d) > x_bound
+                    or seen.gap1 > x_bound
+                    or seen.gap2 > x_bound
+                    or abs(seen.F1) > f_bound
+                    or abs(seen.F2) > f_bound
+                    or abs(tau[0]) > f_bound
+                    or abs(tau[1]) > f_bound
+                ):
+                    failure = _divergence(seen, x_d, tau, x_bound, f_bound, k, t_k)
+        except (SimulationError, np.linalg.LinAlgError, ArithmeticError) as exc:
+            failure = failure_at(fails_at, dt, exc)
+        if obs is None:  # not observed again
+            applied = f = None  # type: ignore[assignment]
+        self._plant_obs = obs
+        self._applied = applied
+        terminated = failure is not None or drop_time is not None
+        truncated = k == steps
+        if terminated or truncated:
+            self._ended = True
+            self._failure, self._drop_time = failure, drop_time
+        info = _tuple_new(
+            StepInfo,
+            (period, t, rates, report, obs, applied, f, failure, drop_time, terminated, truncated),
+        )
+        return observation, info  # type: ignore[return-value]
+
+    # -- pieces -----------------------------------------------------------------------
+    def _refusal(self) -> LoopStateError:
+        if not self._reset_done:
+            return LoopStateError("step() before reset(): call reset() to start the run")
+        why = (
+            self._failure
+            if self._failure is not None
+            else f"the object dropped at t = {self._drop_time:.9g} s"
+            if self._drop_time is not None
+            else f"it ran its {self.steps} steps"
+        )
+        return LoopStateError(
+            f"step() after the run ended at step {self._k} ({why}): call reset() to run again"
+        )
+
+    def _fill(self, k0: int) -> None:
+        """What is known of steps ``k0 ..`` before they run: times, reference, external force, noise.
+
+        A chunk of :data:`~mpc_push.sim.log.CHUNK_STEPS` steps at a time; after
+        the last step, the one row of ``t = duration`` (the final observation).
+        Ten floats per step in one flat list (floats are not tracked by the garbage collector):
+        :func:`~mpc_push.sim.schedule.known_ahead`'s ``(t, f_ext, x_d, v_d, a_d, F_I_d)`` and
+        the four noise draws (position, velocity, F1, F2).
+        """
+        n = self.steps
+        m = min(self._chunk, n - k0) if k0 < n else 1
+        table = np.empty((m, 10))
+        table[:, :6] = known_ahead(self.task, self.disturbances, self.dt, k0, m).T
+        rng = self._rng
+        if rng is None:  # not reachable: reset sets the generator first
+            raise LoopStateError("no noise generator: call reset()")
+        draws = rng.standard_normal((m, 4))
+        draws *= self._scale
+        table[:, 6:] = draws
+        self._k0, self._m = k0, m
+        self._schedule = table.ravel().tolist()
 
 
 def simulate(
@@ -111,39 +626,26 @@ def simulate(
     actuator_limit: float | None = None,
     bounds: DivergenceBounds | None = None,
 ) -> RunLog:
-    """Run the closed loop for ``duration`` seconds at control period ``dt``.
+    """Run the closed loop for ``duration`` seconds at control period ``dt``: a :class:`ClosedLoop`
+    driven by ``controller``, every step recorded.
+
+    Per step: ``cmd = controller.step(t, measurement)``, then
+    ``loop.step(cmd.u)``; the :class:`~mpc_push.sim.log.LogRecorder` records
+    what the loop reports (and the command's diagnostics, ``cmd.info``, and
+    the controller's estimate).
 
     Parameters
     ----------
     plant, controller
-        Built and not yet reset; both are reset here.
+        Built and not yet reset; both are reset here (the controller with the
+        loop's first observation and ``tau0``).
     task
         Reference motion and desired interaction force (for the log).
-    x0, v0 : float
-        Initial object position [m] and velocity [m/s]; both palms touch it.
-    tau0 : array, shape (2,)
-        Initial actuator forces [N].
-    noise, rng
-        Measurement noise and the generator it is drawn from (seeded by the
-        caller; ``None`` means a generator seeded with 0).  Four draws per
-        step, made a chunk of steps ahead of the loop, so the sequence does not
-        depend on the controller (and equals one draw of every row up front).
-    disturbances : sequence of Impulse, StepForce, SineForce
-        External forces on the object, summed.  Each control period the plant
-        gets their mean over the period, constant (see
-        :func:`mean_external_force`).  The plant must accept ``f_ext``
-        (:func:`~mpc_push.plants.base.accepts_external_force`); without
-        disturbances it is never passed.
-    delay_steps : int
-        Measurement delay ``d`` in control periods: the controller at step
-        ``k`` is handed the measurement taken at step ``k - d``, before that
-        the initial one.
-    actuator_limit : float or None
-        ``|tau_i| <= actuator_limit`` [N] in the plant; ``None`` = no limit.
-        Over a period the plant applies the ramp from ``clip(tau_k)`` to
-        ``clip(tau_k + u_k dt)``: exact unless the limit is crossed inside the
-        period, where it is the secant of the clipped ramp.  The controller is
-        not told; its ``tau`` is its own integrator state.
+    duration, dt, x0, v0, tau0, noise, disturbances, delay_steps, actuator_limit, bounds
+        Those of :class:`ClosedLoop`.
+    rng
+        The generator the measurement noise is drawn from (seeded by the
+        caller; ``None`` means a generator seeded with 0).
 
     Returns
     -------
@@ -152,226 +654,70 @@ def simulate(
         :class:`~mpc_push.errors.SimulationError`), the run ends at that step
         with ``failure`` naming the step and time; the rows logged so far
         remain.  Its columns are read-only memory maps of the log file the
-        loop wrote a chunk at a time (:class:`~mpc_push.sim.log.LogFile`).
+        recorder wrote a chunk at a time (:class:`~mpc_push.sim.log.LogFile`).
     """
-    if bounds is not None and not isinstance(bounds, DivergenceBounds):
-        raise ParameterError(f"bounds: expected DivergenceBounds or None, got {type(bounds).__name__}")
-    steps = whole_steps(duration, dt)
-    if steps is None:
-        raise ParameterError(f"duration {duration!r} s is not a whole number of control periods {dt!r} s")
-    n = steps
-    if isinstance(delay_steps, bool) or not isinstance(delay_steps, (int, np.integer)) or delay_steps < 0:
-        raise ParameterError(f"delay_steps: expected an integer >= 0, got {delay_steps!r}")
-    limit: float | None = None
-    if actuator_limit is not None:
-        limit = finite_number(actuator_limit, "actuator_limit")
-        if limit <= 0.0:
-            raise ParameterError(f"actuator_limit: must be > 0 N, got {actuator_limit!r}")
-    disturbances = tuple(disturbances)
-    mean_external_force(disturbances, 1, dt)  # checks each disturbance before any work
-    external = bool(disturbances)
-    if external and not accepts_external_force(plant):
-        raise ParameterError(
-            f"the {getattr(plant, 'type', type(plant).__name__)} plant does not take external "
-            "forces (f_ext): it cannot run a scenario with disturbances"
-        )
-    nan = math.nan
-    rng = rng if rng is not None else np.random.default_rng(0)
-    # Drawn a chunk at a time in step order: the same sequence whatever the controller does
-    # (and the same numbers as one draw of every row up front).
-    scale = np.array([noise.position, noise.velocity, noise.force or 0.0, noise.force or 0.0])
-    has_force = noise.force is not None
-
+    loop = ClosedLoop(
+        plant,
+        task,
+        duration=duration,
+        dt=dt,
+        x0=x0,
+        v0=v0,
+        tau0=tau0,
+        noise=noise,
+        disturbances=disturbances,
+        delay_steps=delay_steps,
+        actuator_limit=actuator_limit,
+        bounds=bounds,
+    )
     # The estimate the controller acted on (only for a controller with an estimator).
     est_names: tuple[str, ...] = ()
     if getattr(controller, "estimator", None) is not None:
         from mpc_push.estimation.estimator import ESTIMATE_COLUMNS  # scipy: only when estimating
 
         est_names = ESTIMATE_COLUMNS
-        est_of = operator.attrgetter(*(c.removeprefix("est_") for c in est_names))
-    names = COLUMNS + est_names
-    index = {c: i for i, c in enumerate(names)}
-    chunk = min(n, CHUNK_STEPS)
-    buf = np.full((len(names), chunk), nan)  # one row per column, one column per step of the chunk
-    est_block = slice(len(COLUMNS), len(names))
-    log_file = LogFile(names, n)
-
-    def fill(k0: int) -> int:
-        """Start the chunk at step ``k0``: NaN rows, then what is known before the loop runs."""
-        m = min(chunk, n - k0)
-        buf.fill(nan)
-        t_grid = np.arange(k0, k0 + m) * dt
-        ref = task.reference(t_grid)
-        buf[index["t"], :m] = t_grid
-        buf[index["x_d"], :m], buf[index["v_d"], :m], buf[index["a_d"], :m] = ref.x, ref.v, ref.a
-        buf[index["F_I_d"], :m] = task.force_reference(t_grid)[0]
-        buf[index["f_ext"], :m] = mean_external_force(disturbances, m, dt, k0)
-        draws = rng.standard_normal((m, 4))
-        draws *= scale
-        chunk_noise[:] = draws.tolist()
-        return m
-
-    def flush(k0: int, m: int) -> None:
-        """Write the chunk's first ``m`` rows, with the columns derived from the others."""
-        if limit is None:
-            buf[index["tau1_applied"], :m] = buf[index["tau1"], :m]
-            buf[index["tau2_applied"], :m] = buf[index["tau2"], :m]
-        buf[index["F_I"], :m] = model.interaction_force(buf[index["F1"], :m], buf[index["F2"], :m])
-        log_file.write(k0, buf[:, :m])
+    log = LogRecorder(loop, est_names)
 
     # From here on the log file is open: any error closes it.  Every float operation runs
     # under np.errstate(all='ignore'): a value that overflows ends the run at the finiteness
-    # checks below (a failure naming the step), not in numpy's warnings on the terminal.
+    # checks (a failure naming the step), not in numpy's warnings on the terminal.
     try:
         with np.errstate(all="ignore"):
-            chunk_noise: list[list[float]] = []
-            m = fill(0)
-            c_t, c_f = buf[index["t"]], buf[index["f_ext"]]
-
-            # the controller's actuator forces (for the log) and the plant's, as floats
-            tau = tuple(np.asarray(tau0, dtype=float).reshape(2).tolist())
-            applied = clip_pair(tau[0], tau[1], limit) if limit is not None else tau
-            obs = plant.reset(0.0, x0, v0, applied)
-            if external:
-                obs = plant.observe(applied, f_ext=float(c_f[0]))
-            first = measure(obs, chunk_noise[0], has_force)
-            controller.reset(0.0, first, tau)
-
-            # Delay line: slot k % (d + 1) holds the measurement of step k; the slot
-            # read at step k, (k + 1) % (d + 1), holds step k - d (or ``first``).
-            size = delay_steps + 1
-            delayed = [first] * size
+            obs = loop.reset(rng if rng is not None else np.random.default_rng(0))
+            controller.reset(obs.t, obs.measurement, obs.tau)
+            log.start(obs, loop.truth)
     except BaseException:
-        log_file.close()
+        log.close()
         raise
 
-    # The loop writes into the chunk's rows through local names.
-    c_xo, c_vo, c_ao = buf[index["x_o"]], buf[index["v_o"]], buf[index["a_o"]]
-    c_xm, c_vm = buf[index["x_meas"]], buf[index["v_meas"]]
-    c_F1, c_F2 = buf[index["F1"]], buf[index["F2"]]
-    c_F1d, c_pull = buf[index["F1_d"]], buf[index["pull_demand"]]
-    c_pull_raw = buf[index["pull_demand_unprojected"]]
-    c_tau1, c_tau2, c_u1, c_u2 = buf[index["tau1"]], buf[index["tau2"]], buf[index["u1"]], buf[index["u2"]]
-    c_ta1, c_ta2 = buf[index["tau1_applied"]], buf[index["tau2_applied"]]
-    c_x1, c_x2, c_g1, c_g2 = buf[index["x1"]], buf[index["x2"]], buf[index["gap1"]], buf[index["gap2"]]
-    c_sep, c_gap, c_mF1, c_mF2 = (
-        buf[index["separated_time"]],
-        buf[index["max_gap_step"]],
-        buf[index["min_F1_step"]],
-        buf[index["max_F2_step"]],
-    )
-    c_imp, c_zo = buf[index["impacts"]], buf[index["z_o"]]
-    observe, advance, step = plant.observe, plant.advance, controller.step
-    isfinite = math.isfinite
-    # beyond these the run has diverged; inf never trips (and NaN compares False: the
-    # finiteness checks name it)
-    x_bound = bounds.position if bounds is not None else math.inf
-    f_bound = bounds.force if bounds is not None else math.inf
-    c_xd = buf[index["x_d"]]
-
-    failure: str | None = None
-    drop_time: float | None = None
+    failure = loop.failure
     start = time.perf_counter()
-    rows = 0
-    k = 0
-    k0 = 0
+    step, loop_step, record = controller.step, loop.step, log.record
+    estimate = operator.attrgetter("estimate") if est_names else None
     with np.errstate(all="ignore"):  # as above
         try:
-            while k0 < n:
-                if k0:
-                    m = fill(k0)
-                times = c_t[:m].tolist()
-                forces = c_f[:m].tolist()
-                desired = c_xd[:m].tolist()
-                for j in range(m):
-                    k = k0 + j
-                    t = times[j]
-                    f = forces[j]
-                    obs = observe(applied, f_ext=f) if external else observe(applied)
-                    if not isfinite(obs.x_o + obs.v_o + obs.a_o + obs.F1 + obs.F2 + obs.x1 + obs.x2):
-                        raise SimulationError(f"non-finite plant observation {obs}")
-                    if k:
-                        delayed[k % size] = measure(obs, chunk_noise[j], has_force)
-                    meas = delayed[(k + 1) % size]
-                    c_xo[j], c_vo[j], c_ao[j] = obs.x_o, obs.v_o, obs.a_o
-                    c_xm[j], c_vm[j] = meas.x_o, meas.v_o
-                    c_F1[j], c_F2[j] = obs.F1, obs.F2
-                    c_x1[j], c_x2[j], c_g1[j], c_g2[j] = obs.x1, obs.x2, obs.gap1, obs.gap2
-                    c_zo[j] = obs.z_o
-                    c_tau1[j], c_tau2[j] = tau[0], tau[1]
-                    if limit is not None:
-                        c_ta1[j], c_ta2[j] = applied
-                    rows = k + 1
-                    if (
-                        abs(obs.x_o - desired[j]) > x_bound
-                        or obs.gap1 > x_bound
-                        or obs.gap2 > x_bound
-                        or abs(obs.F1) > f_bound
-                        or abs(obs.F2) > f_bound
-                        or abs(tau[0]) > f_bound
-                        or abs(tau[1]) > f_bound
-                    ):
-                        failure = _divergence(obs, desired[j], tau, x_bound, f_bound, k, t)
-                        break
-
-                    cmd = step(t, meas)
-                    if est_names:
-                        e = controller.estimate
-                        if e is not None:
-                            buf[est_block, j] = est_of(e)
-                    u = cmd.u
-                    # the period's end in floats: the same numbers as cmd.tau + u * dt, elementwise
-                    (k1, k2), (u1, u2) = cmd.tau.tolist(), u.tolist()
-                    tau = (k1 + u1 * dt, k2 + u2 * dt)
-                    if limit is None:
-                        rep = advance(cmd.tau, u, dt, f_ext=f) if external else advance(cmd.tau, u, dt)
-                        applied = tau
-                    else:
-                        if not isfinite(tau[0] + tau[1]):
-                            raise SimulationError(f"non-finite actuator force {list(tau)}")
-                        s1, r1, e1 = ramp(k1, u1, tau[0], limit, dt)
-                        s2, r2, e2 = ramp(k2, u2, tau[1], limit, dt)
-                        applied = (e1, e2)
-                        if external:
-                            rep = advance((s1, s2), (r1, r2), dt, f_ext=f)
-                        else:
-                            rep = advance((s1, s2), (r1, r2), dt)
-                    c_u1[j], c_u2[j] = u1, u2
-                    info = cmd.info
-                    c_F1d[j] = info.get("F1_d", nan)
-                    c_pull[j] = pull = info.get("pull_demand", nan)
-                    c_pull_raw[j] = info.get("pull_demand_unprojected", pull)
-                    c_sep[j], c_gap[j] = rep.separated_time, rep.max_gap
-                    c_mF1[j], c_mF2[j], c_imp[j] = rep.min_F1, rep.max_F2, rep.impacts
-                    if rep.dropped:
-                        drop_time = t + dt
-                        break
-                if drop_time is not None or failure is not None:
-                    break
-                flush(k0, m)
-                k0 += m
-        except SimulationError as exc:
-            failure = f"step {k}, t = {k * dt:.9g} s: {exc}"
-        except (np.linalg.LinAlgError, ArithmeticError) as exc:
-            # the numbers of a step failed (an estimator's innovation covariance singular, a
-            # float overflowing in Python arithmetic): the run ends there, as on a non-finite value
-            why = f"{type(exc).__name__}: {exc}"
-            failure = f"step {k}, t = {k * dt:.9g} s: the step's arithmetic failed ({why})"
+            ended = loop.ended
+            while not ended:
+                cmd = step(obs.t, obs.measurement)
+                obs, info = loop_step(cmd.u)
+                record(info, obs, cmd.info, estimate(controller) if estimate is not None else None)
+                ended = info.terminated or info.truncated
+            failure = loop.failure
+        except (SimulationError, CommandError, np.linalg.LinAlgError, ArithmeticError) as exc:
+            failure = failure_at(obs.k, loop.dt, exc)
         except BaseException:
-            log_file.close()
+            log.close()
             raise
         wall = time.perf_counter() - start
-        if k0 < rows:  # the run ended inside a chunk: its rows so far
-            flush(k0, rows - k0)
-        cols = log_file.columns(rows)
+        cols = log.columns()
         metrics = controller.metrics()
-    return RunLog(cols, dt, metrics, wall, failure, drop_time)
+    return RunLog(cols, loop.dt, metrics, wall, failure, loop.drop_time)
 
 
 def _divergence(
     obs: Observation, x_d: float, tau: tuple[float, float], x_bound: float, f_bound: float, k: int, t: float
-) -> str:
-    """The failure text naming the first quantity of step ``k`` beyond its bound."""
+) -> str | None:
+    """The failure text naming the first quantity of step ``k`` beyond its bound (``None``: none is)."""
     checks = (
         ("|x_o - x_d|", abs(obs.x_o - x_d), x_bound, "m"),
         ("gap1", obs.gap1, x_bound, "m"),
@@ -381,5 +727,5 @@ def _divergence(
         ("|tau1|", abs(tau[0]), f_bound, "N"),
         ("|tau2|", abs(tau[1]), f_bound, "N"),
     )
-    what, value, bound, unit = next(c for c in checks if c[1] > c[2])
-    return _diverged(what, value, bound, unit, k, t)
+    beyond = next((c for c in checks if c[1] > c[2]), None)
+    return None if beyond is None else _diverged(*beyond, k, t)
