@@ -18,6 +18,10 @@ Two measurements, each in a fresh child process per repetition:
   loop's own cost per step is the untimed wall time minus the controller's; the loop
   body (measuring, logging, the delay line) is the timed run's wall time minus the three
   timed parts, and carries the timers' own cost (six ``perf_counter`` calls per step).
+* **stepper**: :class:`~mpc_push.sim.loop.ClosedLoop` of the first case's scenario stepped
+  by hand with commands recorded from its controller (no controller, no log in the timed
+  loop): what an environment built on the stepper pays per ``step`` besides its policy
+  (the fastest of :data:`RUNS` runs).  A package without ``ClosedLoop`` has no row.
 
 ``--before-tree DIR`` names a folder holding another ``mpc_push`` package (e.g. a copy of
 the package at an earlier commit): its children run interleaved with this checkout's, one
@@ -143,15 +147,50 @@ def loop_case(path: str, controller: str) -> dict[str, float]:
     }
 
 
+def stepper_case(path: str, controller: str) -> float | None:
+    """``ClosedLoop.step`` per step [us], replaying a controller's commands (``None``: no stepper)."""
+    try:
+        from mpc_push.sim import ClosedLoop  # type: ignore[attr-defined]
+    except ImportError:
+        return None
+    from mpc_push.experiments.runner import build_controller, build_plant, initial_state, simulate_scenario
+
+    sc = _scenario(path, controller)
+    log = simulate_scenario(sc, build_plant(sc), build_controller(sc, controller))
+    commands = list(zip(log.columns["u1"].tolist(), log.columns["u2"].tolist(), strict=True))
+    x0, v0, tau0 = initial_state(sc)
+    clock = time.perf_counter
+
+    def run() -> float:
+        loop = ClosedLoop(
+            build_plant(sc), sc.task_object(), duration=sc.duration, dt=sc.control.timestep,
+            x0=x0, v0=v0, tau0=tau0, noise=sc.sensors, disturbances=sc.disturbances,
+            delay_steps=sc.sensors.delay_steps, actuator_limit=sc.plant.actuator_limit,
+            bounds=sc.divergence_bounds(),
+        )  # fmt: skip
+        loop.reset(sc.seed)
+        step = loop.step
+        t0 = clock()
+        for u in commands:
+            step(u)
+        return (clock() - t0) / len(commands) * 1e6
+
+    return min(run() for _ in range(RUNS))
+
+
 def child(steps: int) -> dict:
     import mpc_push
 
-    return {
+    out = {
         "package": str(Path(mpc_push.__file__).parent),
         "paper_step_numpy_scalars": paper_step(steps, floats=False),
         "paper_step_floats": paper_step(steps, floats=True),
         "loops": {f"{Path(p).stem}/{c}": loop_case(p, c) for p, c in CASES},
     }
+    stepper = stepper_case(*CASES[0])
+    if stepper is not None:
+        out["stepper_step"] = stepper
+    return out
 
 
 # -- the parent: interleaved children, medians, the table --------------------------------
@@ -181,6 +220,8 @@ def medians(reps: list[dict]) -> dict:
         "paper_step_floats": med([r["paper_step_floats"] for r in reps]),
         "loops": {},
     }
+    if all("stepper_step" in r for r in reps):
+        out["stepper_step"] = med([r["stepper_step"] for r in reps])
     for case in reps[0]["loops"]:
         out["loops"][case] = {k: med([r["loops"][case][k] for r in reps]) for k in reps[0]["loops"][case]}
     return out
@@ -225,6 +266,13 @@ def markdown(doc: dict) -> str:
         row(f"{case}: of it plant.observe (timed run)", ("loops", case, "observe"))
         row(f"{case}: of it plant.advance (timed run)", ("loops", case, "advance"))
         row(f"{case}: of it the loop body (timed run, with the timers)", ("loops", case, "loop_body"))
+    if "stepper_step" in now:
+        what = f"{next(iter(now['loops']))}: ClosedLoop.step alone, the commands replayed"
+        if before and "stepper_step" in before:
+            row(what, ("stepper_step",))
+        else:
+            n = now["stepper_step"]
+            lines.append(f"| {what} | — | {n:.2f} | — |" if before else f"| {what} | {n:.2f} |")
     return "\n".join(lines) + "\n"
 
 

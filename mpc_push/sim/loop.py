@@ -71,8 +71,6 @@ at ``t = duration`` (the observation a learner bootstraps from), checks that
 observation like every other, and takes no further command.
 """
 
-from __future__ import annotations
-
 import math
 import operator
 import time
