@@ -19,6 +19,7 @@ from __future__ import annotations
 import errno
 import math
 import os
+import struct
 import tempfile
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -118,6 +119,8 @@ class RunLog:
 
 #: Rows the closed loop buffers before writing them to its :class:`LogFile`.
 CHUNK_STEPS = 4096
+#: Rows :class:`LogRecorder` stages, row by row, before moving them into its chunk's buffer.
+STAGE_ROWS = 128
 
 
 class LogFile:
@@ -203,6 +206,10 @@ _DONE = (
 )
 _nan = math.nan
 _W_SEEN, _W_DONE = len(_SEEN), len(_DONE)
+#: bytes of a row of each half, and their packers (C doubles, native byte order)
+_B_SEEN, _B_DONE = 8 * _W_SEEN, 8 * _W_DONE
+_pack_seen = struct.Struct(f"={_W_SEEN}d").pack_into
+_pack_done = struct.Struct(f"={_W_DONE}d").pack_into
 
 
 class LogRecorder:
@@ -213,21 +220,22 @@ class LogRecorder:
         log = LogRecorder(loop); obs = loop.reset(seed); log.start(obs, loop.truth)
         each step:  obs, info = loop.step(cmd.u); log.record(info, obs, cmd.info, estimate)
 
-    Row ``k`` holds the observation of step ``k`` (the robot's and the
-    plant's, :data:`COLUMNS` from ``t`` to ``z_o``) and what was applied over
-    its period (``u1``, ``u2``, the command's diagnostics ``F1_d``,
-    ``pull_demand``, ``pull_demand_unprojected``, the plant's report); a
-    period the plant could not integrate leaves those NaN, and so does a step
-    whose observation ended the run (diverged).  A step whose plant
-    observation was not finite has no row.  ``F_I`` is derived from ``F1``,
-    ``F2``.  With ``estimate_columns``
+    Row ``k`` holds step ``k``: its time, reference and external force (known
+    ahead, :func:`~mpc_push.sim.schedule.known_ahead`), what the robot observed
+    (``x_meas``, ``v_meas``, the commanded ``tau1``, ``tau2``), the plant side
+    (state, contact forces, ``tau*_applied``), and what was applied over its
+    period (``u1``, ``u2``, the command's diagnostics ``F1_d``, ``pull_demand``,
+    ``pull_demand_unprojected``, the plant's report); a period the plant could
+    not integrate leaves those NaN, and so does a step whose observation ended
+    the run (diverged).  A step whose plant observation was not finite has no
+    row.  ``F_I`` is derived from ``F1``, ``F2``.  With ``estimate_columns``
     (:data:`~mpc_push.estimation.estimator.ESTIMATE_COLUMNS`) the estimate
     the controller acted on is added after :data:`COLUMNS`.
 
     Parameters
     ----------
-    steps : int
-        Rows of the run (the loop's :attr:`~mpc_push.sim.loop.ClosedLoop.steps`).
+    loop : ClosedLoop
+        The loop recorded (its steps, task, disturbances and control period).
     estimate_columns : sequence of str
         ``est_<field>`` names of the estimate's fields to record, in order.
     """
@@ -247,45 +255,68 @@ class LogRecorder:
         self._F, self._F1, self._F2 = index["F_I"], index["F1"], index["F2"]
         self._chunk = chunk = min(self.steps, CHUNK_STEPS)
         self._buf = np.full((len(self.names), chunk), _nan)
-        self._widths = (_W_SEEN, _W_DONE, len(self._est_rows))
+        n_est = len(self._est_rows)
+        stage = min(chunk, STAGE_ROWS)
+        self._blocks = tuple(np.full((stage, w), _nan) for w in (_W_SEEN, _W_DONE, n_est))
+        self._seen, self._done, self._est = (
+            b.data.cast("B") if b.size else memoryview(bytearray()) for b in self._blocks
+        )
+        self._pack_est = struct.Struct(f"={n_est}d").pack_into
+        self._w_est = 8 * n_est
         self._file = LogFile(self.names, self.steps)
         self._rows = 0
         self._begin(0)
 
     def _begin(self, k0: int) -> None:
-        """Start the chunk of rows ``k0 ..``: every value NaN until recorded."""
+        """Start the chunk of rows ``k0 ..``: NaN, but for what is known ahead."""
         self._k0 = k0
         self._m = m = min(self._chunk, self.steps - k0)
-        self._known = known_ahead(self._task, self._disturbances, self._dt, k0, m) if m > 0 else None
-        # one flat list of floats per half of the rows (row j at [j w, (j + 1) w)): floats are
-        # not tracked by the garbage collector, so a long run does not make it work harder
-        seen, done, est = self._widths
-        self._seen = [_nan] * (m * seen)
-        self._done = [_nan] * (m * done)
-        self._est = [_nan] * (m * est)
+        buf = self._buf
+        buf.fill(_nan)
+        if m > 0:
+            buf[self._known_rows, :m] = known_ahead(self._task, self._disturbances, self._dt, k0, m)
+        self._stage(k0)
+
+    def _stage(self, s: int) -> None:
+        """Stage the rows ``s ..`` (at most :data:`STAGE_ROWS`, inside the chunk), NaN until recorded.
+
+        Each step's values go straight into a small row-major block of C doubles per
+        half of a row (``struct.pack_into``): no Python float is kept per value, and the
+        staged rows are a few kilobytes whatever the run.
+        """
+        self._s = s
+        self._s_end = min(s + STAGE_ROWS, self._k0 + self._m)
+        for block in self._blocks:
+            block.fill(_nan)
+
+    def _unstage(self, n: int) -> None:
+        """Move the first ``n`` staged rows into the chunk's buffer."""
+        j0 = self._s - self._k0
+        buf = self._buf
+        for rows, block in zip((self._seen_rows, self._done_rows, self._est_rows), self._blocks, strict=True):
+            if block.shape[1] and n:
+                buf[rows, j0 : j0 + n] = block[:n].T
 
     def _flush(self, m: int) -> None:
         """Write the chunk's first ``m`` rows, with ``F_I`` derived from ``F1``, ``F2``."""
         buf = self._buf
-        buf.fill(_nan)
-        if self._known is not None:
-            buf[self._known_rows, :m] = self._known[:, :m]
-        for rows, values, width in zip(
-            (self._seen_rows, self._done_rows, self._est_rows),
-            (self._seen, self._done, self._est),
-            self._widths,
-            strict=True,
-        ):
-            if width:
-                block = np.fromiter(values[: m * width], np.float64, m * width)
-                buf[rows, :m] = block.reshape(m, width).T
         buf[self._F, :m] = interaction_force(buf[self._F1, :m], buf[self._F2, :m])
         self._file.write(self._k0, buf[:, :m])
+
+    def _next_stage(self) -> None:
+        """The staged rows are complete: into the buffer, and the buffer to the file at a chunk's end."""
+        end = self._s_end
+        self._unstage(end - self._s)
+        if end == self._k0 + self._m:
+            self._flush(self._m)
+            self._begin(end)
+        else:
+            self._stage(end)
 
     def start(self, observation: LoopObservation, truth: Truth | None) -> None:
         """Record step 0's observation (the loop's :meth:`~mpc_push.sim.loop.ClosedLoop.reset`)."""
         if truth is not None and self.steps:
-            self._seen[:_W_SEEN] = _seen_row(observation, truth)
+            _pack_seen(self._seen, 0, *_seen_row(observation, truth))
             self._rows = 1
 
     def record(
@@ -298,14 +329,15 @@ class LogRecorder:
         none).
         """
         k, _, u, rep, obs, applied, _, _, _, _, _ = info
-        j = k - self._k0
+        j = k - self._s
         if estimate is not None and self._est_of is not None:
-            w = self._widths[2]
-            self._est[j * w : (j + 1) * w] = self._est_of(estimate)
+            self._pack_est(self._est, j * self._w_est, *self._est_of(estimate))
         if rep is not None:
             get = command_info.get
             pull = get("pull_demand", _nan)
-            self._done[j * _W_DONE : (j + 1) * _W_DONE] = (  # _DONE
+            _pack_done(
+                self._done,
+                j * _B_DONE,
                 u[0],
                 u[1],
                 get("F1_d", _nan),
@@ -319,14 +351,15 @@ class LogRecorder:
             )
         if obs is not None and k + 1 < self.steps:
             j += 1
-            if j == self._m:
-                self._flush(self._m)
-                self._begin(self._k0 + self._m)
+            if k + 1 == self._s_end:
+                self._next_stage()
                 j = 0
             meas, (tau1, tau2) = observation.measurement, observation.tau
             # tau_applied is set whenever the plant was observed
             a1, a2 = applied  # type: ignore[misc]
-            self._seen[j * _W_SEEN : (j + 1) * _W_SEEN] = (  # _SEEN, as _seen_row (inline: once per step)
+            _pack_seen(  # _SEEN, as _seen_row (inline: once per step)
+                self._seen,
+                j * _B_SEEN,
                 meas.x_o,
                 meas.v_o,
                 tau1,
@@ -353,6 +386,7 @@ class LogRecorder:
     def columns(self) -> dict[str, NDArray[np.float64]]:
         """The recorded rows of every column, read-only (:meth:`LogFile.columns`); closes the file."""
         if self._k0 < self._rows:  # the rows of the last chunk
+            self._unstage(self._rows - self._s)
             self._flush(self._rows - self._k0)
         return self._file.columns(self._rows)
 

@@ -68,7 +68,9 @@ those of the run's first departure, not of its arithmetic's limits.
 
 The last step (``k = steps - 1``) is truncated: the loop observes the plant
 at ``t = duration`` (the observation a learner bootstraps from), checks that
-observation like every other, and takes no further command.
+observation like every other, and takes no further command.  That final
+observation is not a row of :func:`simulate`'s log, which holds one row per
+control period.
 """
 
 import math
