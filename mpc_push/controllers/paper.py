@@ -50,8 +50,11 @@ two things change, both through the base class
   the estimator's filter adopts it too.  Not every step: only when the
   estimate has moved from the mass in use by more than 2 % of it and by more
   than two of its standard deviations, at most every 50 ms
-  (:meth:`~mpc_push.controllers.base.Controller.mass_to_adopt`), so the law
-  does not chase the identification noise.  Why: with a wrong mass, eq. 21
+  (:meth:`~mpc_push.controllers.base.Controller.model_to_adopt`; with palm
+  identification the identified palms come with it), so the law does not
+  chase the identification noise.  While the estimator's model-trust monitor
+  alarms, the planner plans for ``alarm_grip`` times ``F_I_d`` (a larger grip
+  margin for a model the measurements contradict).  Why: with a wrong mass, eq. 21
   plans ``F1_d`` for the wrong inertial force and ``z4`` (``F1`` from the
   model) is wrong by ``m1 dm a / m``, so the grip error carries the
   ``|dm| |x_o''|`` term of the section 3.3 bound; the right mass removes it.
