@@ -158,7 +158,12 @@ def _sweep(
     console.print(
         f"{count(outcome.executed, 'run')} executed, {outcome.cached} reused from "
         f"{outcome.store}; "
-        f"{outcome.errors} with an error"
+        + (
+            f"{outcome.errors} ended with an error (runs.csv's error column names it: a simulation "
+            "that failed or diverged, or a run whose worker was lost)"
+            if outcome.errors
+            else "0 with an error"
+        )
         + (f"; {outcome.retried} retried after their worker process died" if outcome.retried else "")
     )
     table = Table(title=f"{spec.name}: success ({outcome.runs.rule.short})")
