@@ -210,7 +210,8 @@ class Estimator:
         self.identifier: MassIdentifier | None = (
             kind(params, self.dt, ident_s, resolved) if ident_s.enabled else None
         )
-        self._palms = isinstance(self.identifier, PalmIdentifier)
+        #: the identifier when it identifies the palms too (their read-outs), else None
+        self._palm_ident = self.identifier if isinstance(self.identifier, PalmIdentifier) else None
         horizon = max(1, round(s.monitor.horizon / self.dt))
         blocks = max(1, round(s.monitor.window / (horizon * self.dt)))
         self.monitor = ResidualMonitor(horizon, blocks, s.monitor.false_alarm, self.dt)
@@ -318,7 +319,7 @@ class Estimator:
                     a, F1, F2 = now[3], now[4], now[5]
                 else:
                     a, F1, F2 = f.outputs(True)
-                self._identify(m, *f.lagged_sums, a, F1, F2, tau1=f.lagged_tau1 if self._palms else math.nan)
+                self._identify(m, *f.lagged_sums, a, F1, F2, tau1=f.lagged_tau1)
         mon.tick()
         return self._estimate(now)
 
@@ -357,10 +358,7 @@ class Estimator:
         v_lag = f.lagged_velocity
         jerk = (u_sum - self._b * a - self._c * v_lag) * self._inv_m
         v_std = 0.0 if ident.active else math.sqrt(float(f.lagged_covariance[1, 1]))  # for a restart
-        if self._palms:
-            ident.sample(x_o, v_o, F1, F2, tau_sum, v_lag, v_std, a, jerk, usable, tau1)  # type: ignore[call-arg]
-        else:
-            ident.sample(x_o, v_o, F1, F2, tau_sum, v_lag, v_std, a, jerk, usable)
+        ident.sample(x_o, v_o, F1, F2, tau_sum, v_lag, v_std, a, jerk, usable, tau1)
 
     def _estimate(self, now: tuple[float, float, float, float, float, float]) -> Estimate:
         """The estimate of now from the filter's ``now`` (:meth:`~.kalman.ContactKalmanFilter.now`)."""
@@ -373,8 +371,9 @@ class Estimator:
             mo, mo_std, fe, fe_std = ident.estimate()
         else:
             mo, mo_std, fe, fe_std = f.params.mo, math.nan, math.nan, math.nan
-        if self._palms:
-            pb, pb_std, pc, pc_std = ident.palms()  # type: ignore[union-attr]
+        palm_ident = self._palm_ident
+        if palm_ident is not None:
+            pb, pb_std, pc, pc_std = palm_ident.palms()
         else:
             pb = pb_std = pc = pc_std = math.nan
         # in field order (t, x_o, v_o, a_o, F1, F2, disturbance, x_o_std, v_o_std, disturbance_std,

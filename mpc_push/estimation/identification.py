@@ -207,6 +207,7 @@ class MassIdentifier:
         a_ref: float,
         jerk_ref: float,
         usable: bool,
+        tau1: float = math.nan,
     ) -> None:
         """One measurement sample (every period, in time order).
 
@@ -224,6 +225,9 @@ class MassIdentifier:
             motion's RMS frequency for the noise model.
         usable : bool
             Whether the contact is believed closed and the sample finite.
+        tau1 : float
+            Palm 1's actuator force at the sample time [N]: read by
+            :class:`PalmIdentifier` with force sensors, not here.
         """
         self._predict()
         b = self._beta
@@ -429,33 +433,30 @@ class PalmIdentifier(MassIdentifier):
     def __init__(
         self, params: Params, dt: float, settings: IdentificationSettings, noise: NoiseLevels
     ) -> None:
-        super().__init__(params, dt, settings, noise)
-        fr = settings.palm_prior_std
+        # the palms' priors first: the base class's __init__ ends with reset(), this class's
+        fr, qd = settings.palm_prior_std, settings.palm_drift
+
+        def scale(v: float) -> float:  # a model value, or the unit where it is 0
+            return v if v > 0.0 else PALM_PRIOR_UNIT
+
         self._palm0 = (params.b, params.c, params.b1, params.c1)
-        self._palm_P0 = tuple((fr * (v if v > 0.0 else PALM_PRIOR_UNIT)) ** 2 for v in self._palm0)
-        qd = settings.palm_drift
-        self._palm_q = tuple((qd * (v if v > 0.0 else PALM_PRIOR_UNIT)) ** 2 * dt for v in self._palm0)
+        self._palm_P0 = tuple((fr * scale(v)) ** 2 for v in self._palm0)
+        self._palm_q = tuple((qd * scale(v)) ** 2 * dt for v in self._palm0)
+        self._palm_hi = tuple(PALM_MAX_FACTOR * scale(v) for v in self._palm0)
+        self._split_prior = (
+            _given_sum(fr * scale(params.b1), fr * scale(params.b2)),
+            _given_sum(fr * scale(params.c1), fr * scale(params.c2)),
+        )
         self._m1 = params.m1
         self._sF2 = noise.force**2 if noise.force is not None else math.inf
         self._sv2, self._sx2 = noise.velocity**2, noise.position**2
         self._r1_0 = self._sF2 + EQUATION_ERROR_FLOOR**2  # palm 1's equation: F1's noise and the floor
-        self._palm_hi = tuple(PALM_MAX_FACTOR * (v if v > 0.0 else PALM_PRIOR_UNIT) for v in self._palm0)
         self._gamma = min(1.0, dt / REFUSED_AVERAGING)
-
-        def unit(v: float) -> float:
-            return fr * (v if v > 0.0 else PALM_PRIOR_UNIT)
-
-        self._split_prior = (
-            _given_sum(unit(params.b1), unit(params.b2)),
-            _given_sum(unit(params.c1), unit(params.c2)),
-        )
-        self.reset()
+        super().__init__(params, dt, settings, noise)
 
     def reset(self) -> None:
         """Back to the prior (the model's mass and palms, no force), the filters waiting for a restart."""
         super().reset()
-        if not hasattr(self, "_palm0"):  # the base __init__'s reset, before the palms' priors exist
-            return
         n = 5
         self._n = n
         B, C, B1, C1 = self._palm0
@@ -464,9 +465,8 @@ class PalmIdentifier(MassIdentifier):
         diag = [self._P0[0], self._P0[1], 0.0, *self._palm_P0[:2]]
         self._P2 = [[diag[i] if i == j else 0.0 for j in range(n)] for i in range(n)]  # rows of P
         self._cap = [(math.inf if i == 2 else diag[i]) for i in range(n)]
-        #: (index, variance added per sample) of the random walks, and the parameters' upper bounds
+        #: (index, variance added per sample) of the random walks
         self._walks = [(i, q) for i, q in enumerate([self._q[0], self._q[1], 0.0, *self._palm_q[:2]]) if q]
-        self._hi = [math.inf, math.inf, math.inf, *self._palm_hi[:2]]
         #: palm 1's own ``[B1, C1]`` and its covariance ``(P00, P01, P11)`` (force sensors only): a
         #: filter of its own, its equation holds neither m_o nor f
         self.palm1 = [B1, C1]
@@ -561,8 +561,12 @@ class PalmIdentifier(MassIdentifier):
                     other[i] *= sc
                 row[i] = cap[i]
 
-    def _noise(self) -> tuple[float, float, float]:
-        """``r_AA, r_BB, r_AB`` at the motion's RMS frequency and the current estimate (module docstring)."""
+    def _noise(self) -> tuple[float, float]:
+        """``r_AA, r_BB`` at the motion's RMS frequency and the current estimate (module docstring).
+
+        (Their correlation ``r_AB`` is not needed: with force sensors the two equations update
+        separate parameters, without them there is no ``y_B``.)
+        """
         w = self._lam
         if self._a2 > 0.0:
             w_rms = math.sqrt(self._j2 / self._a2)
@@ -575,7 +579,7 @@ class PalmIdentifier(MassIdentifier):
         floor = EQUATION_ERROR_FLOOR * EQUATION_ERROR_FLOOR
         rAA = B * B * self._sv2 + C * C * self._sx2 + m * m * d2 + floor
         rBB = self._rB0 + mo * mo * d2 + floor
-        return rAA, rBB, m * mo * d2
+        return rAA, rBB
 
     def _update(self, phi: list[float], e: float, r: float) -> bool:
         """Fuse one scalar equation unless its normalised innovation is beyond the gate; whether fused.
@@ -681,7 +685,7 @@ class PalmIdentifier(MassIdentifier):
         mo, f, delta, B, C = self.vec[:5]
         m = self._m12 + mo
         n = self._n
-        rAA, rBB, rAB = self._noise()
+        rAA, rBB = self._noise()
         self.r = rAA
         if self.has_force:
             # the object's equation on [m_o, f, delta], the total on [B, C] at that estimate, palm 1 on

@@ -20,6 +20,7 @@ import csv
 import json
 import math
 import os
+import statistics
 import sys
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import asdict, dataclass
@@ -59,7 +60,8 @@ def wilson(successes: int, n: int, z: float = WILSON_Z) -> tuple[float, float]:
     den = 1.0 + z * z / n
     centre = (p + z * z / (2 * n)) / den
     half = z * math.sqrt(p * (1.0 - p) / n + z * z / (4 * n * n)) / den
-    return (max(0.0, centre - half), min(1.0, centre + half))
+    # the interval holds p exactly (rounding leaves 1 - 1e-16 above p = 1, for example)
+    return (max(0.0, min(p, centre - half)), min(1.0, max(p, centre + half)))
 
 
 def _number(text: str | None) -> float:
@@ -77,8 +79,6 @@ def _row(controller: str, label: str, runs: Sequence[Mapping[str, str]]) -> Cove
     warned = sum(1 for r in sep if _number(r.get("est_alarm_before_separation")) == 1.0)
     n, k = len(judged), int(sum(judged))
     lo, hi = wilson(k, n)
-    mid = len(z) // 2
-    median = (z[mid] if len(z) % 2 else 0.5 * (z[mid - 1] + z[mid])) if z else math.nan
     return CoverageRow(
         controller=controller,
         bin=label,
@@ -87,7 +87,7 @@ def _row(controller: str, label: str, runs: Sequence[Mapping[str, str]]) -> Cove
         coverage=k / n if n else math.nan,
         coverage_low=lo,
         coverage_high=hi,
-        z_median=median,
+        z_median=statistics.median(z) if z else math.nan,
         z_max=z[-1] if z else math.nan,
         separated=len(sep),
         warned_first=warned,

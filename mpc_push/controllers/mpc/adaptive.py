@@ -172,6 +172,7 @@ from mpc_push.errors import ParameterError
 
 if TYPE_CHECKING:  # estimation imports the controllers' base: the class is only annotated here
     from mpc_push.estimation.estimator import Estimate, Estimator
+    from mpc_push.estimation.identification import PalmIdentifier
 
 #: The robust interval is re-written when an end moves by more than this fraction of its half-width.
 INTERVAL_HYSTERESIS = 0.2
@@ -376,6 +377,8 @@ class Adaptation:
         self.force = 0.0
         self.alarm = False
         self._narrowed_at = -math.inf
+        self._split: PalmIdentifier | None = None
+        self.split_moves = False
 
     def clear(self) -> None:
         """A new run."""
@@ -384,6 +387,8 @@ class Adaptation:
         self.force = 0.0
         self.alarm = False
         self._narrowed_at = -math.inf
+        self._split = None
+        self.split_moves = False
 
     def cases(self, params: Params, interval: tuple[float, float]) -> tuple[tuple[float, float], ...]:
         """The mass cases of the force rows for ``params`` and ``interval``."""
@@ -432,21 +437,33 @@ class Adaptation:
             return True
         return False
 
-    def split_margin(self, estimator: Estimator | None) -> tuple[float, float]:
-        """``(k_v, k_x)`` of the palm-split margin (:meth:`.problem.MpcProblem.set_split_margin`).
+    def watch_split(self, estimator: Estimator | None) -> None:
+        """A run starts: note the identifier whose palm split the robust rows carry (once, not per step).
 
-        ``split_stds`` times the stds of palm 1's damping and stiffness given
-        the identified totals (:meth:`~mpc_push.estimation.identification.PalmIdentifier.split_stds`),
-        with ``robust`` and palm identification; ``(0, 0)`` otherwise.
+        With ``robust``, ``split_stds`` > 0 and palm identification; :attr:`split_moves`: the
+        split is identified (force sensors), so its margin narrows and is re-checked per step;
+        without force sensors it is the prior's, set once.
         """
         from mpc_push.estimation.identification import PalmIdentifier
 
         s = self.settings
         ident = None if estimator is None else estimator.identifier
-        if not s.robust or not isinstance(ident, PalmIdentifier) or s.split_stds == 0.0:
+        carried = s.robust and s.split_stds != 0.0
+        self._split = ident if carried and isinstance(ident, PalmIdentifier) else None
+        self.split_moves = self._split is not None and self._split.has_force
+
+    def split_margin(self) -> tuple[float, float]:
+        """``(k_v, k_x)`` of the palm-split margin (:meth:`.problem.MpcProblem.set_split_margin`).
+
+        ``split_stds`` times the stds of palm 1's damping and stiffness given
+        the identified totals (:meth:`~mpc_push.estimation.identification.PalmIdentifier.split_stds`)
+        of the identifier :meth:`watch_split` noted; ``(0, 0)`` without one.
+        """
+        if self._split is None:
             return (0.0, 0.0)
-        sb, sc = ident.split_stds()
-        return (s.split_stds * sb, s.split_stds * sc)
+        k = self.settings.split_stds
+        sb, sc = self._split.split_stds()
+        return (k * sb, k * sc)
 
     def margin_due(self, current: tuple[float, float], new: tuple[float, float]) -> bool:
         """Whether the split margin moved by more than :data:`INTERVAL_HYSTERESIS` of itself."""

@@ -198,7 +198,8 @@ class MpcController(MpcBase[tuple[Array, Array]]):
             # the base class went back to the believed model; the QP follows, from the first estimate
             if self.problem.fixed_pattern:
                 self.problem.set_model(self.model_in_use, ad.start(self.model_in_use, self.estimate))
-                self.problem.set_split_margin(*ad.split_margin(self.estimator))
+                ad.watch_split(self.estimator)
+                self.problem.set_split_margin(*ad.split_margin())
                 self._rebuild_model_parts()
         self.reference.clear()
         self.solver.setup()
@@ -224,8 +225,8 @@ class MpcController(MpcBase[tuple[Array, Array]]):
                 self.use_model(t, new)
             elif ad.interval_due(t, self.model_in_use.mo, e, False):
                 self._update_qp(t, False)
-            if s.robust:
-                margin = ad.split_margin(self.estimator)
+            if ad.split_moves:  # an identified palm split (force sensors): its margin narrows
+                margin = ad.split_margin()
                 if ad.margin_due(self.problem.split_margin, margin):
                     self.problem.set_split_margin(*margin)
                     self.reference.refresh_grip()
